@@ -1,0 +1,14 @@
+# Parameters of the `predictor` node (ROS 2 params format):
+#   ros2 run sogmp_ros predictor --ros-args --params-file config/predictor.yaml
+sogmp_predictor:
+  ros__parameters:
+    model_type: "sogmp++"     # sogmp | sogmp++
+    model_path: ""            # empty: the packaged model for model_type (share/sogmp_ros/models)
+    num_samples: 8            # samples of the future grid drawn per prediction
+    horizon: 6                # prediction steps of dt (6 x 0.1 s = 0.6 s)
+    history: 10               # observed frames
+    dt: 0.1                   # frame interval (s); faster lidars are decimated by stamp
+    device: "auto"            # auto | cpu | cuda
+    precision: "fp32"         # fp32 | bf16 | fp16
+    seed: -1                  # >= 0: seeded sampling (replay and node agree)
+    publish_debug: false      # also publish prediction/input and prediction/local_map

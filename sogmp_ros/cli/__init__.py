@@ -1,0 +1,1 @@
+"""The `sogmp <verb>` command line."""

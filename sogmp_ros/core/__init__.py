@@ -1,0 +1,5 @@
+"""ROS-free core of sogmp_ros: geometry, grids, mapping, models, prediction, metrics.
+
+Plain torch / numpy, batched over a leading batch dimension, device agnostic.
+"""
+from .grid import DEFAULT_GRID, GridSpec  # noqa: F401

@@ -1,0 +1,11 @@
+"""The `planner` executable (`ros2 run sogmp_ros planner`)."""
+import sys
+
+
+def main(argv=None) -> int:
+    print("sogmp_ros planner: not implemented yet in this version", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
