@@ -57,10 +57,12 @@ class Compensated:
 
 def compensate(ranges: torch.Tensor, layout: ScanLayout, poses: torch.Tensor, velocities: torch.Tensor,
                horizon=0, dt: float = 0.1, compensate: bool = True, noise_std=None,
-               generator: torch.Generator | None = None) -> Compensated:
+               generator: torch.Generator | None = None, reference: torch.Tensor | None = None) -> Compensated:
     """k(): ranges [B, T, N] + poses [B, T, 3] + velocities [B, T, 2] -> points in frame R(t+n).
 
     The newest frame is ``T - 1`` (time t); its pose and velocity give the predicted pose.
+    ``reference`` [B, 3] overrides the predicted pose (used to put future scans, with their own
+    odometry poses, into the frame a prediction was made in: the training and evaluation targets).
     ``compensate=False`` is the SOGMP_NEMC ablation: every scan stays in its own robot frame
     (reference = the newest pose, sensor poses all zero).
     """
@@ -69,7 +71,10 @@ def compensate(ranges: torch.Tensor, layout: ScanLayout, poses: torch.Tensor, ve
     r = torch.where(valid, ranges, torch.zeros((), dtype=ranges.dtype, device=ranges.device))
     b = layout.angles(device=ranges.device, dtype=ranges.dtype)               # [N]
     if compensate:
-        ref = predict_pose(poses[:, -1], velocities[:, -1], horizon, dt, noise_std, generator)  # [B, 3]
+        if reference is None:
+            ref = predict_pose(poses[:, -1], velocities[:, -1], horizon, dt, noise_std, generator)  # [B, 3]
+        else:
+            ref = reference
         rel = se2_inverse_apply(ref[:, None, :], poses)                          # [B, T, 3]  eq. 11
     else:
         ref = poses[:, -1].clone()

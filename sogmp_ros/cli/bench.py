@@ -1,0 +1,122 @@
+"""`sogmp bench`: speed figures, each measured against its reference in the same run.
+
+- ``mapping``: the vectorised mapper g() vs a straightforward per-window, per-scan loop with traced
+  beams (``map_logodds_reference``), for one 10 x 1080 window and for a batch of windows.
+- ``prediction``: the node's job (8 samples, horizon 6, mapping included) for SOGMP and SOGMP++,
+  fast rollout vs the naive re-run-the-window algorithm of the authors' demo, fp32 and bf16.
+"""
+from __future__ import annotations
+
+import json
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import torch
+
+from ..core.mapping import map_logodds, map_logodds_reference
+from ..core.motion import compensate
+from ..core.scan import HOKUYO_UTM30LX
+
+
+def add_arguments(p):
+    p.add_argument("--what", default="mapping,prediction", help="comma list: mapping, prediction")
+    p.add_argument("--repeats", type=int, default=20, help="timed repetitions per figure (median reported)")
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch default)")
+    p.add_argument("--out", default=None, help="directory to write bench.json into")
+
+
+def timeit(fn, repeats: int, warmup: int = 2) -> float:
+    """Median wall time of ``fn()`` in milliseconds."""
+    for _ in range(warmup):
+        fn()
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        ts.append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(ts)
+
+
+def synthetic_window(batch: int, seed: int = 0):
+    """A robot driving an arc past walls and moving discs: ranges [B, 10, 1080], poses, velocities."""
+    g = torch.Generator().manual_seed(seed)
+    L = HOKUYO_UTM30LX
+    T = 10
+    k = torch.arange(T, dtype=torch.float32)
+    poses = torch.stack([0.06 * k, 0.01 * k, 0.02 * k], -1).expand(batch, T, 3).clone()
+    poses[..., :2] += torch.randn(batch, 1, 2, generator=g)
+    ang = L.angles()[None, None] + poses[..., 2:3]
+    dx, dy = torch.cos(ang), torch.sin(ang)
+    r = torch.full((batch, T, L.num_beams), float("inf"))
+    for wall_y in (-2.5, 2.7):   # two corridor walls y = const
+        t = (wall_y - poses[..., 1:2]) / dy
+        r = torch.where((t > 0) & (dy.abs() > 1e-6), torch.minimum(r, t), r)
+    centres = torch.rand(batch, 1, 6, 2, generator=g) * torch.tensor([5.0, 4.0]) + torch.tensor([1.0, -2.0])
+    centres = centres + 0.08 * k.view(1, T, 1, 1)
+    ox = poses[..., None, 0:1] - centres[..., 0:1]          # [B,T,6,1]
+    oy = poses[..., None, 1:2] - centres[..., 1:2]
+    b = ox * dx[:, :, None] + oy * dy[:, :, None]           # [B,T,6,N]
+    disc = b * b - (ox * ox + oy * oy - 0.25 ** 2)
+    t = -b - torch.sqrt(disc.clamp_min(0))
+    t = torch.where((disc > 0) & (t > 0), t, torch.full_like(t, float("inf"))).amin(2)
+    r = torch.minimum(r, t)
+    r = torch.where(r < L.range_max, r + 0.01 * torch.randn(r.shape, generator=g), torch.full_like(r, float("inf")))
+    vel = torch.tensor([0.6, 0.2]).expand(batch, T, 2).clone()
+    return r, poses, vel
+
+
+def bench_mapping(repeats: int) -> dict:
+    L = HOKUYO_UTM30LX
+    res = {}
+    for batch in (1, 32):
+        r, p, v = synthetic_window(batch)
+        comp = compensate(r, L, p, v, horizon=6, dt=0.1)
+        fast = timeit(lambda: map_logodds(compensate(r, L, p, v, horizon=6, dt=0.1), L), repeats)
+        reps = max(1, min(3, repeats)) if batch > 1 else max(2, repeats // 4)
+        ref = timeit(lambda: map_logodds_reference(comp, L), reps, warmup=1)
+        res[f"batch{batch}"] = {"vectorised_ms": round(fast, 3), "reference_loop_ms": round(ref, 2),
+                                "speedup": round(ref / fast, 1), "per_window_vectorised_ms": round(fast / batch, 3)}
+    return res
+
+
+def bench_prediction(repeats: int) -> dict:
+    from ..core.models import SOGMP, ModelConfig
+    from ..core.pipeline import Predictor
+    L = HOKUYO_UTM30LX
+    r, p, v = synthetic_window(1)
+    out = {}
+    for mtype in ("sogmp", "sogmp++"):
+        torch.manual_seed(0)
+        model = SOGMP(ModelConfig(model_type=mtype))
+        for precision in ("fp32", "bf16"):
+            pred = Predictor(model, precision=precision, device="cpu")
+            g = torch.Generator().manual_seed(0)
+            fast = timeit(lambda: pred.predict(r, L, p, v, horizon=6, num_samples=8, generator=g), repeats)
+            naive = timeit(lambda: pred.predict(r, L, p, v, horizon=6, num_samples=8, generator=g, naive=True),
+                           max(3, repeats // 4), warmup=1)
+            out[f"{mtype}/{precision}"] = {"fast_ms": round(fast, 2), "naive_ms": round(naive, 2)}
+        base = out[f"{mtype}/fp32"]["naive_ms"]
+        for precision in ("fp32", "bf16"):
+            e = out[f"{mtype}/{precision}"]
+            e["speedup_vs_naive_fp32"] = round(base / e["fast_ms"], 2)
+    return out
+
+
+def run(args) -> int:
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    what = [w.strip() for w in args.what.split(",") if w.strip()]
+    report = {"machine": {"cpu": platform.processor() or platform.machine(), "torch": torch.__version__,
+                          "threads": torch.get_num_threads()}}
+    if "mapping" in what:
+        report["mapping"] = bench_mapping(args.repeats)
+    if "prediction" in what:
+        report["prediction"] = bench_prediction(max(3, args.repeats // 2))
+    text = json.dumps(report, indent=2)
+    print(text)
+    if args.out:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        (Path(args.out) / "bench.json").write_text(text + "\n")
+    return 0

@@ -1,0 +1,180 @@
+"""The prediction pipeline: one object shared by the live node, bag replay, training and evaluation.
+
+    scans + odometry of the last ``history`` frames
+      -> k(): compensate into the robot frame predicted at t + n       (motion.compensate)
+      -> c(): binary grids o_{t-tau:t}                                  (conversion.points_to_grid)
+      -> g(): local static map m (SOGMP++ only)                        (mapping.local_map)
+      -> SOGMP / SOGMP++: n autoregressive steps for S samples at once  (Predictor.rollout)
+      -> mean and std over the samples
+
+Autoregression (paper section 2.2): at step k = 1..n the model sees the last ``history`` frames of
+[o_1 .. o_tau, p_1 .. p_{k-1}] and draws p_k. Every sample's prediction is the decoder's Bernoulli
+probability map, fed back as the newest frame; mean and std are taken over the S maps.
+
+Exact speed-ups over re-running the window per sample (``rollout_naive``, the authors' demo loop):
+  1. the S samples run as one batch;
+  2. the observed part o_k .. o_tau of each step's window is the same for every sample, so the
+     ConvLSTM states of all n observed prefixes are computed once, together, in one pass of tau
+     steps (a prefix that starts later is held at the zero state until its start);
+  3. only the predicted frames p_1 .. p_{k-1} are run per sample.
+The random draws are generated up front in the same order for both, so both give the same result.
+"""
+from __future__ import annotations
+
+import contextlib
+import hashlib
+from dataclasses import dataclass
+
+import torch
+
+from .conversion import points_to_grid
+from .grid import DEFAULT_GRID, GridSpec
+from .mapping import MapperConfig, local_map
+from .motion import compensate
+from .scan import ScanLayout
+
+LATENT_SHAPE = (2, 16, 16)
+
+
+def seeded_generator(seed: int, stamp_ns: int = 0) -> torch.Generator:
+    """A CPU generator whose state depends only on (seed, stamp): the node and replay draw the same
+    samples for the same scan, whichever frames either of them dropped before."""
+    digest = hashlib.sha256(f"{int(seed)}:{int(stamp_ns)}".encode()).digest()
+    return torch.Generator(device="cpu").manual_seed(int.from_bytes(digest[:8], "little") & ((1 << 63) - 1))
+
+
+@dataclass
+class Observation:
+    """Model inputs of a batch of windows, all in the frame the prediction is made in."""
+    grids: torch.Tensor        # [B, T, X, Y] binary grids o_{t-tau:t}
+    local_map: torch.Tensor | None  # [B, X, Y] binary static map m (SOGMP++), else None
+    reference: torch.Tensor    # [B, 3] pose of that frame in the odometry frame
+
+
+@dataclass
+class Prediction:
+    samples: torch.Tensor      # [B, S, X, Y] per-sample probability maps at t + n
+    mean: torch.Tensor         # [B, X, Y]
+    std: torch.Tensor          # [B, X, Y] (population std over the S samples)
+    observation: Observation
+
+
+def resolve_device(device: str = "auto") -> torch.device:
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise RuntimeError("device 'cuda' requested but torch sees no CUDA device")
+    return torch.device(device)
+
+
+def autocast_context(device: torch.device, precision: str):
+    """bf16 autocast on CPU (AMX), fp16/bf16 autocast on CUDA; fp32 runs plain."""
+    if precision == "fp32":
+        return contextlib.nullcontext()
+    if precision not in ("bf16", "fp16"):
+        raise ValueError(f"precision must be fp32, bf16 or fp16, got {precision!r}")
+    if device.type == "cpu" and precision == "fp16":
+        raise ValueError("fp16 is a CUDA precision; use bf16 on the CPU")
+    dtype = torch.bfloat16 if precision == "bf16" else torch.float16
+    return torch.autocast(device.type, dtype=dtype)
+
+
+class Predictor:
+    """SOGMP / SOGMP++ multi-sample prediction at horizon n from raw scans and odometry."""
+
+    def __init__(self, model: torch.nn.Module, grid: GridSpec = DEFAULT_GRID, mapper: MapperConfig = MapperConfig(),
+                 history: int = 10, dt: float = 0.1, device: str | torch.device = "cpu", precision: str = "fp32"):
+        self.device = device if isinstance(device, torch.device) else resolve_device(device)
+        self.model = model.to(self.device).eval()
+        cfg = getattr(model, "cfg", None)
+        self.use_map = bool(getattr(cfg, "use_map", False))
+        self.compensate = bool(getattr(cfg, "compensate", True))
+        self.grid, self.mapper, self.history, self.dt = grid, mapper, history, dt
+        self.precision = precision
+        autocast_context(self.device, precision)  # validate early
+
+    # ---------------------------------------------------------------- inputs
+    def observe(self, ranges: torch.Tensor, layout: ScanLayout, poses: torch.Tensor, velocities: torch.Tensor,
+                horizon: int) -> Observation:
+        """k() + c() + g(): ranges [B, T, N], poses [B, T, 3], velocities [B, T, 2] -> model inputs."""
+        if ranges.dim() != 3 or poses.shape[:2] != ranges.shape[:2] or velocities.shape[:2] != ranges.shape[:2]:
+            raise ValueError(f"expected ranges [B,T,N], poses [B,T,3], velocities [B,T,2]; got "
+                             f"{tuple(ranges.shape)}, {tuple(poses.shape)}, {tuple(velocities.shape)}")
+        ranges, poses, velocities = (t.to(self.device, torch.float32) for t in (ranges, poses, velocities))
+        comp = compensate(ranges, layout, poses, velocities, horizon=horizon, dt=self.dt, compensate=self.compensate)
+        grids = points_to_grid(comp.x, comp.y, comp.valid, self.grid)
+        m = local_map(comp, layout, self.grid, self.mapper) if self.use_map else None
+        return Observation(grids=grids, local_map=m, reference=comp.reference)
+
+    def draw_noise(self, batch: int, horizon: int, num_samples: int, generator: torch.Generator | None = None):
+        """All random draws of a rollout: eps [n, B, S, 2, 16, 16], made on the CPU for reproducibility."""
+        eps = torch.randn((horizon, batch, num_samples, *LATENT_SHAPE), generator=generator)
+        return eps.to(self.device)
+
+    # ---------------------------------------------------------------- rollouts
+    @torch.no_grad()
+    def rollout(self, obs: Observation, horizon: int, num_samples: int, eps: torch.Tensor | None = None,
+                generator: torch.Generator | None = None) -> torch.Tensor:
+        """Fast exact rollout -> samples [B, S, X, Y] at step ``horizon``."""
+        model, tau = self.model, obs.grids.shape[1]
+        B, S, n = obs.grids.shape[0], num_samples, horizon
+        X, Y = self.grid.shape
+        eps = self.draw_noise(B, n, S, generator) if eps is None else eps
+        m_s = None if obs.local_map is None else obs.local_map.repeat_interleave(S, 0)       # [B*S, X, Y]
+        with autocast_context(self.device, self.precision):
+            # observed prefixes o_k .. o_tau for k = 1 .. min(n, tau), all in one pass of tau steps
+            K = min(n, tau)
+            frames = obs.grids.unsqueeze(0).expand(K, -1, -1, -1, -1).reshape(K * B, tau, X, Y)
+            start = torch.arange(K, device=self.device).repeat_interleave(B)                  # [K*B]
+            h, c = model.init_state(K * B, self.device, torch.float32)
+            for j in range(tau):
+                h, c = model.convlstm_step(frames[:, j:j + 1], (h, c))
+                keep = (start <= j).view(-1, 1, 1, 1).to(h.dtype)
+                h, c = h * keep, c * keep                                                      # not started: zero
+            prefix = (h.view(K, B, *h.shape[1:]), c.view(K, B, *c.shape[1:]))
+            preds = []                                                                          # p_1 .. [B*S, X, Y]
+            for k in range(n):
+                if k < tau:
+                    state = (prefix[0][k].repeat_interleave(S, 0), prefix[1][k].repeat_interleave(S, 0))
+                    todo = preds
+                else:                                                                           # window: predictions only
+                    state = model.init_state(B * S, self.device, torch.float32)
+                    todo = preds[k - tau:]
+                for p in todo:
+                    state = model.convlstm_step(p.unsqueeze(1), state)
+                mu, logvar = model.encode(state[0], m_s)
+                z = mu + eps[k].reshape(B * S, *LATENT_SHAPE) * torch.exp(0.5 * logvar)
+                preds.append(model.decode(z).float())
+        return preds[-1].view(B, S, X, Y)
+
+    @torch.no_grad()
+    def rollout_naive(self, obs: Observation, horizon: int, num_samples: int, eps: torch.Tensor | None = None,
+                      generator: torch.Generator | None = None) -> torch.Tensor:
+        """The authors' demo algorithm: per sample, per step, re-run the ConvLSTM over the whole window."""
+        model = self.model
+        B, S, n = obs.grids.shape[0], num_samples, horizon
+        tau = obs.grids.shape[1]
+        eps = self.draw_noise(B, n, S, generator) if eps is None else eps
+        out = []
+        with autocast_context(self.device, self.precision):
+            for s in range(S):
+                window = obs.grids
+                for k in range(n):
+                    h, _ = model.convlstm(window)
+                    mu, logvar = model.encode(h, obs.local_map)
+                    z = mu + eps[k, :, s] * torch.exp(0.5 * logvar)
+                    p = model.decode(z).float()
+                    window = torch.cat([window[:, 1:], p.unsqueeze(1)], 1)[:, -tau:]
+                out.append(p)
+        return torch.stack(out, 1)
+
+    # ---------------------------------------------------------------- the job
+    def predict(self, ranges: torch.Tensor, layout: ScanLayout, poses: torch.Tensor, velocities: torch.Tensor,
+                horizon: int = 6, num_samples: int = 8, generator: torch.Generator | None = None,
+                naive: bool = False) -> Prediction:
+        obs = self.observe(ranges, layout, poses, velocities, horizon)
+        roll = self.rollout_naive if naive else self.rollout
+        samples = roll(obs, horizon, num_samples, generator=generator)
+        mean = samples.mean(1)
+        std = samples.std(1, unbiased=False) if num_samples > 1 else torch.zeros_like(mean)
+        return Prediction(samples=samples, mean=mean, std=std, observation=obs)

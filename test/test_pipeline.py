@@ -1,0 +1,90 @@
+"""The shared prediction pipeline: exact fast rollout, seeding, shapes, frames."""
+import math
+
+import pytest
+import torch
+
+from sogmp_ros.cli.bench import synthetic_window
+from sogmp_ros.core.models import SOGMP, ModelConfig
+from sogmp_ros.core.pipeline import Predictor, seeded_generator
+from sogmp_ros.core.scan import HOKUYO_UTM30LX as L
+
+
+def sharp_model(model_type, seed=0):
+    """A random model with weights scaled up so that its outputs depend strongly on inputs and noise."""
+    torch.manual_seed(seed)
+    model = SOGMP(ModelConfig(model_type=model_type))
+    with torch.no_grad():
+        for p in model.parameters():
+            p.mul_(2.0)
+    return model
+
+
+@pytest.mark.parametrize("model_type,horizon", [("sogmp", 1), ("sogmp", 6), ("sogmp", 12), ("sogmp++", 6),
+                                                ("sogmp_nemc", 4)])
+def test_fast_rollout_equals_naive_loop(model_type, horizon):
+    r, p, v = synthetic_window(2, seed=horizon)
+    pred = Predictor(sharp_model(model_type))
+    obs = pred.observe(r, L, p, v, horizon)
+    eps = pred.draw_noise(2, horizon, 3, torch.Generator().manual_seed(1))
+    fast = pred.rollout(obs, horizon, 3, eps)
+    naive = pred.rollout_naive(obs, horizon, 3, eps)
+    assert fast.shape == (2, 3, 64, 64)
+    assert fast.std(1).max() > 0.05, "samples must differ for this test to mean anything"
+    torch.testing.assert_close(fast, naive, rtol=0, atol=1e-5)
+
+
+def test_rollout_uses_every_observed_frame_and_the_noise():
+    r, p, v = synthetic_window(1)
+    pred = Predictor(sharp_model("sogmp"))
+    obs = pred.observe(r, L, p, v, 3)
+    eps = pred.draw_noise(1, 3, 2, torch.Generator().manual_seed(0))
+    base = pred.rollout(obs, 3, 2, eps)
+    assert (pred.rollout(obs, 3, 2, eps + 0.5) - base).abs().max() > 1e-3
+    obs.grids[:, 2] = 1 - obs.grids[:, 2]   # a frame only inside the step-1..3 prefixes
+    assert (pred.rollout(obs, 3, 2, eps) - base).abs().max() > 1e-3
+
+
+def test_seeded_prediction_is_reproducible_and_stamp_dependent():
+    r, p, v = synthetic_window(1)
+    pred = Predictor(sharp_model("sogmp++"))
+    a = pred.predict(r, L, p, v, 6, 8, generator=seeded_generator(7, 123))
+    b = pred.predict(r, L, p, v, 6, 8, generator=seeded_generator(7, 123))
+    c = pred.predict(r, L, p, v, 6, 8, generator=seeded_generator(7, 124))
+    assert torch.equal(a.samples, b.samples)
+    assert not torch.equal(a.samples, c.samples)
+    torch.testing.assert_close(a.mean, a.samples.mean(1))
+    assert a.std.shape == (1, 64, 64) and (a.std >= 0).all() and (a.std <= 0.5 + 1e-6).all()
+
+
+def test_observation_frame_is_predicted_pose_and_local_map_only_for_pp():
+    r, p, v = synthetic_window(1)
+    obs = Predictor(sharp_model("sogmp++")).observe(r, L, p, v, 6)
+    last = p[0, -1]
+    expect = [float(last[0] + v[0, -1, 0] * math.cos(last[2]) * 0.6),
+              float(last[1] + v[0, -1, 0] * math.sin(last[2]) * 0.6), float(last[2] + v[0, -1, 1] * 0.6)]
+    assert obs.reference[0].tolist() == pytest.approx(expect, abs=1e-5)
+    assert obs.local_map is not None and obs.local_map.shape == (1, 64, 64)
+    assert Predictor(sharp_model("sogmp")).observe(r, L, p, v, 6).local_map is None
+    nemc = Predictor(sharp_model("sogmp_nemc")).observe(r, L, p, v, 6)
+    assert nemc.reference[0].tolist() == pytest.approx(last.tolist(), abs=1e-6)
+
+
+def test_bf16_close_to_fp32():
+    r, p, v = synthetic_window(1)
+    model = sharp_model("sogmp++")
+    g = lambda: seeded_generator(0, 0)  # noqa: E731
+    a = Predictor(model, precision="fp32").predict(r, L, p, v, 6, 4, generator=g())
+    b = Predictor(model, precision="bf16").predict(r, L, p, v, 6, 4, generator=g())
+    assert b.mean.dtype == torch.float32
+    assert (a.mean - b.mean).abs().mean() < 0.05
+
+
+def test_bad_precision_and_shapes_rejected():
+    model = sharp_model("sogmp")
+    with pytest.raises(ValueError, match="precision"):
+        Predictor(model, precision="int8")
+    with pytest.raises(ValueError, match="bf16 on the CPU"):
+        Predictor(model, precision="fp16", device="cpu")
+    with pytest.raises(ValueError, match=r"ranges \[B,T,N\]"):
+        Predictor(model).observe(torch.ones(10, 1080), L, torch.zeros(10, 3), torch.zeros(10, 2), 6)
