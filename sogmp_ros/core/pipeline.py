@@ -106,6 +106,16 @@ class Predictor:
         m = local_map(comp, layout, self.grid, self.mapper) if self.use_map else None
         return Observation(grids=grids, local_map=m, reference=comp.reference)
 
+    def targets(self, ranges: torch.Tensor, layout: ScanLayout, poses: torch.Tensor,
+                reference: torch.Tensor) -> torch.Tensor:
+        """Ground truth: future scans [B, F, N] with their own odometry poses [B, F, 3], put into the
+        frame a prediction was made in (``Observation.reference``) -> binary grids [B, F, X, Y].
+        Without compensation (SOGMP_NEMC) each future scan stays in its own robot frame."""
+        ranges, poses = ranges.to(self.device, torch.float32), poses.to(self.device, torch.float32)
+        comp = compensate(ranges, layout, poses, torch.zeros_like(poses[..., :2]), compensate=self.compensate,
+                          reference=reference.to(self.device, torch.float32))
+        return points_to_grid(comp.x, comp.y, comp.valid, self.grid)
+
     def draw_noise(self, batch: int, horizon: int, num_samples: int, generator: torch.Generator | None = None):
         """All random draws of a rollout: eps [n, B, S, 2, 16, 16], made on the CPU for reproducibility."""
         eps = torch.randn((horizon, batch, num_samples, *LATENT_SHAPE), generator=generator)

@@ -32,6 +32,12 @@ class ScanLayout:
     def from_fields(cls, angle_min, angle_increment, num_beams, range_min=0.0, range_max=float("inf")):
         return cls(float(angle_min), float(angle_increment), int(num_beams), float(range_min), float(range_max))
 
+    @classmethod
+    def from_meta(cls, meta: dict):
+        """From a dataset directory's meta.json (INTERFACES.md)."""
+        return cls(float(meta["angle_min"]), float(meta["angle_increment"]), int(meta["num_beams"]),
+                   float(meta.get("range_min", 0.0)), float(meta.get("range_max", float("inf"))))
+
     @property
     def angle_max(self) -> float:
         return self.angle_min + (self.num_beams - 1) * self.angle_increment

@@ -1,0 +1,1 @@
+"""Training (``sogmp train``) and evaluation (``sogmp eval``) over the shared prediction pipeline."""

@@ -1,0 +1,313 @@
+"""Training SOGMP / SOGMP++ / SOGMP_NEMC (paper section 2.6, appendix B).
+
+A training sample is a 20-frame window (10 observed + 10 future). The inputs go through the same
+``Predictor.observe`` as the live node (compensation into the frame predicted at t+1, grids, and
+for SOGMP++ the local map computed on the fly by the batched mapper); the target is the scan at
+t+1 with its own odometry pose, in that frame (``Predictor.targets``). Loss: BCE summed over cells,
+mean over the batch, + beta KL (beta = 0.01).
+
+Exact resume: the checkpoint holds model, optimizer, step, the position in the epoch's permutation
+(the permutation is a function of (seed, epoch)) and the torch RNG state that draws the VAE noise.
+Distributed: under ``torchrun`` (env RANK / WORLD_SIZE) each rank takes its slice of every global
+batch and gradients are averaged by DistributedDataParallel (gloo on CPU, nccl on CUDA).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..core.models import SOGMP, ModelConfig, loss_fn, num_parameters, save_model
+from ..core.pipeline import Predictor, autocast_context
+from ..core.scan import ScanLayout
+from ..data.dataset import WindowIndex, load_dataset
+
+OBSERVED = 10
+
+
+@dataclass
+class TrainConfig:
+    model_type: str = "sogmp"
+    data: list = field(default_factory=list)     # dataset directories (train split of each)
+    val: str | None = None                       # dataset directory whose val split validates
+    out: str = "checkpoints/sogmp.ckpt"
+    batch_size: int = 32                         # global batch (split across ranks)
+    lr: float = 5e-4
+    weight_decay: float = 1e-3
+    beta: float = 0.01
+    epochs: int = 1
+    max_steps: int = 0                           # 0: epochs decide
+    precision: str = "bf16"                      # fp32 | bf16 (CPU autocast) | fp16 (CUDA autocast)
+    device: str = "auto"
+    seed: int = 0
+    val_every: int = 500                         # steps; validation also runs at each epoch end
+    val_windows: int = 512                       # fixed subset of the val split
+    ckpt_every: int = 200                        # steps
+    train_split: str = "train"                   # train | all
+    stride: int = 1                              # window stride within an episode
+    grad_clip: float = 100.0
+    log_dir: str | None = None                   # TensorBoard + CSV logs (default: next to out)
+
+
+class Windows:
+    """Windows of several dataset directories behind one index; grids are layout-free, so the
+    datasets may have different beam layouts."""
+
+    def __init__(self, paths, split: str | None, stride: int = 1):
+        self.parts, self.layouts = [], []
+        for p in paths:
+            d = load_dataset(p)
+            self.parts.append(WindowIndex(d, split=split, length=2 * OBSERVED, stride=stride))
+            self.layouts.append(ScanLayout.from_meta(d.meta))
+        self.sizes = np.array([len(w) for w in self.parts], dtype=np.int64)
+        self.offsets = np.concatenate([[0], np.cumsum(self.sizes)])
+        if self.offsets[-1] == 0:
+            raise ValueError(f"no {split or ''} windows of {2 * OBSERVED} frames in {', '.join(map(str, paths))}")
+
+    def __len__(self):
+        return int(self.offsets[-1])
+
+    def groups(self, indices: np.ndarray):
+        """Yield (layout, batch dict of torch tensors) per dataset for global ``indices``."""
+        which = np.searchsorted(self.offsets, indices, side="right") - 1
+        for k in np.unique(which):
+            local = indices[which == k] - self.offsets[k]
+            b = self.parts[k].batch(local)
+            yield self.layouts[k], {n: torch.from_numpy(v) for n, v in b.items()}
+
+
+def make_batch(pred: Predictor, windows: Windows, indices: np.ndarray):
+    """Model inputs and t+1 targets of the windows ``indices`` through the shared pipeline."""
+    grids, maps, targets = [], [], []
+    for layout, b in windows.groups(indices):
+        obs = pred.observe(b["scans"][:, :OBSERVED], layout, b["poses"][:, :OBSERVED],
+                           b["velocities"][:, :OBSERVED], horizon=1)
+        tgt = pred.targets(b["scans"][:, OBSERVED:OBSERVED + 1], layout, b["poses"][:, OBSERVED:OBSERVED + 1],
+                           obs.reference)
+        grids.append(obs.grids)
+        maps.append(obs.local_map)
+        targets.append(tgt[:, 0])
+    m = None if maps[0] is None else torch.cat(maps)
+    return torch.cat(grids), m, torch.cat(targets)
+
+
+def _dist_info():
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    return world, rank, int(os.environ.get("LOCAL_RANK", "0"))
+
+
+class Trainer:
+    def __init__(self, cfg: TrainConfig, progress: bool = True):
+        self.cfg = cfg
+        self.world, self.rank, local_rank = _dist_info()
+        if cfg.device == "auto":
+            dev = f"cuda:{local_rank}" if torch.cuda.is_available() else "cpu"
+        else:
+            dev = cfg.device
+        self.device = torch.device(dev)
+        if self.world > 1 and not torch.distributed.is_initialized():
+            torch.distributed.init_process_group("nccl" if self.device.type == "cuda" else "gloo")
+        if cfg.batch_size % self.world:
+            raise ValueError(f"batch size {cfg.batch_size} is not divisible by the {self.world} ranks")
+        torch.manual_seed(cfg.seed)                                  # same initial weights on every rank
+        self.model = SOGMP(ModelConfig(model_type=cfg.model_type, beta=cfg.beta)).to(self.device)
+        self.pred = Predictor(self.model, device=self.device, precision="fp32")  # data path in fp32
+        self.net = self.model
+        if self.world > 1:
+            from torch.nn.parallel import DistributedDataParallel as DDP
+            self.net = DDP(self.model, device_ids=[self.device.index] if self.device.type == "cuda" else None)
+        self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        self.train = Windows(cfg.data, None if cfg.train_split == "all" else "train", cfg.stride)
+        val_src = cfg.val or cfg.data[0]
+        try:
+            self.val = Windows([val_src], "val")
+        except ValueError:
+            self.val = None
+        self.step, self.epoch, self.pos = 0, 0, 0
+        self.best_val = math.inf
+        self.history: list[dict] = []
+        self.progress = progress and self.rank == 0
+        torch.manual_seed(cfg.seed + 1000 * self.rank)               # per-rank noise stream
+        self._writer = None
+        self._csv = None
+
+    # ------------------------------------------------------------------ bookkeeping
+    @property
+    def steps_per_epoch(self) -> int:
+        return len(self.train) // self.cfg.batch_size
+
+    @property
+    def total_steps(self) -> int:
+        total = self.cfg.epochs * self.steps_per_epoch
+        return min(total, self.cfg.max_steps) if self.cfg.max_steps else total
+
+    def permutation(self, epoch: int) -> np.ndarray:
+        return np.random.default_rng([self.cfg.seed, epoch]).permutation(len(self.train))
+
+    def state(self) -> dict:
+        return {"format": "sogmp_ros/ckpt1", "config": asdict(self.cfg), "model": self.model.state_dict(),
+                "optimizer": self.opt.state_dict(), "step": self.step, "epoch": self.epoch, "pos": self.pos,
+                "best_val": self.best_val, "history": self.history, "rng_torch": torch.get_rng_state()}
+
+    def save(self, path: str | Path | None = None) -> Path:
+        path = Path(path or self.cfg.out)
+        if self.rank != 0:
+            return path
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        torch.save(self.state(), tmp)
+        os.replace(tmp, path)                                        # never a half-written checkpoint
+        return path
+
+    def load(self, path: str | Path) -> None:
+        ck = torch.load(path, map_location=self.device, weights_only=False)
+        if ck.get("format") != "sogmp_ros/ckpt1":
+            raise ValueError(f"{path}: not a sogmp_ros training checkpoint")
+        if ck["config"]["model_type"] != self.cfg.model_type:
+            raise ValueError(f"{path}: checkpoint is a {ck['config']['model_type']!r} model, "
+                             f"training asked for {self.cfg.model_type!r}")
+        self.model.load_state_dict(ck["model"])
+        self.opt.load_state_dict(ck["optimizer"])
+        self.step, self.epoch, self.pos = ck["step"], ck["epoch"], ck["pos"]
+        self.best_val, self.history = ck["best_val"], ck["history"]
+        torch.set_rng_state(ck["rng_torch"])
+
+    def _log(self, kind: str, values: dict) -> None:
+        if self.rank != 0:
+            return
+        row = {"kind": kind, "step": self.step, "epoch": self.epoch, **values}
+        self.history.append(row)
+        log_dir = Path(self.cfg.log_dir or Path(self.cfg.out).with_suffix("").as_posix() + "_logs")
+        if self._csv is None:
+            log_dir.mkdir(parents=True, exist_ok=True)
+            self._csv = log_dir / "log.csv"
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+                self._writer = SummaryWriter(str(log_dir))
+            except Exception:  # tensorboard not installed: CSV only
+                self._writer = None
+        new = not self._csv.exists()
+        with self._csv.open("a", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=["kind", "step", "epoch", "loss", "bce", "kl", "windows_per_s", "lr"],
+                               extrasaction="ignore")
+            if new:
+                w.writeheader()
+            w.writerow(row)
+        if self._writer is not None:
+            for k, v in values.items():
+                if isinstance(v, (int, float)):
+                    self._writer.add_scalar(f"{kind}/{k}", v, self.step)
+            self._writer.flush()
+
+    # ------------------------------------------------------------------ steps
+    def train_step(self, indices: np.ndarray) -> dict:
+        cfg = self.cfg
+        mine = indices[self.rank::self.world]
+        grids, m, target = make_batch(self.pred, self.train, mine)
+        self.net.train()
+        with autocast_context(self.device, cfg.precision):
+            logits, mu, logvar = self.net(grids, m, return_logits=True)
+        loss, bce, kl = loss_fn(logits, target, mu, logvar, cfg.beta, from_logits=True)
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if cfg.grad_clip:
+            torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)
+        self.opt.step()
+        return {"loss": float(loss.detach()), "bce": float(bce.detach()), "kl": float(kl.detach())}
+
+    @torch.no_grad()
+    def validate(self) -> dict | None:
+        if self.val is None or len(self.val) == 0:
+            return None
+        n = min(len(self.val), self.cfg.val_windows)
+        idx = np.linspace(0, len(self.val) - 1, n).round().astype(np.int64)
+        g = torch.Generator().manual_seed(12345)                       # same noise every validation
+        self.model.eval()
+        tot = {"loss": 0.0, "bce": 0.0, "kl": 0.0}
+        for s in range(0, n, 64):
+            chunk = idx[s:s + 64]
+            grids, m, target = make_batch(self.pred, self.val, chunk)
+            c = self.model.cfg
+            eps = torch.randn((len(chunk), c.latent_channels, c.latent_size, c.latent_size), generator=g)
+            eps = eps.to(self.device)
+            with autocast_context(self.device, self.cfg.precision):
+                logits, mu, logvar = self.model(grids, m, eps=eps, return_logits=True)
+            loss, bce, kl = loss_fn(logits, target, mu, logvar, self.cfg.beta, from_logits=True)
+            for k, v in zip(("loss", "bce", "kl"), (loss, bce, kl)):
+                tot[k] += float(v) * len(chunk)
+        return {k: v / n for k, v in tot.items()}
+
+    def _validate_and_keep_best(self):
+        v = self.validate()
+        if v is None:
+            return None
+        self._log("val", v)
+        if v["loss"] < self.best_val:
+            self.best_val = v["loss"]
+            self.save(Path(self.cfg.out).with_name(Path(self.cfg.out).stem + "_best.ckpt"))
+        return v
+
+    def fit(self) -> dict:
+        from tqdm import tqdm
+        cfg, B = self.cfg, self.cfg.batch_size
+        total = self.total_steps
+        if total <= 0:
+            raise ValueError(f"nothing to train: {len(self.train)} windows < batch size {B}")
+        bar = tqdm(total=total, initial=self.step, disable=not self.progress, desc=f"train {cfg.model_type}",
+                   unit="step")
+        t0, w0 = time.perf_counter(), 0
+        last = {}
+        while self.step < total:
+            perm = self.permutation(self.epoch)
+            while self.pos + B <= len(perm) and self.step < total:
+                last = self.train_step(perm[self.pos:self.pos + B])
+                self.pos += B
+                self.step += 1
+                w0 += B
+                bar.update(1)
+                bar.set_postfix(loss=f"{last['loss']:.1f}", kl=f"{last['kl']:.1f}")
+                if self.step % 20 == 0:
+                    dt = time.perf_counter() - t0
+                    self._log("train", {**last, "windows_per_s": w0 / dt, "lr": cfg.lr})
+                    t0, w0 = time.perf_counter(), 0
+                if cfg.val_every and self.step % cfg.val_every == 0:
+                    self._validate_and_keep_best()
+                if cfg.ckpt_every and self.step % cfg.ckpt_every == 0:
+                    self.save()
+            if self.pos + B > len(perm):                                # epoch finished
+                self.epoch += 1
+                self.pos = 0
+                self._validate_and_keep_best()
+                self.save()
+        bar.close()
+        self.save()
+        return last
+
+    def export(self, path: str | Path, extra_card: dict | None = None) -> Path:
+        """The shipped model: fp16 state dict + JSON model card."""
+        val = [h for h in self.history if h["kind"] == "val"]
+        card = {
+            "model_type": self.cfg.model_type,
+            "parameters": num_parameters(self.model),
+            "training": {"data": [str(p) for p in self.cfg.data], "val": self.cfg.val, "steps": self.step,
+                         "epochs_completed": self.epoch, "windows_seen": self.step * self.cfg.batch_size,
+                         "batch_size": self.cfg.batch_size, "lr": self.cfg.lr,
+                         "weight_decay": self.cfg.weight_decay, "beta": self.cfg.beta,
+                         "precision": self.cfg.precision, "seed": self.cfg.seed},
+            "validation": val[-1] if val else None,
+            "best_validation_loss": None if math.isinf(self.best_val) else self.best_val,
+            **(extra_card or {}),
+        }
+        return save_model(path, self.model, card)
+
+
+def config_json(cfg: TrainConfig) -> str:
+    return json.dumps(asdict(cfg), indent=2)

@@ -1,0 +1,91 @@
+"""Training: loss goes down on a fixed batch, checkpoints resume exactly, DDP runs with gloo."""
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from sogmp_ros.data.dataset import write_dataset
+from sogmp_ros.learn.train import Trainer, TrainConfig, make_batch
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset(tmp_path_factory):
+    from sogmp_ros.sim.runner import Simulation, stack_frames
+    sim = Simulation("lobby", seed=3)
+    chunks = []
+    for e in range(3):
+        sim.reset(episode=e, length=60)
+        chunks.append(stack_frames(list(sim.frames(60))))
+    a = {k: np.concatenate([c[k] for c in chunks]) for k in ("scans", "poses", "velocities", "stamps")}
+    lid = sim.meta()["lidar"]
+    meta = dict(sim.meta(), angle_min=lid["angle_min"], angle_increment=lid["angle_increment"],
+                num_beams=lid["num_beams"], range_min=lid["range_min"], range_max=lid["range_max"],
+                splits={"train": [0, 1], "val": [2], "test": []})
+    path = tmp_path_factory.mktemp("data") / "tiny"
+    write_dataset(path, a["scans"], a["poses"], a["velocities"], a["stamps"],
+                  np.repeat(np.arange(3), 60).astype(np.int32), meta)
+    return path
+
+
+def cfg(data, out, **kw):
+    base = dict(model_type="sogmp", data=[str(data)], out=str(out), batch_size=2, lr=1e-3, precision="fp32",
+                device="cpu", val_every=0, ckpt_every=0, val_windows=4)
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def test_batch_targets_are_the_next_scan_in_the_predicted_frame(tiny_dataset, tmp_path):
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "a.ckpt", model_type="sogmp++"), progress=False)
+    grids, m, target = make_batch(tr.pred, tr.train, np.array([0, 5]))
+    assert grids.shape == (2, 10, 64, 64) and m.shape == (2, 64, 64) and target.shape == (2, 64, 64)
+    # the robot moves little in 0.1 s: most occupied target cells are occupied in the last observed grid
+    # or next to one (static walls), none of this works if the frames were mixed up
+    near = torch.nn.functional.max_pool2d(grids[:, -1:], 3, 1, 1)[:, 0]
+    assert (target * near).sum() / target.sum() > 0.8
+
+
+def test_loss_decreases_on_a_repeated_batch(tiny_dataset, tmp_path):
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "a.ckpt"), progress=False)
+    idx = np.array([0, 7, 20, 33])
+    first = tr.train_step(idx)["bce"]
+    for _ in range(7):
+        last = tr.train_step(idx)["bce"]
+    assert last < 0.8 * first
+
+
+def test_resume_is_exact(tiny_dataset, tmp_path):
+    straight = Trainer(cfg(tiny_dataset, tmp_path / "s.ckpt", max_steps=4), progress=False)
+    straight.fit()
+    half = Trainer(cfg(tiny_dataset, tmp_path / "h.ckpt", max_steps=2), progress=False)
+    half.fit()
+    resumed = Trainer(cfg(tiny_dataset, tmp_path / "h.ckpt", max_steps=4), progress=False)
+    resumed.load(tmp_path / "h.ckpt")
+    assert resumed.step == 2
+    resumed.fit()
+    for (k, a), (_, b) in zip(straight.model.state_dict().items(), resumed.model.state_dict().items()):
+        assert torch.equal(a, b), k
+    assert straight.step == resumed.step == 4
+
+
+def test_resume_rejects_other_model_type(tiny_dataset, tmp_path):
+    t = Trainer(cfg(tiny_dataset, tmp_path / "x.ckpt", max_steps=1), progress=False)
+    t.fit()
+    other = Trainer(cfg(tiny_dataset, tmp_path / "x.ckpt", model_type="sogmp++"), progress=False)
+    with pytest.raises(ValueError, match="'sogmp' model"):
+        other.load(tmp_path / "x.ckpt")
+
+
+def test_ddp_two_processes_gloo(tiny_dataset, tmp_path):
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+           "-m", "sogmp_ros.cli.main", "train", "--data", str(tiny_dataset), "--model", "sogmp",
+           "--out", str(tmp_path / "ddp.ckpt"), "--steps", "2", "--batch-size", "4", "--precision", "fp32",
+           "--device", "cpu", "--val-every", "0", "--no-progress", "--export", str(tmp_path / "ddp.pt")]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-4000:]
+    ck = torch.load(tmp_path / "ddp.ckpt", weights_only=False)
+    assert ck["step"] == 2
+    assert (tmp_path / "ddp.pt").exists() and (tmp_path / "ddp.json").exists()
