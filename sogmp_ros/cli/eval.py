@@ -1,0 +1,41 @@
+"""`sogmp eval`: WMSE / SSIM / OSPA / entropy per horizon for models and the trivial predictors."""
+from __future__ import annotations
+
+import sys
+
+
+def add_arguments(p):
+    p.add_argument("--data", required=True, help="dataset directory (native or OGM-datasets layout)")
+    p.add_argument("--model", nargs="+", required=True,
+                   help="model files or names: sogmp, sogmp++ (packaged), last-frame, last-frame-nemc")
+    p.add_argument("--horizons", type=int, default=10)
+    p.add_argument("--samples", type=int, default=32)
+    p.add_argument("--split", default="test", help="split of the dataset (falls back to all windows)")
+    p.add_argument("--max-windows", type=int, default=0, help="evenly spaced subset of windows (0: all)")
+    p.add_argument("--batch", type=int, default=8)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--precision", default="fp32", choices=["fp32", "bf16", "fp16"])
+    p.add_argument("--out", required=True, help="directory for metrics.csv, metrics.json, metrics.png")
+    p.add_argument("--no-progress", action="store_true")
+
+
+def run(args) -> int:
+    from ..core.models import ModelLoadError
+    from ..data.dataset import DatasetError
+    from ..learn.evaluate import evaluate, write_outputs
+    try:
+        res = evaluate(args.data, args.model, args.horizons, args.samples, args.split, args.max_windows,
+                       args.batch, args.seed, args.device, args.precision, progress=not args.no_progress)
+    except (ModelLoadError, DatasetError, ValueError) as e:
+        print(f"sogmp eval: {e}", file=sys.stderr)
+        return 2
+    files = write_outputs(res, args.out)
+    hs = [0, res["horizons"] // 2 - 1, res["horizons"] - 1]
+    print(f"{res['windows']} windows of {res['data']} ({res['split']}), {res['samples']} samples")
+    for name, ms in res["models"].items():
+        cells = "  ".join(f"h{h + 1}: WMSE {ms['wmse']['mean'][h]:.4f} SSIM {ms['ssim']['mean'][h]:.3f} "
+                          f"OSPA {ms['ospa']['mean'][h]:.2f}" for h in hs)
+        print(f"  {name:>24}  {cells}")
+    print("wrote " + ", ".join(map(str, files)))
+    return 0

@@ -1,0 +1,142 @@
+"""Evaluation per prediction horizon (paper section 3.1, appendix B.1): WMSE, SSIM, OSPA, entropy.
+
+For every test window (10 observed frames + 10 future frames of one episode) and every horizon
+h = 1 .. H, each predictor makes its prediction the way the node does: compensate into the frame
+predicted at t + h, roll out h steps with S samples, take the sample mean. The ground truth is the
+scan at t + h with its own odometry pose put into that frame (``Predictor.targets``; for the
+uncompensated SOGMP_NEMC pipeline the scan stays in its own robot frame).
+
+Conventions: metrics are computed on the sample-mean grid (the product the node publishes);
+values are averaged over test windows with a 95 % Student-t confidence interval over windows
+(``metrics.mean_ci95``). Trivial predictors: ``last-frame`` (the newest observed grid compensated
+into the future frame) and ``last-frame-nemc`` (the newest grid left in its own frame).
+"""
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..core import metrics as M
+from ..core.models import SOGMP, ModelConfig, load_model
+from ..core.pipeline import Predictor, seeded_generator
+from ..data.dataset import WindowIndex, load_dataset
+from ..core.scan import ScanLayout
+from ..paths import packaged_model
+
+OBSERVED = 10
+TRIVIAL = {"last-frame": "sogmp", "last-frame-nemc": "sogmp_nemc"}
+METRICS = ("wmse", "ssim", "ospa", "entropy")
+
+
+@dataclass
+class Contender:
+    name: str
+    predictor: Predictor
+    trivial: bool
+
+
+def resolve(name_or_path: str, device="cpu", precision="fp32") -> Contender:
+    """A model file, a packaged model name (sogmp, sogmp++), or a trivial predictor name."""
+    if name_or_path in TRIVIAL:
+        model = SOGMP(ModelConfig(model_type=TRIVIAL[name_or_path]))  # only its pipeline flags are used
+        return Contender(name_or_path, Predictor(model, device=device, precision=precision), True)
+    path = Path(name_or_path)
+    if not path.exists() and name_or_path in ("sogmp", "sogmp++"):
+        path = packaged_model(name_or_path)
+    model, card = load_model(path, device=device)
+    label = name_or_path if name_or_path in ("sogmp", "sogmp++") else f"{model.cfg.model_type}:{path.stem}"
+    return Contender(label, Predictor(model, device=device, precision=precision), False)
+
+
+def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32, split: str = "test",
+             max_windows: int = 0, batch: int = 8, seed: int = 0, device: str = "cpu", precision: str = "fp32",
+             progress: bool = True) -> dict:
+    """-> {"windows": n, "models": {name: {metric: {"mean": [H], "ci95": [H]}}}, "per_window": ...}."""
+    from tqdm import tqdm
+    data = load_dataset(data_dir)
+    try:
+        win = WindowIndex(data, split=split, length=OBSERVED + horizons)
+    except ValueError:
+        win = WindowIndex(data, split=None, length=OBSERVED + horizons)
+    if len(win) == 0:                     # e.g. a dataset without that split: use every window
+        win = WindowIndex(data, split=None, length=OBSERVED + horizons)
+    if len(win) == 0:
+        raise ValueError(f"{data_dir}: no window of {OBSERVED + horizons} frames")
+    idx = np.arange(len(win))
+    if max_windows and len(idx) > max_windows:   # evenly spread over the split, deterministic
+        idx = np.linspace(0, len(win) - 1, max_windows).round().astype(np.int64)
+    layout = ScanLayout.from_meta(data.meta)
+    contenders = [resolve(m, device, precision) for m in models]
+    values = {c.name: {k: np.zeros((len(idx), horizons)) for k in METRICS} for c in contenders}
+    bar = tqdm(total=len(idx) * len(contenders), disable=not progress, desc="eval", unit="window")
+    for s in range(0, len(idx), batch):
+        chunk = idx[s:s + batch]
+        b = {k: torch.from_numpy(v) for k, v in win.batch(chunk).items()}
+        obs_s, obs_p, obs_v = b["scans"][:, :OBSERVED], b["poses"][:, :OBSERVED], b["velocities"][:, :OBSERVED]
+        for c in contenders:
+            for h in range(1, horizons + 1):
+                obs = c.predictor.observe(obs_s, layout, obs_p, obs_v, horizon=h)
+                truth = c.predictor.targets(b["scans"][:, OBSERVED + h - 1:OBSERVED + h], layout,
+                                            b["poses"][:, OBSERVED + h - 1:OBSERVED + h], obs.reference)[:, 0]
+                if c.trivial:
+                    mean = obs.grids[:, -1]
+                else:
+                    g = seeded_generator(seed, s * 1000 + h)       # same draws for every model
+                    mean = c.predictor.rollout(obs, h, samples, generator=g).mean(1)
+                mean, truth = mean.float().cpu(), truth.float().cpu()
+                v = values[c.name]
+                v["wmse"][s:s + len(chunk), h - 1] = M.wmse(mean, truth).numpy()
+                v["ssim"][s:s + len(chunk), h - 1] = M.ssim(mean, truth).numpy()
+                v["ospa"][s:s + len(chunk), h - 1] = M.ospa(mean, truth)
+                v["entropy"][s:s + len(chunk), h - 1] = M.entropy(mean).numpy()
+            bar.update(len(chunk))
+    bar.close()
+    out = {"data": str(data_dir), "split": split, "windows": int(len(idx)), "horizons": horizons,
+           "samples": samples, "seed": seed, "models": {}}
+    for name, v in values.items():
+        out["models"][name] = {}
+        for k, arr in v.items():
+            mean, ci = M.mean_ci95(arr, axis=0)
+            out["models"][name][k] = {"mean": [round(float(x), 6) for x in mean],
+                                      "ci95": [round(float(x), 6) for x in ci]}
+    return out
+
+
+def write_outputs(result: dict, out_dir) -> list[Path]:
+    """metrics.json, metrics.csv (model, metric, horizon, mean, ci95) and a Fig. 3-like PNG."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
+    with (out / "metrics.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["model", "metric", "horizon", "mean", "ci95"])
+        for name, ms in result["models"].items():
+            for k, d in ms.items():
+                for h, (m, c) in enumerate(zip(d["mean"], d["ci95"]), start=1):
+                    w.writerow([name, k, h, m, c])
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    hs = np.arange(1, result["horizons"] + 1)
+    for ax, k, title in zip(axes, ("wmse", "ssim", "ospa"), ("WMSE (lower is better)", "SSIM (higher is better)",
+                                                              "OSPA, cells (lower is better)")):
+        for name, ms in result["models"].items():
+            m, c = np.array(ms[k]["mean"]), np.nan_to_num(np.array(ms[k]["ci95"]))
+            ax.plot(hs, m, marker="o", ms=3, label=name)
+            ax.fill_between(hs, m - c, m + c, alpha=0.2)
+        ax.set_title(title)
+        ax.set_xlabel("prediction step (x 0.1 s)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"{Path(result['data']).name}: {result['windows']} windows, {result['samples']} samples")
+    fig.tight_layout()
+    png = out / "metrics.png"
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return [out / "metrics.json", out / "metrics.csv", png]

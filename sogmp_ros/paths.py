@@ -1,0 +1,40 @@
+"""Where packaged files live: the ament share directory when installed, else the source tree."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+MODEL_FILES = {"sogmp": "sogmp.pt", "sogmp++": "sogmp_pp.pt"}
+_SOURCE_ROOT = Path(__file__).resolve().parents[1]
+
+
+def share_dir() -> Path:
+    """share/sogmp_ros of the install space (found through the ament index), else the repository root."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+        try:
+            return Path(get_package_share_directory("sogmp_ros"))
+        except (PackageNotFoundError, ValueError, LookupError):
+            pass
+    except ImportError:
+        pass
+    return _SOURCE_ROOT
+
+
+def packaged_model(model_type: str) -> Path:
+    """The shipped weights for ``model_type`` (sogmp | sogmp++); $SOGMP_MODELS_DIR overrides."""
+    if model_type not in MODEL_FILES:
+        raise ValueError(f"no packaged model for {model_type!r}; choose from {', '.join(MODEL_FILES)}")
+    roots = [Path(os.environ["SOGMP_MODELS_DIR"])] if os.environ.get("SOGMP_MODELS_DIR") else []
+    roots += [share_dir() / "models", _SOURCE_ROOT / "models"]
+    for root in roots:
+        if (root / MODEL_FILES[model_type]).is_file():
+            return root / MODEL_FILES[model_type]
+    return roots[0] / MODEL_FILES[model_type]   # does not exist: load_model names it in its error
+
+
+def config_file(name: str) -> Path:
+    for root in (share_dir() / "config", _SOURCE_ROOT / "config"):
+        if (root / name).is_file():
+            return root / name
+    return _SOURCE_ROOT / "config" / name
