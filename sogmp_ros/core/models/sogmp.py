@@ -1,0 +1,297 @@
+"""SOGMP / SOGMP++ / SOGMP_NEMC: ConvLSTM + VAE occupancy grid map predictor.
+
+Paper sections 2.4-2.6 (eqs. 5-7): a ConvLSTM h(.) runs over the tau = 10 (ego-motion compensated)
+binary grids o_{t-tau:t}; its last hidden state is the "predicted dynamic feature" o^_{t+1}.
+SOGMP++ concatenates the local static map m (section 2.5) to it. A VAE encoder q_phi(z | o^, m)
+maps that to a 2 x 16 x 16 Gaussian latent, and a decoder p_theta(o_{t+1} | z) returns per-cell
+occupancy probabilities (eq. 8). The training loss is the negative ELBO (eq. 9) with a beta-weighted
+KL term, beta = 0.01 as in the authors' code.
+
+The layer structure follows the authors' public code (TempleRAIL/SOGMP, branches ``sogmp`` and
+``sogmp++``), learned from reading it, re-written here:
+
+    ConvLSTM cell   conv3x3(1 + 32 -> 4*32) over cat([x, h])                         38,144 params
+    Encoder         conv4x4/2(C_in -> 64)+BN+ReLU, conv4x4/2(64 -> 128)+BN,
+                    2 x Residual(128, hidden 64), ReLU, 1x1 heads 128 -> 2 (mu, logvar)
+                    (C_in = 32 for SOGMP, 33 for SOGMP++)                   329,540 / 330,564 params
+    Decoder         convT1x1(2 -> 128), 2 x Residual(128, hidden 64), ReLU,
+                    convT4x4/2(128 -> 64)+BN+ReLU, convT4x4/2(64 -> 64)+BN+ReLU,
+                    conv3x3(64 -> 1), sigmoid                                       362,561 params
+    total           730,245 (SOGMP, SOGMP_NEMC) / 731,269 (SOGMP++) -- same as the authors' code.
+
+(The paper's table quotes 8.84M / 8.85M parameters; the public code, and this module, have ~0.73M.)
+
+Deliberate differences from the authors' code (none change the parameter count):
+- Residual block: ``x + F(relu(x))`` with an out-of-place ReLU. The authors' block starts with
+  ``nn.ReLU(inplace=True)``, which overwrites ``x`` itself, so their skip actually adds relu(x) and
+  autograd on current torch fails on the in-place edit of a saved tensor.
+- The second latent head is read as log-variance (z = mu + eps * exp(0.5 * logvar)); the authors'
+  head is log-sigma (= logvar / 2), i.e. the same family with a factor 2 in that head's output.
+- KL: analytic KL(q || N(0, I)) instead of their one-sample Monte-Carlo estimate (its expectation).
+- The decoder can return logits so training uses BCE-with-logits (numerically safe, fp32 under
+  autocast); the sigmoid is applied outside the Sequential.
+
+Shapes: B batch, T frames, grid 64 x 64 (indexed [i, j], see ``core/grid.py``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+MODEL_TYPES = ("sogmp", "sogmp++", "sogmp_nemc")
+
+# Parameter counts of the authors' public code (TempleRAIL/SOGMP), for the model card and tests.
+AUTHORS_PARAMETER_COUNTS = {"sogmp": 730_245, "sogmp++": 731_269, "sogmp_nemc": 730_245}
+PAPER_PARAMETER_COUNTS = {"sogmp": "8.84M", "sogmp++": "8.85M"}  # paper's table (disagrees with code)
+
+
+@dataclass
+class ModelConfig:
+    """Hyper-parameters of one model; ``use_map`` and ``compensate`` follow from ``model_type``.
+
+    - sogmp:      no map, ego-motion compensated inputs (paper's SOGMP).
+    - sogmp++:    local map m concatenated to the ConvLSTM state (paper's SOGMP++).
+    - sogmp_nemc: SOGMP without ego-motion compensation (ablation); same network as sogmp, the
+                  data pipeline reads ``compensate`` to skip the compensation.
+    """
+
+    model_type: str = "sogmp"
+    grid_size: int = 64            # H = W of the grids
+    history: int = 10              # tau, observed frames per window
+    hidden: int = 32               # ConvLSTM hidden channels (authors: num_hiddens // 4)
+    kernel_size: int = 3           # ConvLSTM kernel
+    enc_channels: int = 128        # num_hiddens: channels at 16 x 16 in encoder and decoder
+    res_hidden: int = 64           # num_residual_hiddens
+    res_layers: int = 2            # num_residual_layers
+    latent_channels: int = 2       # embedding_dim: latent z is [latent_channels, 16, 16]
+    beta: float = 0.01             # KL weight of the loss
+    use_map: bool = field(init=False)
+    compensate: bool = field(init=False)
+
+    def __post_init__(self):
+        if self.model_type not in MODEL_TYPES:
+            raise ValueError(f"unknown model_type {self.model_type!r}; expected one of {MODEL_TYPES}")
+        if self.grid_size % 4 != 0:
+            raise ValueError(f"grid_size must be divisible by 4 (two stride-2 stages), got {self.grid_size}")
+        self.use_map = self.model_type == "sogmp++"
+        self.compensate = self.model_type != "sogmp_nemc"
+
+    @property
+    def latent_size(self) -> int:
+        return self.grid_size // 4  # 16
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ModelConfig":
+        """Inverse of ``dataclasses.asdict``: checks keys and that the derived flags agree."""
+        init_names = {f.name for f in fields(cls) if f.init}
+        derived = {f.name for f in fields(cls) if not f.init}
+        unknown = set(d) - init_names - derived
+        if unknown:
+            raise ValueError(f"unknown config keys {sorted(unknown)}")
+        cfg = cls(**{k: v for k, v in d.items() if k in init_names})
+        for k in derived & set(d):
+            if d[k] != getattr(cfg, k):
+                raise ValueError(f"config {k}={d[k]!r} disagrees with model_type {cfg.model_type!r}")
+        return cfg
+
+
+class ConvLSTMCell(nn.Module):
+    """ConvLSTM cell (Shi et al. 2015), one conv over cat([x, h]) giving the 4 gates.
+
+    i, f, o = sigmoid(.), g = tanh(.);  c' = f * c + i * g;  h' = o * tanh(c')
+    """
+
+    def __init__(self, in_channels: int, hidden: int, kernel_size: int = 3):
+        super().__init__()
+        self.hidden = hidden
+        self.conv = nn.Conv2d(in_channels + hidden, 4 * hidden, kernel_size, padding=kernel_size // 2)
+
+    def forward(self, x, state):
+        h, c = state                                              # [B,hid,H,W] each
+        gates = self.conv(torch.cat([x, h], dim=1))               # [B,4*hid,H,W]
+        i, f, o, g = torch.split(gates, self.hidden, dim=1)
+        c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+        h = torch.sigmoid(o) * torch.tanh(c)
+        return h, c
+
+
+class Residual(nn.Module):
+    """x + BN(conv1x1(ReLU(BN(conv3x3(ReLU(x)))))); out-of-place ReLUs (see module docstring)."""
+
+    def __init__(self, channels: int, hidden: int):
+        super().__init__()
+        self.block = nn.Sequential(
+            nn.ReLU(),
+            nn.Conv2d(channels, hidden, 3, padding=1, bias=False),
+            nn.BatchNorm2d(hidden),
+            nn.ReLU(),
+            nn.Conv2d(hidden, channels, 1, bias=False),
+            nn.BatchNorm2d(channels),
+        )
+
+    def forward(self, x):
+        return x + self.block(x)
+
+
+class ResidualStack(nn.Module):
+    def __init__(self, channels: int, hidden: int, layers: int):
+        super().__init__()
+        self.layers = nn.Sequential(*[Residual(channels, hidden) for _ in range(layers)])
+
+    def forward(self, x):
+        return F.relu(self.layers(x))
+
+
+class Encoder(nn.Module):
+    """q_phi(z | h, m): [B,C_in,64,64] -> mu, logvar [B,2,16,16]."""
+
+    def __init__(self, in_channels: int, cfg: ModelConfig):
+        super().__init__()
+        ch = cfg.enc_channels
+        self.conv = nn.Sequential(
+            nn.Conv2d(in_channels, ch // 2, 4, stride=2, padding=1),   # -> [B,64,32,32]
+            nn.BatchNorm2d(ch // 2),
+            nn.ReLU(),
+            nn.Conv2d(ch // 2, ch, 4, stride=2, padding=1),            # -> [B,128,16,16]
+            nn.BatchNorm2d(ch),
+        )
+        self.res = ResidualStack(ch, cfg.res_hidden, cfg.res_layers)    # -> [B,128,16,16]
+        self.mu = nn.Conv2d(ch, cfg.latent_channels, 1)                 # -> [B,2,16,16]
+        self.logvar = nn.Conv2d(ch, cfg.latent_channels, 1)             # -> [B,2,16,16]
+
+    def forward(self, x):
+        e = self.res(self.conv(x))
+        return self.mu(e), self.logvar(e)
+
+
+class Decoder(nn.Module):
+    """p_theta(o | z): z [B,2,16,16] -> logits [B,1,64,64] (sigmoid applied by the caller)."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        ch = cfg.enc_channels
+        self.proj = nn.ConvTranspose2d(cfg.latent_channels, ch, 1)       # -> [B,128,16,16]
+        self.res = ResidualStack(ch, cfg.res_hidden, cfg.res_layers)     # -> [B,128,16,16]
+        self.up = nn.Sequential(
+            nn.ConvTranspose2d(ch, ch // 2, 4, stride=2, padding=1),     # -> [B,64,32,32]
+            nn.BatchNorm2d(ch // 2),
+            nn.ReLU(),
+            nn.ConvTranspose2d(ch // 2, ch // 2, 4, stride=2, padding=1),  # -> [B,64,64,64]
+            nn.BatchNorm2d(ch // 2),
+            nn.ReLU(),
+            nn.Conv2d(ch // 2, 1, 3, padding=1),                         # -> [B,1,64,64] logits
+        )
+
+    def forward(self, z):
+        return self.up(self.res(self.proj(z)))
+
+
+class SOGMP(nn.Module):
+    """The predictor. One forward = one step: frames o_{t-tau+1..t} -> p(o_{t+1})."""
+
+    def __init__(self, cfg: ModelConfig | None = None):
+        super().__init__()
+        self.cfg = cfg = cfg if cfg is not None else ModelConfig()
+        self.cell = ConvLSTMCell(1, cfg.hidden, cfg.kernel_size)
+        self.encoder = Encoder(cfg.hidden + (1 if cfg.use_map else 0), cfg)
+        self.decoder = Decoder(cfg)
+
+    # ---- recurrent part -------------------------------------------------------------------
+    def init_state(self, batch: int, device=None, dtype=None):
+        """Zero (h, c), each [B, hidden, H, W]; device / dtype default to the model's weights'."""
+        w = self.cell.conv.weight
+        device = w.device if device is None else device
+        dtype = w.dtype if dtype is None else dtype
+        n = self.cfg.grid_size
+        shape = (batch, self.cfg.hidden, n, n)
+        return (torch.zeros(shape, device=device, dtype=dtype),
+                torch.zeros(shape, device=device, dtype=dtype))
+
+    def convlstm_step(self, x, state):
+        """x [B,1,H,W] (or [B,H,W]) -> new state (h, c)."""
+        if x.dim() == 3:
+            x = x.unsqueeze(1)
+        return self.cell(x.to(state[0].dtype), state)
+
+    def convlstm(self, frames, state=None):
+        """Run the cell over frames [B,T,H,W] (oldest first) from ``state`` (zeros if None)."""
+        if frames.dim() != 4 or frames.shape[-2:] != (self.cfg.grid_size,) * 2:
+            raise ValueError(f"frames must be [B,T,{self.cfg.grid_size},{self.cfg.grid_size}], "
+                             f"got {list(frames.shape)}")
+        if state is None:
+            state = self.init_state(frames.shape[0], frames.device)
+        for t in range(frames.shape[1]):                          # temporal recursion (sequential)
+            state = self.convlstm_step(frames[:, t:t + 1], state)
+        return state
+
+    # ---- VAE -----------------------------------------------------------------------------
+    def encode(self, h, m=None):
+        """h [B,hidden,H,W], m [B,H,W] / [B,1,H,W] (SOGMP++ only) -> (mu, logvar) [B,2,16,16]."""
+        if self.cfg.use_map:
+            if m is None:
+                raise ValueError("model_type 'sogmp++' needs the local map m ([B,64,64]), got None")
+            if m.dim() == 3:
+                m = m.unsqueeze(1)
+            if m.shape[0] != h.shape[0] or m.shape[1:] != (1,) + tuple(h.shape[-2:]):
+                raise ValueError(f"local map m must be [B,{h.shape[-2]},{h.shape[-1]}] with B={h.shape[0]}, "
+                                 f"got {list(m.shape)}")
+            h = torch.cat([h, m.to(h.dtype)], dim=1)              # [B,hidden+1,H,W]
+        elif m is not None:
+            raise ValueError(f"model_type {self.cfg.model_type!r} takes no local map m; pass m=None")
+        return self.encoder(h)
+
+    def decode(self, z, return_logits: bool = False):
+        """z [B,2,16,16] -> occupancy probability (or logits) [B,H,W]."""
+        logits = self.decoder(z).squeeze(1)                       # [B,H,W]
+        return logits if return_logits else torch.sigmoid(logits)
+
+    @staticmethod
+    def reparameterize(mu, logvar, eps=None):
+        """z = mu + eps * exp(logvar / 2), eps ~ N(0, I) (drawn if None)."""
+        if eps is None:
+            eps = torch.randn_like(mu)
+        return mu + eps.to(mu.dtype) * torch.exp(0.5 * logvar)
+
+    def forward(self, frames, m=None, eps=None, return_logits: bool = False):
+        """frames [B,T,H,W], m [B,H,W] (SOGMP++), eps [B,2,16,16] or None.
+
+        Returns (prob [B,H,W] (logits if return_logits), mu [B,2,16,16], logvar [B,2,16,16]).
+        """
+        h, _ = self.convlstm(frames)
+        mu, logvar = self.encode(h, m)
+        z = self.reparameterize(mu, logvar, eps)
+        return self.decode(z, return_logits), mu, logvar
+
+
+def num_parameters(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())
+
+
+def kl_divergence(mu, logvar):
+    """Analytic KL(N(mu, exp(logvar)) || N(0, I)) summed over the latent, per batch item: [B]."""
+    mu, logvar = mu.float(), logvar.float()
+    return -0.5 * (1.0 + logvar - mu.square() - logvar.exp()).flatten(1).sum(1)
+
+
+def loss_fn(prob, target, mu, logvar, beta: float = 0.01, *, from_logits: bool = False):
+    """Negative ELBO (paper eq. 9): BCE summed over cells + beta * KL, both averaged over batch.
+
+    prob: predicted occupancy probabilities [B,H,W] (or logits with ``from_logits=True``, which is
+    the numerically safe choice for training); target [B,H,W] in {0, 1} (soft targets allowed).
+    Everything is computed in fp32 with autocast disabled. Returns (total, bce, kl) scalars.
+    """
+    if prob.shape != target.shape:
+        raise ValueError(f"prediction {list(prob.shape)} and target {list(target.shape)} differ in shape")
+    with torch.autocast(device_type=prob.device.type, enabled=False):
+        p, y = prob.float(), target.float()
+        if from_logits:
+            bce = F.binary_cross_entropy_with_logits(p, y, reduction="sum")
+        else:
+            eps = 1e-7  # keeps log finite at p = 0 or 1 (F.binary_cross_entropy also clamps at -100)
+            bce = F.binary_cross_entropy(p.clamp(eps, 1.0 - eps), y, reduction="sum")
+        bce = bce / prob.shape[0]
+        kl = kl_divergence(mu, logvar).mean()
+        return bce + beta * kl, bce, kl

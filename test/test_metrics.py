@@ -1,0 +1,153 @@
+"""Metrics on cases computed by hand (WMSE, SSIM, OSPA, entropy, 95% CI)."""
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from sogmp_ros.core.metrics import (class_stats, entropy, extract_targets, gaussian_window,
+                                    mean_ci95, median_frequency_weights, ospa, ospa_sets, ssim, wmse)
+
+# ---- WMSE ---------------------------------------------------------------------------------
+T1 = torch.tensor([[1.0, 0.0], [0.0, 0.0]])   # 1 occupied, 3 free
+P1 = torch.tensor([[0.5, 0.0], [0.5, 0.0]])   # errors^2: occ 0.25; free 0.25, 0, 0
+T2 = torch.zeros(2, 2)                        # free only
+P2 = torch.tensor([[0.5, 0.0], [0.0, 0.0]])
+
+
+def test_wmse_per_map_weights_by_hand():
+    # f_occ = 1/4, f_free = 3/4, median 1/2 -> w_occ = 2, w_free = 2/3
+    ref = (2 * 0.25 + 2 / 3 * 0.25) / (2 + 3 * 2 / 3)
+    assert ref == pytest.approx(0.5 * (0.25 + 0.25 / 3))       # = mean of the two class MSEs
+    assert wmse(P1, T1).item() == pytest.approx(ref)
+    assert wmse(P1, T1).item() != pytest.approx(((P1 - T1) ** 2).mean().item())  # not plain MSE
+    # one class only: weight 1, plain MSE
+    assert wmse(P2, T2).item() == pytest.approx(0.25 / 4)
+    out = wmse(torch.stack([P1, P2]), torch.stack([T1, T2]))
+    assert out.shape == (2,) and torch.allclose(out, torch.tensor([ref, 0.0625]))
+    assert wmse(T1, T1).item() == 0.0
+    with pytest.raises(ValueError, match="equal shapes"):
+        wmse(P1, T1[None])
+
+
+def test_wmse_dataset_weights_by_hand():
+    targets = torch.stack([T1, T2])
+    stats = class_stats(targets)
+    # free: 7 cells over 2 maps of 4 cells; occupied: 1 cell, present in one map of 4 cells
+    assert torch.equal(stats, torch.tensor([[7.0, 8.0], [1.0, 4.0]], dtype=torch.float64))
+    assert torch.equal(class_stats(T1[None]) + class_stats(T2[None]), stats)   # summable over batches
+    w = median_frequency_weights(targets)
+    med = (7 / 8 + 1 / 4) / 2
+    assert torch.allclose(w, torch.tensor([med / (7 / 8), med / (1 / 4)]))
+    assert torch.allclose(median_frequency_weights(stats=stats), w)
+    ref = (w[1] * 0.25 + w[0] * 0.25) / (w[1] + 3 * w[0])
+    assert wmse(P1, T1, weights=w).item() == pytest.approx(ref.item())
+    assert wmse(P1, T1, weights=(1.0, 1.0)).item() == pytest.approx(0.5 / 4)   # unit weights = MSE
+
+
+# ---- SSIM ---------------------------------------------------------------------------------
+def test_ssim_identical_maps_is_one():
+    x = torch.rand(3, 64, 64, generator=torch.Generator().manual_seed(0))
+    s = ssim(x, x)
+    assert s.shape == (3,) and torch.allclose(s, torch.ones(3), atol=1e-5)
+    assert torch.allclose(ssim(x, x, padding="same"), torch.ones(3), atol=1e-5)
+
+
+@pytest.mark.parametrize("padding", ["valid", "same"])
+def test_ssim_constant_maps(padding):
+    a, b = 0.5, 0.25
+    ref = (2 * a * b + 1e-4) / (a * a + b * b + 1e-4)   # contrast/structure term C2/C2 = 1
+    s = ssim(torch.full((64, 64), a), torch.full((64, 64), b), padding=padding)
+    assert s.item() == pytest.approx(ref, rel=1e-5)
+
+
+def test_ssim_single_window_against_weighted_statistics():
+    """An 11 x 11 map has one 'valid' window: SSIM from Gaussian-weighted moments by hand."""
+    g = np.random.default_rng(0)
+    x, y = g.random((11, 11)), g.random((11, 11))
+    w = np.exp(-((np.arange(11) - 5.0) ** 2) / (2 * 1.5 ** 2))
+    w = np.outer(w, w) / np.outer(w, w).sum()
+    mx, my = (w * x).sum(), (w * y).sum()
+    vx, vy = (w * (x - mx) ** 2).sum(), (w * (y - my) ** 2).sum()
+    cxy = (w * (x - mx) * (y - my)).sum()
+    ref = (2 * mx * my + 1e-4) * (2 * cxy + 9e-4) / ((mx ** 2 + my ** 2 + 1e-4) * (vx + vy + 9e-4))
+    assert ssim(torch.tensor(x), torch.tensor(y)).item() == pytest.approx(ref, rel=1e-9)
+    assert gaussian_window().sum().item() == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="smaller than"):
+        ssim(torch.zeros(8, 8), torch.zeros(8, 8))
+
+
+def test_ssim_penalises_a_shifted_structure():
+    x = torch.zeros(64, 64)
+    x[20:30, 20:30] = 1
+    assert ssim(x, torch.roll(x, 5, dims=0)).item() < ssim(x, torch.roll(x, 1, dims=0)).item() < 1
+
+
+# ---- OSPA ---------------------------------------------------------------------------------
+def _grid(cells):
+    g = np.zeros((64, 64))
+    for i, j in cells:
+        g[i, j] = 1.0
+    return g
+
+
+BLOCK = [(10, 10), (10, 11), (11, 10), (11, 11)]  # mean (10.5, 10.5)
+
+
+def test_extract_targets_clusters_8_connected():
+    t = extract_targets(_grid(BLOCK + [(40, 40)]))
+    assert np.allclose(sorted(map(tuple, t)), [(10.5, 10.5), (40.0, 40.0)])
+    assert len(extract_targets(_grid([(5, 5), (6, 6)]))) == 1       # diagonal neighbours: one target
+    assert len(extract_targets(_grid([(5, 5), (5, 7)]))) == 2       # a free cell between: two
+    g = np.zeros((64, 64))
+    g[3, 3], g[8, 8] = 0.3, 0.31                                     # threshold is strict: p > 0.3
+    assert np.allclose(extract_targets(g), [(8.0, 8.0)])
+    assert extract_targets(np.zeros((64, 64))).shape == (0, 2)
+
+
+def test_ospa_by_hand():
+    target = _grid(BLOCK + [(40, 40)])
+    shifted = _grid([(i + 3, j + 4) for i, j in BLOCK] + [(40, 42)])   # distances 5 and 2
+    assert ospa(shifted, target).item() == pytest.approx((5 + 2) / 2)
+    extra = _grid([(i + 3, j + 4) for i, j in BLOCK] + [(40, 42), (60, 5)])  # one false target
+    assert ospa(extra, target).item() == pytest.approx((5 + 2 + 10) / 3)
+    far = _grid([(i + 12, j) for i, j in BLOCK] + [(40, 40)])          # 12 cells > cutoff 10
+    assert ospa(far, target).item() == pytest.approx((10 + 0) / 2)
+    empty = np.zeros((64, 64))
+    assert ospa(empty, empty).item() == 0.0
+    assert ospa(empty, target).item() == 10.0 and ospa(target, empty).item() == 10.0
+    batch = ospa(torch.tensor(np.stack([shifted, empty])), torch.tensor(np.stack([target, empty])))
+    assert batch.shape == (2,) and np.allclose(batch, [3.5, 0.0])
+
+
+def test_ospa_sets_assignment_and_p2():
+    X = [(0.0, 0.0), (10.0, 0.0)]
+    Y = [(10.0, 1.0), (0.0, 1.0)]          # optimal pairing is crosswise: 1 + 1
+    assert ospa_sets(X, Y) == pytest.approx(1.0)
+    assert ospa_sets([(0.0, 0.0)], [(3.0, 4.0), (100.0, 100.0)], c=10, p=2) == pytest.approx(math.sqrt((25 + 100) / 2))
+
+
+# ---- entropy ------------------------------------------------------------------------------
+def test_entropy_by_hand():
+    assert entropy(torch.full((64, 64), 0.5)).item() == pytest.approx(math.log(2))
+    assert entropy(torch.full((64, 64), 0.5), normalize=True).item() == pytest.approx(1.0)
+    binary = (torch.rand(2, 64, 64, generator=torch.Generator().manual_seed(0)) > 0.5).float()
+    h = entropy(binary)
+    assert h.shape == (2,) and torch.equal(h, torch.zeros(2))                # 0 log 0 = 0, no NaN
+    p = torch.tensor([[0.25, 0.5], [0.0, 1.0]])
+    ref = (-(0.25 * math.log(0.25) + 0.75 * math.log(0.75)) + math.log(2)) / 4
+    assert entropy(p).item() == pytest.approx(ref)
+    # sample mean of 4 binary samples with 2 of 4 occupied in every cell -> log 2
+    samples = torch.tensor([1.0, 1.0, 0.0, 0.0]).view(4, 1, 1).expand(4, 8, 8)
+    assert entropy(samples.mean(0)).item() == pytest.approx(math.log(2))
+
+
+# ---- CI -----------------------------------------------------------------------------------
+def test_mean_ci95_by_hand():
+    mean, half = mean_ci95([1.0, 2.0, 3.0, 4.0, 5.0])
+    # s = sqrt(2.5), sem = sqrt(0.5), t_{0.975,4} = 2.776445 (table)
+    assert mean == pytest.approx(3.0) and half == pytest.approx(2.776445 * math.sqrt(0.5), rel=1e-5)
+    m2, h2 = mean_ci95(np.array([[1.0, 2.0, 3.0, 4.0, 5.0], [2.0, 2.0, 2.0, 2.0, 2.0]]), axis=1)
+    assert np.allclose(m2, [3.0, 2.0]) and np.allclose(h2, [half, 0.0])
+    m1, h1 = mean_ci95([4.0])
+    assert m1 == 4.0 and np.isnan(h1)
