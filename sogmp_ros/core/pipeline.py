@@ -86,6 +86,8 @@ class Predictor:
                  history: int = 10, dt: float = 0.1, device: str | torch.device = "cpu", precision: str = "fp32"):
         self.device = device if isinstance(device, torch.device) else resolve_device(device)
         self.model = model.to(self.device).eval()
+        if self.device.type == "cpu":   # oneDNN convolutions run faster in NHWC (same values)
+            self.model = self.model.to(memory_format=torch.channels_last)
         cfg = getattr(model, "cfg", None)
         self.use_map = bool(getattr(cfg, "use_map", False))
         self.compensate = bool(getattr(cfg, "compensate", True))
