@@ -12,3 +12,5 @@ sogmp_predictor:
     precision: "fp32"         # fp32 | bf16 | fp16
     seed: -1                  # >= 0: seeded sampling (replay and node agree)
     publish_debug: false      # also publish prediction/input and prediction/local_map
+    max_odom_gap: 0.5         # s: odometry farther than this from a scan is stale (scan skipped)
+    twist_in_odom_frame: false  # true when the driver publishes the twist in the odom frame (Spot)

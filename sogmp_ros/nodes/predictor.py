@@ -1,10 +1,457 @@
-"""The `predictor` executable (`ros2 run sogmp_ros predictor`)."""
+"""The `predictor` executable (`ros2 run sogmp_ros predictor`): node ``sogmp_predictor``.
+
+Thin ROS glue around two ROS-free pieces (see ``docs`` / INTERFACES.md for the topics):
+
+    scan (LaserScan) ─┐                     ┌─ prediction/mean, prediction/std (OccupancyGrid)
+                      ├─ core.stream.FrameBuffer ─ depth-1 slot ─ worker: core.pipeline.Predictor ─┤
+    odom (Odometry) ──┘   (10 frames at dt, by stamp)                         ├─ prediction/input, prediction/local_map (debug)
+                                                                              └─ /diagnostics (latency, rate)
+
+* The subscription callbacks only parse messages and feed the FrameBuffer (cheap). Each time a new
+  frame completes a full window, the window is put into a depth-1 slot; a worker thread takes the
+  newest window, runs compensation + mapping + SOGMP(++) inference and publishes. A window that is
+  replaced before the worker takes it is dropped (counted), so the node always predicts from the
+  newest data and never queues without bound.
+* Grids follow INTERFACES.md: frame = the Odometry header's frame, ``header.stamp`` = the newest
+  scan's stamp, ``info.origin`` = the grid corner at the predicted pose (``Observation.reference``).
+* Bad input never stops the node: rejected messages and skipped scans give throttled warnings
+  (one line each, naming the topic and the reason) and are counted (``counts``, /diagnostics).
+* A model file that is missing, corrupt or of the other type stops the start-up with one line
+  naming the file and what was expected, exit code 1. SIGINT stops it cleanly (exit code 0).
+
+Parameters (all read-only, declared with descriptions and ranges; defaults in config/predictor.yaml):
+``model_type`` (sogmp | sogmp++), ``model_path`` (empty: packaged model), ``num_samples`` 8 (1..256),
+``horizon`` 6 (1..50), ``history`` 10 (1..100), ``dt`` 0.1 (0.01..2.0 s), ``device`` (auto | cpu | cuda),
+``precision`` (fp32 | bf16 | fp16), ``seed`` -1 (>= 0: seeded by (seed, newest scan stamp)),
+``publish_debug`` false; and for odd odometry sources ``max_odom_gap`` 0.5 s and
+``twist_in_odom_frame`` false (see core/stream.py). ``device: auto`` runs CUDA with fp16 autocast when
+torch sees a GPU (bf16 if asked), else the CPU in ``precision`` (see :func:`choose_device`).
+"""
+from __future__ import annotations
+
+import array
+import math
+import statistics
 import sys
+import threading
+import time
+import warnings
+from collections import Counter, deque
+from dataclasses import dataclass
+
+import numpy as np
+
+MODEL_TYPES = ("sogmp", "sogmp++", "sogmp_nemc")
+DEVICES = ("auto", "cpu", "cuda")
+PRECISIONS = ("fp32", "bf16", "fp16")
+NODE_NAME = "sogmp_predictor"
 
 
-def main(argv=None) -> int:
-    print("sogmp_ros predictor: not implemented yet in this version", file=sys.stderr)
-    return 2
+class StartupError(RuntimeError):
+    """A parameter or device problem found at start-up (one line)."""
+
+
+def choose_device(device: str, precision: str, cuda_available: bool) -> tuple[str, str, str]:
+    """-> (device type, precision, note). ``auto`` runs CUDA with fp16 autocast when there is a GPU
+    (``precision: bf16`` is kept; set ``device: cuda`` to run fp32 there), else the CPU with
+    ``precision`` (fp32, or bf16 when asked; fp16 falls back to fp32 on the CPU)."""
+    if device not in DEVICES:
+        raise StartupError(f"parameter device={device!r}: expected one of {', '.join(DEVICES)}")
+    if precision not in PRECISIONS:
+        raise StartupError(f"parameter precision={precision!r}: expected one of {', '.join(PRECISIONS)}")
+    if device == "cuda" and not cuda_available:
+        raise StartupError("parameter device='cuda' but torch sees no CUDA device; use device: auto or cpu")
+    if device == "cpu" and precision == "fp16":
+        raise StartupError("parameter precision='fp16' needs CUDA; use fp32 or bf16 with device: cpu")
+    if device == "auto":
+        if cuda_available:
+            return "cuda", ("bf16" if precision == "bf16" else "fp16"), "auto: CUDA available"
+        if precision == "fp16":
+            return "cpu", "fp32", "auto: no CUDA device, fp16 is a CUDA precision: running fp32 on the CPU"
+        return "cpu", precision, "auto: no CUDA device"
+    return device, precision, "as configured"
+
+
+class LatestSlot:
+    """Depth-1 hand-over between the callbacks and the worker: ``put`` replaces an item that was not
+    taken yet (counted in ``dropped``), ``take`` waits for one. Never holds more than one item."""
+
+    capacity = 1
+
+    def __init__(self):
+        self._cond = threading.Condition()
+        self._item = None
+        self._closed = False
+        self.dropped = 0
+
+    def put(self, item) -> None:
+        with self._cond:
+            if self._item is not None:
+                self.dropped += 1
+            self._item = item
+            self._cond.notify()
+
+    def take(self, timeout: float):
+        with self._cond:
+            self._cond.wait_for(lambda: self._item is not None or self._closed, timeout)
+            item, self._item = self._item, None
+            return item
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+
+    def __len__(self) -> int:
+        return 0 if self._item is None else 1
+
+
+class Throttle:
+    """At most one log line per key and ``period`` seconds; counts the lines it held back."""
+
+    def __init__(self, period: float = 5.0):
+        self.period = period
+        self._last: dict[str, float] = {}
+        self._held: Counter = Counter()
+
+    def __call__(self, key: str) -> tuple[bool, int]:
+        now = time.monotonic()
+        if now - self._last.get(key, -math.inf) >= self.period:
+            self._last[key] = now
+            held, self._held[key] = self._held[key], 0
+            return True, held
+        self._held[key] += 1
+        return False, 0
+
+
+@dataclass
+class Job:
+    window: object          # core.stream.Window
+    frame_id: str
+    created: float          # time.perf_counter() when the window was complete
+
+
+def stamp_to_ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+try:  # the node class needs rclpy at class definition time
+    from rclpy.node import Node as _Node
+except ImportError:  # pragma: no cover - a ROS-less install can still import the helpers above
+    _Node = object
+
+
+class PredictorNode(_Node):
+    """``sogmp_predictor``: scans + odometry -> predicted occupancy grids (module docstring).
+
+    ``**node_kwargs`` go to rclpy's Node (``context``, ``parameter_overrides``, ...).
+    Raises :class:`StartupError` or ``ModelLoadError`` (both one line) when it cannot start.
+    """
+
+    def __init__(self, **node_kwargs):
+        import torch
+        from diagnostic_msgs.msg import DiagnosticArray
+        from nav_msgs.msg import OccupancyGrid, Odometry
+        from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
+                               qos_profile_sensor_data)
+        from sensor_msgs.msg import LaserScan
+
+        from ..core.grid import DEFAULT_GRID
+        from ..core.models import load_model
+        from ..core.pipeline import Predictor
+        from ..core.stream import FrameBuffer
+        from ..paths import packaged_model
+
+        super().__init__(NODE_NAME, **node_kwargs)
+        try:
+            self.cfg = self._declare_parameters()
+            c = self.cfg
+            if c["model_type"] not in MODEL_TYPES:
+                raise StartupError(f"parameter model_type={c['model_type']!r}: expected sogmp or sogmp++")
+            dev, prec, note = choose_device(c["device"], c["precision"], torch.cuda.is_available())
+            path = c["model_path"] or str(packaged_model(c["model_type"]))
+            with warnings.catch_warnings():   # torch's unpickler warns about some corrupt files: the error says it
+                warnings.simplefilter("ignore")
+                model, self.card = load_model(path, expected_type=c["model_type"])   # ModelLoadError: one line
+            trained = getattr(model.cfg, "history", c["history"])
+            if trained != c["history"]:
+                self.get_logger().warning(f"parameter history={c['history']} but {path} was trained with "
+                                          f"history={trained}")
+            self.model_path = path
+            self.grid = DEFAULT_GRID
+            self.predictor = Predictor(model, self.grid, history=c["history"], dt=c["dt"], device=dev,
+                                       precision=prec)
+        except Exception:
+            self.destroy_node()
+            raise
+        self.device_note = f"{dev} {prec} ({note})"
+        self.buffer = FrameBuffer(history=c["history"], dt=c["dt"], max_odom_gap=c["max_odom_gap"],
+                                  twist_in_odom_frame=c["twist_in_odom_frame"])
+        self.counts: Counter = Counter()       # warnings and events by code (buffer codes + node codes)
+        self.slot = LatestSlot()
+        self._throttle = Throttle(5.0)
+        self._stats_lock = threading.Lock()
+        self._latency = deque(maxlen=50)       # (publish time, window->published s, compute s)
+        self._last_warning = ""
+        self._odom_frame = "odom"
+        self._last_stats_log = time.monotonic()
+        self._OccupancyGrid, self._DiagnosticArray = OccupancyGrid, DiagnosticArray
+
+        grid_qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub_mean = self.create_publisher(OccupancyGrid, "prediction/mean", grid_qos)
+        self.pub_std = self.create_publisher(OccupancyGrid, "prediction/std", grid_qos)
+        self.pub_input = self.pub_map = None
+        if c["publish_debug"]:
+            self.pub_input = self.create_publisher(OccupancyGrid, "prediction/input", grid_qos)
+            self.pub_map = self.create_publisher(OccupancyGrid, "prediction/local_map", grid_qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(LaserScan, "scan", self._on_scan, qos_profile_sensor_data)
+        self.create_subscription(Odometry, "odom", self._on_odom, qos_profile_sensor_data)
+        self.create_timer(1.0, self._publish_diagnostics)
+
+        self._stop = threading.Event()
+        self._worker = threading.Thread(target=self._work, name="sogmp_inference", daemon=True)
+        self._worker.start()
+        self.get_logger().info(
+            f"{c['model_type']} from {path} on {self.device_note}; {c['num_samples']} samples at horizon "
+            f"{c['horizon']} x {c['dt']} s from {c['history']} frames; topics "
+            f"{self.resolve_topic_name('scan')}, {self.resolve_topic_name('odom')} -> "
+            f"{self.resolve_topic_name('prediction/mean')}, {self.resolve_topic_name('prediction/std')}"
+            + (" (+ debug grids)" if c["publish_debug"] else ""))
+
+    # ------------------------------------------------------------------ parameters
+    def _declare_parameters(self) -> dict:
+        from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+        from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+
+        def irange(lo, hi):
+            return [IntegerRange(from_value=lo, to_value=hi, step=1)]
+
+        def frange(lo, hi):
+            return [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+
+        spec = [  # name, default, description, extra descriptor fields
+            ("model_type", "sogmp++", "model architecture: sogmp | sogmp++", {"additional_constraints": "sogmp, sogmp++"}),
+            ("model_path", "", "model file (.pt); empty: the packaged model for model_type", {}),
+            ("num_samples", 8, "future grids sampled per prediction (mean and std over them)", {"integer_range": irange(1, 256)}),
+            ("horizon", 6, "prediction horizon in steps of dt (6 x 0.1 s = 0.6 s ahead)", {"integer_range": irange(1, 50)}),
+            ("history", 10, "observed frames per window (tau)", {"integer_range": irange(1, 100)}),
+            ("dt", 0.1, "frame interval in seconds; faster lidars are decimated by stamp", {"floating_point_range": frange(0.01, 2.0)}),
+            ("device", "auto", "auto (CUDA with fp16 if available, else CPU) | cpu | cuda", {"additional_constraints": "auto, cpu, cuda"}),
+            ("precision", "fp32", "fp32 | bf16 (CPU with AMX, or CUDA) | fp16 (CUDA)", {"additional_constraints": "fp32, bf16, fp16"}),
+            ("seed", -1, ">= 0: sampling seeded by (seed, newest scan stamp), so replay and node agree; -1: unseeded", {"integer_range": irange(-1, 2**62)}),
+            ("publish_debug", False, "also publish prediction/input and prediction/local_map", {}),
+            ("max_odom_gap", 0.5, "skip a scan when the odometry it is paired with is further than this (s)", {"floating_point_range": frange(0.01, 10.0)}),
+            ("twist_in_odom_frame", False, "the odometry twist is in the odometry frame (e.g. Spot), not the robot frame", {}),
+        ]
+        out = {}
+        for name, default, text, extra in spec:
+            desc = ParameterDescriptor(description=text, read_only=True, **extra)
+            try:
+                out[name] = self.declare_parameter(name, default, desc).value
+            except (InvalidParameterTypeException, InvalidParameterValueException) as e:
+                raise StartupError(f"parameter {name}: {' '.join(str(e).split())}") from None
+        return out
+
+    # ------------------------------------------------------------------ input
+    def _warn(self, code: str, message: str) -> None:
+        self.counts[code] += 1
+        self._last_warning = message
+        ok, held = self._throttle(code)
+        if ok:
+            self.get_logger().warning(message + (f" ({held} more like this since the last report)" if held else ""))
+
+    def _on_scan(self, msg) -> None:
+        from ..core.scan import ScanLayout
+        topic = self.resolve_topic_name("scan")
+        try:
+            n = len(msg.ranges)
+            if len(msg.intensities) not in (0, n):
+                self._warn("intensities_mismatch", f"{topic}: LaserScan with {n} ranges but {len(msg.intensities)} "
+                                                   f"intensities rejected")
+                return
+            try:
+                layout = ScanLayout.from_fields(msg.angle_min, msg.angle_increment, n, msg.range_min, msg.range_max)
+            except ValueError as e:
+                self._warn("bad_layout", f"{topic}: LaserScan rejected: {e}")
+                return
+            ns = stamp_to_ns(msg.header.stamp)
+            up = self.buffer.add_scan(ns * 1e-9, np.asarray(msg.ranges, dtype=np.float32), layout, stamp_ns=ns)
+            self._handle(up, topic)
+        except Exception as e:  # never let a message kill the node
+            self._warn("scan_error", f"{topic}: LaserScan rejected ({type(e).__name__}: {e})")
+
+    def _on_odom(self, msg) -> None:
+        from ..core.transforms import quaternion_to_yaw
+        topic = self.resolve_topic_name("odom")
+        try:
+            p, q, tw = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
+            yaw = quaternion_to_yaw(q.x, q.y, q.z, q.w)
+            ns = stamp_to_ns(msg.header.stamp)
+            if msg.header.frame_id:
+                self._odom_frame = msg.header.frame_id
+            up = self.buffer.add_odom(ns * 1e-9, [p.x, p.y, yaw], [tw.linear.x, tw.linear.y, tw.angular.z])
+            self._handle(up, topic)
+        except Exception as e:
+            self._warn("odom_error", f"{topic}: Odometry rejected ({type(e).__name__}: {e})")
+
+    def _handle(self, up, topic: str) -> None:
+        for n in up.notices:
+            if n.warning:
+                self._warn(n.code, f"{self.resolve_topic_name(n.source)}: {n.message}")
+        if up.accepted and self.buffer.ready:
+            self.counts["windows"] += 1
+            self.slot.put(Job(self.buffer.window(), self._odom_frame, time.perf_counter()))
+
+    # ------------------------------------------------------------------ inference
+    def _work(self) -> None:
+        while not self._stop.is_set():
+            job = self.slot.take(timeout=0.2)
+            if job is None:
+                continue
+            t0 = time.perf_counter()
+            try:
+                self._predict_and_publish(job)
+            except Exception as e:  # a failed prediction is logged and the next window tried
+                self._warn("inference_error", f"prediction failed ({type(e).__name__}: {' '.join(str(e).split())})")
+                continue
+            t1 = time.perf_counter()
+            with self._stats_lock:
+                self._latency.append((t1, t1 - job.created, t1 - t0))
+                self.counts["published"] += 1
+            self._log_stats()
+
+    def _predict_and_publish(self, job: Job) -> None:
+        import torch
+
+        from ..core.pipeline import seeded_generator
+        c, w = self.cfg, job.window
+        gen = seeded_generator(c["seed"], int(w.stamps_ns[-1])) if c["seed"] >= 0 else None
+        pred = self.predictor.predict(torch.from_numpy(w.ranges)[None], w.layout, torch.from_numpy(w.poses)[None],
+                                      torch.from_numpy(w.velocities)[None], horizon=c["horizon"],
+                                      num_samples=c["num_samples"], generator=gen)
+        obs = pred.observation
+        ref = obs.reference[0].double().cpu().numpy()
+        stamp_ns = int(w.stamps_ns[-1])
+        self.pub_mean.publish(self._grid_msg(pred.mean[0], ref, "probability", job.frame_id, stamp_ns))
+        self.pub_std.publish(self._grid_msg(pred.std[0], ref, "std", job.frame_id, stamp_ns))
+        if self.pub_input is not None:
+            self.pub_input.publish(self._grid_msg(obs.grids[0, -1], ref, "probability", job.frame_id, stamp_ns))
+            if obs.local_map is not None:
+                self.pub_map.publish(self._grid_msg(obs.local_map[0], ref, "probability", job.frame_id, stamp_ns))
+
+    def _grid_msg(self, values, pose, encoding: str, frame_id: str, stamp_ns: int):
+        from builtin_interfaces.msg import Time
+
+        from ..core.occgrid import to_grid_message
+        from ..core.transforms import yaw_to_quaternion
+        g = to_grid_message(values, pose, self.grid, encoding)
+        msg = self._OccupancyGrid()
+        msg.header.frame_id = frame_id
+        msg.header.stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+        msg.info.map_load_time = msg.header.stamp
+        msg.info.resolution = float(g.resolution)
+        msg.info.width, msg.info.height = int(g.width), int(g.height)
+        msg.info.origin.position.x, msg.info.origin.position.y = float(g.origin_x), float(g.origin_y)
+        qx, qy, qz, qw = yaw_to_quaternion(g.origin_yaw)
+        o = msg.info.origin.orientation
+        o.x, o.y, o.z, o.w = qx, qy, qz, qw
+        msg.data = array.array("b", g.data.astype(np.int8).tobytes())
+        return msg
+
+    # ------------------------------------------------------------------ reporting
+    def stats(self) -> dict:
+        """Latency (window complete -> grids published) and compute time medians, effective rate."""
+        with self._stats_lock:
+            lat = list(self._latency)
+        out = {"published": self.counts["published"], "windows": self.counts["windows"], "dropped": self.slot.dropped}
+        if lat:
+            out["latency_ms"] = 1e3 * statistics.median(x[1] for x in lat)
+            out["compute_ms"] = 1e3 * statistics.median(x[2] for x in lat)
+        recent = [x[0] for x in lat if x[0] >= time.perf_counter() - 10.0]
+        out["rate_hz"] = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 1 and recent[-1] > recent[0] else 0.0
+        return out
+
+    def queue_sizes(self) -> dict:
+        """Everything the node buffers, for tests and diagnostics (all bounded)."""
+        return {"slot": len(self.slot), "pending_scans": self.buffer.pending, "odom_samples": self.buffer.odom_samples,
+                "frames": len(self.buffer), "latency_samples": len(self._latency)}
+
+    def _log_stats(self) -> None:
+        now = time.monotonic()
+        if now - self._last_stats_log < 10.0:
+            return
+        self._last_stats_log = now
+        s = self.stats()
+        self.get_logger().info(f"predicting at {s['rate_hz']:.1f} Hz, latency {s.get('latency_ms', 0):.0f} ms "
+                               f"(compute {s.get('compute_ms', 0):.0f} ms, median of the last {len(self._latency)}), "
+                               f"{s['published']} published, {s['dropped']} windows dropped")
+
+    def _publish_diagnostics(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+        s, q = self.stats(), self.queue_sizes()
+        st = DiagnosticStatus(name=f"{self.get_name()}: prediction", hardware_id=self.device_note)
+        warned = sum(v for k, v in self.counts.items() if k not in ("windows", "published"))
+        if s["rate_hz"] > 0:
+            st.level, st.message = DiagnosticStatus.OK, f"predicting at {s['rate_hz']:.1f} Hz"
+        else:
+            st.level = DiagnosticStatus.WARN
+            st.message = (f"no prediction yet: {q['frames']}/{self.cfg['history']} frames buffered"
+                          + (f"; last warning: {self._last_warning}" if self._last_warning else ""))
+        values = {"latency_ms": f"{s.get('latency_ms', float('nan')):.1f}",
+                  "compute_ms": f"{s.get('compute_ms', float('nan')):.1f}", "rate_hz": f"{s['rate_hz']:.2f}",
+                  "published": s["published"], "windows": s["windows"], "dropped_windows": s["dropped"],
+                  "warnings": warned, "last_warning": self._last_warning, "model": self.model_path,
+                  "model_type": self.cfg["model_type"], "num_samples": self.cfg["num_samples"],
+                  "horizon": self.cfg["horizon"], **q}
+        values.update({f"count.{k}": v for k, v in sorted(self.counts.items())})
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        msg = self._DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [st]
+        self.pub_diag.publish(msg)
+
+    def close(self) -> None:
+        """Stop the worker (waits for a running prediction to finish)."""
+        self._stop.set()
+        self.slot.close()
+        if self._worker.is_alive():
+            self._worker.join(timeout=10.0)
+
+
+def main(args=None) -> int:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from ..core.models import ModelLoadError
+
+    rclpy.init(args=args)
+    try:
+        node = PredictorNode()
+    except (ModelLoadError, StartupError) as e:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f"cannot start: {e}")
+        rclpy.try_shutdown()
+        return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        rclpy.try_shutdown()
+        return 0
+    except Exception:
+        if not rclpy.ok():          # SIGINT during start-up shut the context down under us
+            return 0
+        raise                       # a bug: keep its traceback
+    executor = SingleThreadedExecutor()   # callbacks are cheap; inference has its own thread
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.close()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
 
 
 if __name__ == "__main__":

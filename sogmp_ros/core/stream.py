@@ -1,0 +1,388 @@
+"""Live (or replayed) scan + odometry streams -> the model's window of ``history`` frames at ``dt``.
+
+ROS-free and deterministic: every decision depends only on the order of the calls and on the
+stamps they carry, never on the wall clock, so the ``predictor`` node and ``sogmp replay`` build the
+same windows from the same messages.
+
+A frame is one scan paired with the robot's odometry pose [x, y, theta] and velocity [v, w]
+(robot frame, paper section 2.3) at the scan's stamp. The rules, in the order they are applied:
+
+* **Time backwards.** A stamp earlier than the newest one of its own stream by more than
+  ``time_jump`` (a bag that loops, a simulator restarted) clears everything (frames, waiting scans,
+  odometry) and says so (``time_backwards``). A smaller step back is an out-of-order message and is
+  skipped (``scan_out_of_order`` / ``odom_out_of_order``).
+* **Layout change.** A scan whose beam layout differs from the buffered frames' restarts the frame
+  buffer with it (``layout_changed``); any beam count or field of view is accepted.
+* **Decimation by stamp.** A scan is taken when ``stamp >= last_taken + dt - tolerance``; others
+  are ``decimated`` (not a warning). ``tolerance`` defaults to ``0.2 * dt``: large enough that a
+  jittery 10 Hz lidar (stamps 98 ms apart, or ±15 ms) keeps every scan, small enough that a 20, 30
+  or 40 Hz lidar (25 ms period) is thinned to exactly every 100 ms (dt / 4 would accept a 40 Hz
+  scan at 75 ms, right on the boundary).
+* **Odometry pairing.** Odometry may arrive after the scan it brackets (separate drivers, DDS).
+  A taken scan therefore waits until odometry at or after its stamp exists and is then paired by
+  interpolation between the two samples around it: linear in x, y, v, w and along the shortest arc
+  in yaw (eq. ``theta = theta_0 + a * wrap(theta_1 - theta_0)``, ``a = (t - t_0) / (t_1 - t_0)``).
+  Both samples must lie within ``max_odom_gap`` of the scan (else ``odom_stale``).
+  A scan that waited for more than ``max_wait`` seconds *of scan stamps* (a newer scan arrived
+  with ``stamp > t + max_wait``, or :meth:`FrameBuffer.flush` is called at the end of a bag) is paired
+  by constant-velocity extrapolation (eq. 10 over the gap) from the nearest odometry sample if that
+  is within ``max_extrapolation`` of the scan; otherwise it is skipped: ``odom_missing`` (no odometry
+  at all, or none before the scan) or ``odom_stale``.
+* **Gaps.** A frame more than ``max_frame_gap`` after the previous frame (scans lost, odometry
+  gone for a while) restarts the buffer with it (``frame_gap``), so a window never spans a hole.
+* **Bad odometry.** A sample with a non-finite stamp, pose or twist is skipped (``odom_nan``).
+
+Twist convention: nav_msgs/Odometry's twist is in the child (robot) frame, so ``v = twist.linear.x``.
+Some drivers (Spot) publish it in the odometry frame; ``twist_in_odom_frame=True`` rotates
+``[vx, vy]`` by the sample's own yaw: ``v = cos(theta) vx + sin(theta) vy``.
+
+Every ``add_*`` call returns an :class:`Update` with one :class:`Notice` per thing that happened,
+each with a ``code`` (see ``WARNING_CODES``) and a one-line ``message`` naming stamps and limits.
+"""
+from __future__ import annotations
+
+import math
+from collections import Counter, deque
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from .scan import ScanLayout
+
+# Notice codes. Informational: the normal flow of a stream.
+INFO_CODES = ("accepted", "waiting", "decimated")
+# Warnings: something was skipped or the buffer restarted.
+WARNING_CODES = ("bad_scan", "scan_out_of_order", "time_backwards", "layout_changed", "frame_gap",
+                 "odom_missing", "odom_stale", "odom_nan", "odom_out_of_order")
+
+
+@dataclass(frozen=True)
+class Notice:
+    """One event of :class:`FrameBuffer`: what happened to which message."""
+    code: str        # one of INFO_CODES or WARNING_CODES
+    source: str      # "scan" | "odom": the stream of the message the notice is about
+    stamp: float     # that message's stamp (s)
+    message: str     # one human-readable line
+
+    @property
+    def warning(self) -> bool:
+        return self.code in WARNING_CODES
+
+
+@dataclass
+class Update:
+    """What one ``add_scan`` / ``add_odom`` / ``flush`` call did."""
+    notices: list[Notice] = field(default_factory=list)
+
+    @property
+    def accepted(self) -> int:
+        """Frames added to the buffer by this call (a late odometry sample may complete several)."""
+        return sum(n.code == "accepted" for n in self.notices)
+
+    @property
+    def warnings(self) -> list[Notice]:
+        return [n for n in self.notices if n.warning]
+
+    @property
+    def reset(self) -> bool:
+        return any(n.code in ("time_backwards", "layout_changed", "frame_gap") for n in self.notices)
+
+    def codes(self) -> list[str]:
+        return [n.code for n in self.notices]
+
+
+class _WindowFields(NamedTuple):
+    ranges: np.ndarray       # float32 [T, N]
+    poses: np.ndarray        # float64 [T, 3] odometry pose at each scan stamp
+    velocities: np.ndarray   # float64 [T, 2] [v, w] in the robot frame
+    stamps: np.ndarray       # float64 [T] seconds
+    layout: ScanLayout
+
+
+class Window(_WindowFields):
+    """The model input of the newest ``history`` frames, oldest first. Unpacks as the 5-tuple
+    ``(ranges, poses, velocities, stamps, layout)``; ``stamps_ns`` (int64 [T], the exact stamps
+    given to ``add_scan``, else round(stamp * 1e9)) is an attribute, for seeded sampling."""
+
+    def __new__(cls, ranges, poses, velocities, stamps, layout, stamps_ns=None):
+        self = super().__new__(cls, ranges, poses, velocities, stamps, layout)
+        self.stamps_ns = (np.rint(np.asarray(stamps) * 1e9).astype(np.int64) if stamps_ns is None
+                          else np.asarray(stamps_ns, dtype=np.int64))
+        return self
+
+
+@dataclass
+class _Scan:
+    stamp: float
+    stamp_ns: int
+    ranges: np.ndarray  # float32 [N]
+
+
+@dataclass
+class _Frame:
+    stamp: float
+    stamp_ns: int
+    ranges: np.ndarray   # float32 [N]
+    pose: np.ndarray     # float64 [3]
+    twist: np.ndarray    # float64 [2]
+
+
+def _wrap(a):
+    """Wrap angle(s) to [-pi, pi)."""
+    return (np.asarray(a, dtype=np.float64) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _extrapolate(pose: np.ndarray, twist: np.ndarray, delta: float) -> np.ndarray:
+    """Eq. 10 over ``delta`` seconds (negative: backwards): constant v, w from ``pose``."""
+    v, w = twist
+    return np.array([pose[0] + v * math.cos(pose[2]) * delta, pose[1] + v * math.sin(pose[2]) * delta,
+                     float(_wrap(pose[2] + w * delta))])
+
+
+class FrameBuffer:
+    """Ring buffer of the last ``history`` scan frames sampled at ``dt`` by stamp (module docstring).
+
+    Stamps are float seconds; pass ``stamp_ns`` (int nanoseconds) as well to keep the exact stamp
+    for seeded sampling (``seeded_generator(seed, window.stamps_ns[-1])``).
+    """
+
+    def __init__(self, history: int = 10, dt: float = 0.1, max_odom_gap: float = 0.5, odom_buffer: float = 2.0,
+                 tolerance: float | None = None, max_wait: float = 0.2, max_extrapolation: float = 0.1,
+                 max_frame_gap: float | None = None, time_jump: float = 0.5, twist_in_odom_frame: bool = False,
+                 max_pending: int = 32, max_odom_samples: int = 4096):
+        if history < 1:
+            raise ValueError(f"history must be >= 1, got {history}")
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"dt must be a positive number of seconds, got {dt}")
+        self.history, self.dt = int(history), float(dt)
+        self.max_odom_gap = float(max_odom_gap)
+        self.odom_buffer = float(odom_buffer)          # seconds of odometry kept behind the newest sample
+        self.tolerance = 0.2 * self.dt if tolerance is None else float(tolerance)
+        self.max_wait = float(max_wait)
+        self.max_extrapolation = float(max_extrapolation)
+        self.max_frame_gap = 3.5 * self.dt if max_frame_gap is None else float(max_frame_gap)
+        self.time_jump = float(time_jump)
+        self.twist_in_odom_frame = bool(twist_in_odom_frame)
+        self.max_pending = int(max_pending)
+        self.max_odom_samples = int(max_odom_samples)
+        self.counts: Counter = Counter()               # notices by code since construction
+        self.frames_accepted = 0                       # frames ever added (monotonic; "new window" test)
+        self._frames: deque[_Frame] = deque(maxlen=self.history)
+        self._pending: deque[_Scan] = deque()
+        self._odom_t: deque[float] = deque()
+        self._odom_pose: deque[np.ndarray] = deque()
+        self._odom_twist: deque[np.ndarray] = deque()
+        self._layout: ScanLayout | None = None
+        self._last_scan: float | None = None           # newest scan stamp seen (any scan)
+        self._last_taken: float | None = None          # newest scan taken (waiting or in the buffer)
+
+    # ------------------------------------------------------------------ state
+    def __len__(self) -> int:
+        return len(self._frames)
+
+    @property
+    def ready(self) -> bool:
+        """True when the buffer holds ``history`` frames."""
+        return len(self._frames) == self.history
+
+    @property
+    def layout(self) -> ScanLayout | None:
+        return self._layout
+
+    @property
+    def pending(self) -> int:
+        """Scans taken but still waiting for odometry."""
+        return len(self._pending)
+
+    @property
+    def odom_samples(self) -> int:
+        return len(self._odom_t)
+
+    def reset(self) -> None:
+        """Forget frames, waiting scans, odometry and stamps (counters are kept)."""
+        self._frames.clear()
+        self._pending.clear()
+        self._odom_t.clear()
+        self._odom_pose.clear()
+        self._odom_twist.clear()
+        self._layout = None
+        self._last_scan = self._last_taken = None
+
+    def window(self) -> Window | None:
+        """The newest ``history`` frames, or None while the buffer is not full."""
+        if not self.ready:
+            return None
+        f = list(self._frames)
+        return Window(ranges=np.stack([x.ranges for x in f]), poses=np.stack([x.pose for x in f]),
+                      velocities=np.stack([x.twist for x in f]), stamps=np.array([x.stamp for x in f]),
+                      layout=self._layout, stamps_ns=np.array([x.stamp_ns for x in f], dtype=np.int64))
+
+    # ------------------------------------------------------------------ input
+    def add_odom(self, stamp: float, pose, twist) -> Update:
+        """One odometry sample: ``pose`` [x, y, theta] in the odometry frame; ``twist`` [v, w] or
+        [vx, vy, w] (robot frame, or odometry frame with ``twist_in_odom_frame``)."""
+        up = Update()
+        stamp = float(stamp)
+        pose = np.asarray(pose, dtype=np.float64).reshape(-1)
+        twist = np.asarray(twist, dtype=np.float64).reshape(-1)
+        if pose.shape != (3,) or twist.shape not in ((2,), (3,)):
+            raise ValueError(f"odometry pose must be [x, y, theta] and twist [v, w] or [vx, vy, w]; "
+                             f"got shapes {pose.shape} and {twist.shape}")
+        if not (math.isfinite(stamp) and np.isfinite(pose).all() and np.isfinite(twist).all()):
+            return self._note(up, "odom_nan", "odom", stamp,
+                              f"odometry at t={stamp:.3f} s has a non-finite stamp, pose {pose.tolist()} or "
+                              f"twist {twist.tolist()}: sample skipped")
+        if self._odom_t and stamp <= self._odom_t[-1]:
+            newest = self._odom_t[-1]
+            if newest - stamp > self.time_jump:
+                self._note(up, "time_backwards", "odom", stamp,
+                           f"odometry time jumped backwards from {newest:.3f} s to {stamp:.3f} s "
+                           f"(bag loop or restart?): buffer reset")
+                self.reset()
+            else:
+                return self._note(up, "odom_out_of_order", "odom", stamp,
+                                  f"odometry at t={stamp:.3f} s is not after the newest sample "
+                                  f"({newest:.3f} s): sample skipped")
+        vx, vy, w = (twist[0], 0.0, twist[1]) if twist.shape == (2,) else twist
+        if self.twist_in_odom_frame:
+            v = math.cos(pose[2]) * vx + math.sin(pose[2]) * vy   # odometry-frame velocity -> forward speed
+        else:
+            v = vx
+        pose = pose.copy()
+        pose[2] = float(_wrap(pose[2]))
+        self._odom_t.append(stamp)
+        self._odom_pose.append(pose)
+        self._odom_twist.append(np.array([v, w], dtype=np.float64))
+        keep_after = stamp - self.odom_buffer
+        while len(self._odom_t) > 2 and (self._odom_t[1] <= keep_after or len(self._odom_t) > self.max_odom_samples):
+            self._odom_t.popleft()
+            self._odom_pose.popleft()
+            self._odom_twist.popleft()
+        self._resolve(up, final=False)
+        return up
+
+    def add_scan(self, stamp: float, ranges, layout: ScanLayout, stamp_ns: int | None = None) -> Update:
+        """One scan: ``ranges`` [N] (NaN / inf / negative = no return) with its beam ``layout``."""
+        up = Update()
+        stamp = float(stamp)
+        ranges = np.array(ranges, dtype=np.float32).reshape(-1)
+        if not math.isfinite(stamp):
+            return self._note(up, "bad_scan", "scan", stamp, f"scan stamp {stamp} is not finite: scan skipped")
+        if ranges.shape[0] != layout.num_beams:
+            return self._note(up, "bad_scan", "scan", stamp,
+                              f"scan at t={stamp:.3f} s has {ranges.shape[0]} ranges but its layout "
+                              f"{layout.num_beams} beams: scan skipped")
+        if self._last_scan is not None and stamp <= self._last_scan:
+            if self._last_scan - stamp > self.time_jump:
+                self._note(up, "time_backwards", "scan", stamp,
+                           f"scan time jumped backwards from {self._last_scan:.3f} s to {stamp:.3f} s "
+                           f"(bag loop or restart?): buffer reset")
+                self.reset()
+            else:
+                return self._note(up, "scan_out_of_order", "scan", stamp,
+                                  f"scan at t={stamp:.3f} s is not after the newest scan "
+                                  f"({self._last_scan:.3f} s): scan skipped")
+        self._last_scan = stamp
+        if self._layout is not None and layout != self._layout:
+            self._note(up, "layout_changed", "scan", stamp,
+                       f"scan layout changed at t={stamp:.3f} s ({self._layout.num_beams} beams from "
+                       f"{self._layout.angle_min:.3f} rad -> {layout.num_beams} beams from "
+                       f"{layout.angle_min:.3f} rad): buffer restarted")
+            self._frames.clear()
+            self._pending.clear()
+            self._last_taken = None
+        self._layout = layout
+        # scans that waited longer than max_wait (in scan time) are paired now or given up
+        while self._pending and stamp - self._pending[0].stamp > self.max_wait:
+            self._resolve_one(up, final=True)
+        self._resolve(up, final=False)
+        if self._last_taken is not None and stamp < self._last_taken + self.dt - self.tolerance:
+            return self._note(up, "decimated", "scan", stamp,
+                              f"scan at t={stamp:.3f} s is {stamp - self._last_taken:.3f} s after the last "
+                              f"frame (< dt - tolerance): decimated")
+        ns = int(round(stamp * 1e9)) if stamp_ns is None else int(stamp_ns)
+        self._pending.append(_Scan(stamp, ns, ranges))
+        self._last_taken = stamp
+        while len(self._pending) > self.max_pending:
+            self._resolve_one(up, final=True)
+        self._resolve(up, final=False)
+        if self._pending and self._pending[-1].stamp == stamp:
+            self._note(up, "waiting", "scan", stamp,
+                       f"scan at t={stamp:.3f} s waits for odometry at or after its stamp")
+        return up
+
+    def flush(self) -> Update:
+        """Pair (by extrapolation) or give up every waiting scan, e.g. at the end of a bag."""
+        up = Update()
+        while self._pending:
+            self._resolve_one(up, final=True)
+        return up
+
+    # ------------------------------------------------------------------ pairing
+    def _note(self, up: Update, code: str, source: str, stamp: float, message: str) -> Update:
+        up.notices.append(Notice(code, source, stamp, message))
+        self.counts[code] += 1
+        return up
+
+    def _resolve(self, up: Update, final: bool) -> None:
+        """Pair waiting scans, oldest first, while odometry at or after their stamps exists."""
+        while self._pending and self._odom_t and self._odom_t[-1] >= self._pending[0].stamp:
+            self._resolve_one(up, final)
+
+    def _resolve_one(self, up: Update, final: bool) -> None:
+        scan = self._pending.popleft()
+        pose, twist, how, why = self._odometry_at(scan.stamp, final)
+        if pose is None:
+            self._note(up, why[0], "scan", scan.stamp, why[1])
+            # the next scan may take this one's place in the 10 Hz sequence
+            self._last_taken = self._pending[-1].stamp if self._pending else (
+                self._frames[-1].stamp if self._frames else None)
+            return
+        if self._frames and scan.stamp - self._frames[-1].stamp > self.max_frame_gap:
+            self._note(up, "frame_gap", "scan", scan.stamp,
+                       f"scan at t={scan.stamp:.3f} s is {scan.stamp - self._frames[-1].stamp:.3f} s after the "
+                       f"previous frame (> max_frame_gap {self.max_frame_gap:.3f} s): buffer restarted")
+            self._frames.clear()
+        self._frames.append(_Frame(scan.stamp, scan.stamp_ns, scan.ranges, pose, twist))
+        self.frames_accepted += 1
+        self._note(up, "accepted", "scan", scan.stamp,
+                   f"scan at t={scan.stamp:.3f} s paired with odometry ({how}); {len(self._frames)}/{self.history} frames")
+
+    def _odometry_at(self, t: float, final: bool):
+        """-> (pose [3], twist [2], how, None) or (None, None, None, (code, message))."""
+        if not self._odom_t:
+            return None, None, None, ("odom_missing", f"no odometry received for the scan at t={t:.3f} s: scan skipped")
+        ts = np.fromiter(self._odom_t, dtype=np.float64, count=len(self._odom_t))
+        k = int(np.searchsorted(ts, t, side="left"))            # first sample with stamp >= t
+        if k < len(ts) and ts[k] == t:
+            return self._odom_pose[k].copy(), self._odom_twist[k].copy(), "exact", None
+        if 0 < k < len(ts):                                      # bracketed: t0 < t < t1
+            t0, t1 = ts[k - 1], ts[k]
+            if t - t0 > self.max_odom_gap or t1 - t > self.max_odom_gap:
+                return None, None, None, ("odom_stale",
+                                          f"odometry around the scan at t={t:.3f} s is {t - t0:.3f} s before and "
+                                          f"{t1 - t:.3f} s after it (> max_odom_gap {self.max_odom_gap} s): scan skipped")
+            a = (t - t0) / (t1 - t0)
+            p0, p1 = self._odom_pose[k - 1], self._odom_pose[k]
+            pose = np.array([p0[0] + a * (p1[0] - p0[0]), p0[1] + a * (p1[1] - p0[1]),
+                             float(_wrap(p0[2] + a * _wrap(p1[2] - p0[2])))])
+            twist = self._odom_twist[k - 1] + a * (self._odom_twist[k] - self._odom_twist[k - 1])
+            return pose, twist, "interpolated", None
+        if k == 0:                                               # every sample is after the scan
+            gap = ts[0] - t                                      # (odometry is in order: none earlier will come)
+            if gap > self.max_extrapolation:
+                return None, None, None, ("odom_missing",
+                                          f"no odometry before the scan at t={t:.3f} s (oldest sample is {gap:.3f} s "
+                                          f"later, > max_extrapolation {self.max_extrapolation} s): scan skipped")
+            p, w = self._odom_pose[0], self._odom_twist[0]
+            return _extrapolate(p, w, -gap), w.copy(), f"extrapolated back {gap:.3f} s", None
+        assert final, "a scan newer than all odometry is paired only once it stops waiting"
+        gap = t - ts[-1]                                         # every sample is before the scan
+        if gap > self.max_extrapolation:
+            return None, None, None, ("odom_stale",
+                                      f"newest odometry is {gap:.3f} s older than the scan at t={t:.3f} s "
+                                      f"(> max_extrapolation {self.max_extrapolation} s after waiting "
+                                      f"{self.max_wait} s): scan skipped")
+        p, w = self._odom_pose[-1], self._odom_twist[-1]
+        return _extrapolate(p, w, gap), w.copy(), f"extrapolated {gap:.3f} s", None
