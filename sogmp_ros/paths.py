@@ -38,3 +38,11 @@ def config_file(name: str) -> Path:
         if (root / name).is_file():
             return root / name
     return _SOURCE_ROOT / "config" / name
+
+
+def resolve_model_path(name_or_path: str) -> Path:
+    """A model file path as given, or a packaged model name (sogmp, sogmp++)."""
+    p = Path(name_or_path)
+    if not p.exists() and name_or_path in MODEL_FILES:
+        return packaged_model(name_or_path)
+    return p

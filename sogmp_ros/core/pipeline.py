@@ -126,8 +126,9 @@ class Predictor:
     # ---------------------------------------------------------------- rollouts
     @torch.no_grad()
     def rollout(self, obs: Observation, horizon: int, num_samples: int, eps: torch.Tensor | None = None,
-                generator: torch.Generator | None = None) -> torch.Tensor:
-        """Fast exact rollout -> samples [B, S, X, Y] at step ``horizon``."""
+                generator: torch.Generator | None = None, return_steps: bool = False) -> torch.Tensor:
+        """Fast exact rollout -> samples [B, S, X, Y] at step ``horizon``
+        (``return_steps``: every step, [B, n, S, X, Y], all in the frame of t + horizon)."""
         model, tau = self.model, obs.grids.shape[1]
         B, S, n = obs.grids.shape[0], num_samples, horizon
         X, Y = self.grid.shape
@@ -157,6 +158,8 @@ class Predictor:
                 mu, logvar = model.encode(state[0], m_s)
                 z = mu + eps[k].reshape(B * S, *LATENT_SHAPE) * torch.exp(0.5 * logvar)
                 preds.append(model.decode(z).float())
+        if return_steps:
+            return torch.stack(preds, 0).view(n, B, S, X, Y).transpose(0, 1)
         return preds[-1].view(B, S, X, Y)
 
     @torch.no_grad()

@@ -218,6 +218,15 @@ class FrameBuffer:
                       velocities=np.stack([x.twist for x in f]), stamps=np.array([x.stamp for x in f]),
                       layout=self._layout, stamps_ns=np.array([x.stamp_ns for x in f], dtype=np.int64))
 
+    def last_frames(self, k: int) -> Window | None:
+        """The newest ``k`` frames (``k <= len(self)``; e.g. the frames one call accepted), full or not."""
+        if k < 1 or k > len(self._frames):
+            return None
+        f = list(self._frames)[-k:]
+        return Window(ranges=np.stack([x.ranges for x in f]), poses=np.stack([x.pose for x in f]),
+                      velocities=np.stack([x.twist for x in f]), stamps=np.array([x.stamp for x in f]),
+                      layout=self._layout, stamps_ns=np.array([x.stamp_ns for x in f], dtype=np.int64))
+
     # ------------------------------------------------------------------ input
     def add_odom(self, stamp: float, pose, twist) -> Update:
         """One odometry sample: ``pose`` [x, y, theta] in the odometry frame; ``twist`` [v, w] or

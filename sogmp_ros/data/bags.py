@@ -30,6 +30,7 @@ rosbag2 format version 9, ROS 1 bags the Noetic type store.
 from __future__ import annotations
 
 import heapq
+import math
 import os
 import shutil
 from collections.abc import Iterable, Iterator
@@ -116,6 +117,9 @@ class BagWriter:
                                                                   typestore=self.ts)
         self.seq = 0
         self.count = 0
+        #: seconds added to the bag's receive (log) time of each message, not to its header stamp: lets a
+        #: test write a recording whose header clock jumps back while the log time runs on (a looped sim)
+        self.log_offset = 0.0
         self._zeros_f32 = np.zeros(0, dtype=np.float32)
         self._cov = np.zeros(36, dtype=np.float64)
 
@@ -127,12 +131,12 @@ class BagWriter:
         return T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame)
 
     def _put(self, key, msg, msgtype, t_ns):
+        t_ns += int(round(self.log_offset * 1e9))
         data = self.ts.serialize_ros1(msg, msgtype) if self.ros1 else self.ts.serialize_cdr(msg, msgtype)
         self.writer.write(self.conn[key], t_ns, data)
 
-    def write(self, stamp: float, scan: np.ndarray, pose: np.ndarray, velocity: np.ndarray,
-              pedestrians: np.ndarray | None = None, ped_velocities: np.ndarray | None = None) -> None:
-        """One frame: scan float32 [B], pose [3], velocity [2], pedestrians [K, 2] (optional)."""
+    def write_scan(self, stamp: float, scan: np.ndarray) -> None:
+        """One LaserScan at ``stamp`` (s), ranges float32 [B] in the writer's lidar layout."""
         T, lid = self.T, self.lidar
         sec, nsec = _stamp_parts(stamp)
         t_ns = sec * 10 ** 9 + nsec
@@ -146,6 +150,11 @@ class BagWriter:
                            range_max=float(lid["range_max"]), ranges=ranges, intensities=self._zeros_f32)
         self._put("scan", msg, LASERSCAN, t_ns)
 
+    def write_odom(self, stamp: float, pose, velocity) -> None:
+        """One Odometry at ``stamp`` (s): pose [x, y, theta] in odom, velocity [v, w] in the robot frame."""
+        T = self.T
+        sec, nsec = _stamp_parts(stamp)
+        t_ns = sec * 10 ** 9 + nsec
         x, y, th = (float(v) for v in pose)
         qx, qy, qz, qw = _yaw_quaternion(th)
         P, Q, V = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"], T["geometry_msgs/msg/Vector3"]
@@ -160,6 +169,15 @@ class BagWriter:
                 covariance=self._cov))
         self._put("odom", odom, ODOMETRY, t_ns)
 
+    def write(self, stamp: float, scan: np.ndarray, pose: np.ndarray, velocity: np.ndarray,
+              pedestrians: np.ndarray | None = None, ped_velocities: np.ndarray | None = None) -> None:
+        """One frame: scan float32 [B], pose [3], velocity [2], pedestrians [K, 2] (optional)."""
+        self.write_scan(stamp, scan)
+        self.write_odom(stamp, pose, velocity)
+        sec, nsec = _stamp_parts(stamp)
+        t_ns = sec * 10 ** 9 + nsec
+        T = self.T
+        P, Q = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"]
         if "pedestrians" in self.conn and pedestrians is not None:
             peds = np.asarray(pedestrians, dtype=np.float64).reshape(-1, 2)
             if ped_velocities is None:
@@ -245,11 +263,13 @@ _TYPE_ALIASES = {LASERSCAN: {LASERSCAN, "sensor_msgs/LaserScan"}, ODOMETRY: {ODO
 
 
 def iter_scan_odom(path: str | os.PathLike, scan_topic: str = "/scan", odom_topic: str = "/odom", *,
-                   reorder: int = 64) -> Iterator[BagMessage]:
+                   reorder: int = 64, time_jump: float = 1.0) -> Iterator[BagMessage]:
     """Yield LaserScan and Odometry messages of a ROS 1 or ROS 2 bag in header-stamp order.
 
     Messages come from ``AnyReader`` in log-time order and pass a heap of ``reorder`` messages, so
-    stamps out of order by fewer than that many messages are sorted. Raises :class:`BagError` for a
+    stamps out of order by fewer than that many messages are sorted. A stamp more than ``time_jump``
+    seconds before the newest one seen (a bag whose clock jumps back) first flushes the heap, so the
+    two stretches are not interleaved. Raises :class:`BagError` for a
     missing bag or topic, a topic of the wrong type, a topic without messages and a truncated or
     corrupt file.
     """
@@ -283,10 +303,15 @@ def iter_scan_odom(path: str | os.PathLike, scan_topic: str = "/scan", odom_topi
         conns = [c for c in reader.connections if c.id in wanted]
         heap: list = []
         n = 0
+        newest = -math.inf
         try:
             for conn, t_ns, raw in reader.messages(connections=conns):
                 msg = reader.deserialize(raw, conn.msgtype)
                 item = BagMessage(wanted[conn.id], header_stamp(msg), int(t_ns), conn.topic, msg)
+                if heap and item.stamp < newest - time_jump:   # the clock jumped back (a looped bag):
+                    while heap:                                # emit the old stretch first, do not mix
+                        yield heapq.heappop(heap)[2]
+                newest = item.stamp if not heap else max(newest, item.stamp)
                 heapq.heappush(heap, (item.stamp, n, item))
                 n += 1
                 if len(heap) > reorder:

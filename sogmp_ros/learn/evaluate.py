@@ -26,7 +26,7 @@ from ..core.models import SOGMP, ModelConfig, load_model
 from ..core.pipeline import Predictor, seeded_generator
 from ..data.dataset import WindowIndex, load_dataset
 from ..core.scan import ScanLayout
-from ..paths import packaged_model
+from ..paths import resolve_model_path
 
 OBSERVED = 10
 TRIVIAL = {"last-frame": "sogmp", "last-frame-nemc": "sogmp_nemc"}
@@ -45,9 +45,7 @@ def resolve(name_or_path: str, device="cpu", precision="fp32") -> Contender:
     if name_or_path in TRIVIAL:
         model = SOGMP(ModelConfig(model_type=TRIVIAL[name_or_path]))  # only its pipeline flags are used
         return Contender(name_or_path, Predictor(model, device=device, precision=precision), True)
-    path = Path(name_or_path)
-    if not path.exists() and name_or_path in ("sogmp", "sogmp++"):
-        path = packaged_model(name_or_path)
+    path = resolve_model_path(name_or_path)
     model, card = load_model(path, device=device)
     label = name_or_path if name_or_path in ("sogmp", "sogmp++") else f"{model.cfg.model_type}:{path.stem}"
     return Contender(label, Predictor(model, device=device, precision=precision), False)

@@ -1,0 +1,32 @@
+"""`sogmp extract BAG... --out DIR`: bags -> a dataset directory resampled to 10 Hz."""
+from __future__ import annotations
+
+import sys
+
+
+def add_arguments(p):
+    p.add_argument("bags", nargs="+", help="ROS 1 .bag files or ROS 2 bag directories")
+    p.add_argument("--out", required=True, help="dataset directory to write")
+    p.add_argument("--preset", choices=["scand-jackal", "scand-spot"], default=None)
+    p.add_argument("--scan-topic", default=None)
+    p.add_argument("--odom-topic", default=None)
+    p.add_argument("--overwrite", action="store_true")
+    p.add_argument("--no-progress", action="store_true")
+
+
+def run(args) -> int:
+    from ..data.bags import BagError
+    from ..data.dataset import DatasetError
+    from ..tools.extract import ExtractError, extract
+    from ..tools.replay import PRESETS
+    preset = PRESETS.get(args.preset, {})
+    try:
+        res = extract(args.bags, args.out, args.scan_topic or preset.get("scan_topic", "/scan"),
+                      args.odom_topic or preset.get("odom_topic", "/odom"), preset.get("twist_in_odom_frame", False),
+                      overwrite=args.overwrite, progress=not args.no_progress)
+    except (BagError, ExtractError, DatasetError, ValueError) as e:
+        print(f"sogmp extract: {e}", file=sys.stderr)
+        return 2
+    print(f"dataset: {res['out']} ({res['frames']} frames, {res['episodes']} episodes"
+          + (f", warnings {res['warnings']})" if res["warnings"] else ")"))
+    return 0

@@ -1,0 +1,31 @@
+"""`sogmp play BAG`: publish a bag's scans and odometry over DDS with their original timing."""
+from __future__ import annotations
+
+import sys
+
+
+def add_arguments(p):
+    p.add_argument("bag")
+    p.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1.0)")
+    p.add_argument("--loop", action="store_true", help="start again at the end (stamps repeat)")
+    p.add_argument("--preset", choices=["scand-jackal", "scand-spot"], default=None)
+    p.add_argument("--scan-topic", default=None, help="LaserScan topic in the bag (default /scan or the preset's)")
+    p.add_argument("--odom-topic", default=None, help="Odometry topic in the bag (default /odom or the preset's)")
+    p.add_argument("--remap-scan", default=None, help="publish the scans on this topic instead (e.g. scan)")
+    p.add_argument("--remap-odom", default=None, help="publish the odometry on this topic instead (e.g. odom)")
+
+
+def run(args) -> int:
+    from ..data.bags import BagError
+    from ..tools.play import play
+    from ..tools.replay import PRESETS
+    preset = PRESETS.get(args.preset, {})
+    scan_topic = args.scan_topic or preset.get("scan_topic", "/scan")
+    odom_topic = args.odom_topic or preset.get("odom_topic", "/odom")
+    try:
+        n = play(args.bag, scan_topic, odom_topic, args.rate, args.loop, args.remap_scan, args.remap_odom)
+    except (BagError, ValueError) as e:
+        print(f"sogmp play: {e}", file=sys.stderr)
+        return 2
+    print(f"published {n} messages from {args.bag}")
+    return 0

@@ -1,0 +1,71 @@
+"""`sogmp replay BAG`: the predictor's pipeline over a ROS 1 / ROS 2 bag, offline."""
+from __future__ import annotations
+
+import sys
+
+
+EXPLAIN = {
+    "odom_stale": "odometry too sparse or too far from the scan stamps (more than max_odom_gap = 0.5 s): scans skipped",
+    "odom_missing": "no odometry before these scans: skipped",
+    "odom_nan": "odometry with NaN/inf pose or twist: skipped",
+    "odom_out_of_order": "odometry stamps going back a little: samples skipped",
+    "scan_out_of_order": "scan stamps going back a little: scans skipped",
+    "time_backwards": "the bag's clock jumped back (a loop?): buffer restarted",
+    "frame_gap": "a gap in the scan stream: buffer restarted",
+    "layout_changed": "the scan layout changed: buffer restarted",
+    "bad_scan": "malformed scans skipped",
+    "intensities_mismatch": "scans whose intensities and ranges differ in length: skipped",
+    "bad_layout": "scans with an invalid beam layout: skipped",
+}
+
+
+def add_arguments(p):
+    p.add_argument("bag", help="ROS 1 .bag file or ROS 2 bag directory (sqlite3 / mcap)")
+    p.add_argument("--out", required=True, help="output directory: predictions/ (mcap), preview.gif, metrics.json")
+    p.add_argument("--preset", choices=["scand-jackal", "scand-spot"], default=None,
+                   help="topic names (and twist convention) of SCAND's Jackal or Spot bags")
+    p.add_argument("--scan-topic", default=None, help="LaserScan topic (default /scan, or the preset's)")
+    p.add_argument("--odom-topic", default=None, help="Odometry topic (default /odom, or the preset's)")
+    p.add_argument("--twist-in-odom-frame", action="store_true", help="rotate the odometry twist into the robot frame")
+    p.add_argument("--model", default="sogmp++", help="model file or packaged name: sogmp, sogmp++ (default)")
+    p.add_argument("--samples", type=int, default=8)
+    p.add_argument("--horizon", type=int, default=6)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--every", type=int, default=1, help="predict on every k-th full buffer (default 1: all)")
+    p.add_argument("--start", type=float, default=0.0, help="skip the first START seconds of the bag")
+    p.add_argument("--duration", type=float, default=0.0, help="replay only DURATION seconds (0: to the end)")
+    p.add_argument("--debug-topics", action="store_true", help="also write prediction/input and prediction/local_map")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--precision", default="fp32", choices=["fp32", "bf16", "fp16"])
+    p.add_argument("--preview-frames", type=int, default=80, help="at most this many frames in preview.gif")
+    p.add_argument("--no-progress", action="store_true")
+
+
+def run(args) -> int:
+    from ..core.models import ModelLoadError, load_model
+    from ..core.pipeline import Predictor
+    from ..paths import resolve_model_path
+    from ..tools.replay import PRESETS, ReplayError, replay, summary_line
+    preset = PRESETS.get(args.preset, {})
+    scan_topic = args.scan_topic or preset.get("scan_topic", "/scan")
+    odom_topic = args.odom_topic or preset.get("odom_topic", "/odom")
+    try:
+        model, _ = load_model(resolve_model_path(args.model), device=args.device)
+        pred = Predictor(model, device=args.device, precision=args.precision)
+        res = replay(args.bag, args.out, pred, scan_topic=scan_topic, odom_topic=odom_topic,
+                     twist_in_odom_frame=args.twist_in_odom_frame or preset.get("twist_in_odom_frame", False),
+                     samples=args.samples, horizon=args.horizon, seed=args.seed, debug_topics=args.debug_topics,
+                     start=args.start, duration=args.duration, every=args.every,
+                     preview_frames=args.preview_frames, progress=not args.no_progress)
+    except (ModelLoadError, ReplayError, ValueError) as e:
+        print(f"sogmp replay: {e}", file=sys.stderr)
+        return 2
+    for code, n in sorted(res.warnings.items()):
+        print(f"sogmp replay: warning: {code} x{n}: {EXPLAIN.get(code, 'messages skipped')}", file=sys.stderr)
+    if res.predictions == 0:
+        print(f"sogmp replay: {args.bag}: no full buffer of 10 frames at 0.1 s (frames {res.frames}, "
+              f"warnings {res.warnings})", file=sys.stderr)
+        return 1
+    print(summary_line(res))
+    print("wrote " + ", ".join(str(f) for f in res.files))
+    return 0

@@ -1,0 +1,1 @@
+"""Bag tools: replay, extract, play."""

@@ -1,0 +1,76 @@
+"""Bags -> a dataset directory (``sogmp extract``), resampled to 10 Hz by the predictor's FrameBuffer.
+
+One episode per bag, and a new episode wherever the stream breaks (the buffer restarts: time jumping
+back, a gap, a layout change), so that no training window spans a hole. Invalid returns are stored as
+inf (INTERFACES.md). All bags must share one beam layout.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..core.stream import FrameBuffer
+from ..data.bags import iter_scan_odom, odom_pose_velocity, scan_ranges
+from ..data.dataset import write_dataset
+
+
+class ExtractError(RuntimeError):
+    pass
+
+
+def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_frame=False, dt=0.1,
+            overwrite=False, progress=True) -> dict:
+    from tqdm import tqdm
+
+    from ..core.scan import ScanLayout
+    scans, poses, vels, stamps, episodes = [], [], [], [], []
+    layout0, episode, warnings = None, -1, {}
+    for bag in bags:
+        buf = FrameBuffer(history=16, dt=dt, twist_in_odom_frame=twist_in_odom_frame)
+        episode += 1
+        for m in tqdm(iter_scan_odom(bag, scan_topic, odom_topic), disable=not progress, desc=Path(bag).name,
+                      unit="msg"):
+            if m.kind == "odom":
+                pose, _ = odom_pose_velocity(m.msg)
+                tw = m.msg.twist.twist
+                up = buf.add_odom(m.stamp, pose, [tw.linear.x, tw.linear.y, tw.angular.z])
+            else:
+                r = scan_ranges(m.msg)
+                layout = ScanLayout.from_fields(m.msg.angle_min, m.msg.angle_increment, len(r), m.msg.range_min,
+                                                m.msg.range_max)
+                if layout0 is None:
+                    layout0 = layout
+                elif layout != layout0:
+                    raise ExtractError(f"{bag}: scan layout {layout} differs from the first bag's {layout0}; "
+                                       "a dataset has one beam layout")
+                ns = m.msg.header.stamp.sec * 1_000_000_000 + m.msg.header.stamp.nanosec
+                up = buf.add_scan(ns * 1e-9, r, layout, stamp_ns=ns)
+            for n in up.warnings:
+                warnings[n.code] = warnings.get(n.code, 0) + 1
+            if up.reset and stamps and episodes[-1] == episode:
+                episode += 1
+            k = min(up.accepted, len(buf))
+            if k:   # one call can complete several frames (a late odometry sample)
+                w = buf.last_frames(k)
+                for j in range(k):
+                    rr = np.asarray(w.ranges[j], dtype=np.float32).copy()
+                    valid = np.isfinite(rr) & (rr > 0) & (rr >= layout0.range_min) & (rr <= layout0.range_max)
+                    rr[~valid] = np.inf
+                    scans.append(rr)
+                    poses.append(w.poses[j])
+                    vels.append(w.velocities[j])
+                    stamps.append(w.stamps[j])
+                    episodes.append(episode)
+    if not scans:
+        raise ExtractError(f"no frames could be extracted from {', '.join(map(str, bags))} ({warnings or 'no warnings'})")
+    ep = np.asarray(episodes, dtype=np.int32)
+    _, ep = np.unique(ep, return_inverse=True)            # episode ids 0..E-1 in order
+    meta = {"angle_min": layout0.angle_min, "angle_increment": layout0.angle_increment,
+            "num_beams": layout0.num_beams, "range_min": layout0.range_min, "range_max": layout0.range_max,
+            "dt": dt, "scenario": "extracted", "robot": "unknown",
+            "source": {"bags": [str(b) for b in bags], "scan_topic": scan_topic, "odom_topic": odom_topic,
+                       "twist_in_odom_frame": twist_in_odom_frame, "tool": "sogmp extract", "warnings": warnings}}
+    write_dataset(out, np.stack(scans), np.stack(poses).astype(np.float32), np.stack(vels).astype(np.float32),
+                  np.asarray(stamps, dtype=np.float64), ep.astype(np.int32), meta, overwrite=overwrite)
+    return {"frames": len(scans), "episodes": int(ep.max()) + 1, "warnings": warnings, "out": str(out)}
