@@ -16,6 +16,8 @@ def add_arguments(p):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu")
     p.add_argument("--precision", default="fp32", choices=["fp32", "bf16", "fp16"])
+    p.add_argument("--frames", default="shared", choices=["shared", "per-horizon"],
+                   help="shared: one rollout to the last horizon (default); per-horizon: one rollout per horizon")
     p.add_argument("--out", required=True, help="directory for metrics.csv, metrics.json, metrics.png")
     p.add_argument("--no-progress", action="store_true")
 
@@ -26,7 +28,8 @@ def run(args) -> int:
     from ..learn.evaluate import evaluate, write_outputs
     try:
         res = evaluate(args.data, args.model, args.horizons, args.samples, args.split, args.max_windows,
-                       args.batch, args.seed, args.device, args.precision, progress=not args.no_progress)
+                       args.batch, args.seed, args.device, args.precision, progress=not args.no_progress,
+                       frames=args.frames)
     except (ModelLoadError, DatasetError, ValueError) as e:
         print(f"sogmp eval: {e}", file=sys.stderr)
         return 2

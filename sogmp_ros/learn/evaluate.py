@@ -1,10 +1,16 @@
 """Evaluation per prediction horizon (paper section 3.1, appendix B.1): WMSE, SSIM, OSPA, entropy.
 
-For every test window (10 observed frames + 10 future frames of one episode) and every horizon
-h = 1 .. H, each predictor makes its prediction the way the node does: compensate into the frame
-predicted at t + h, roll out h steps with S samples, take the sample mean. The ground truth is the
-scan at t + h with its own odometry pose put into that frame (``Predictor.targets``; for the
-uncompensated SOGMP_NEMC pipeline the scan stays in its own robot frame).
+For every test window (10 observed frames + H future frames of one episode) each predictor
+predicts through the shared pipeline, in one of two ways (``frames``):
+
+- ``shared`` (default): compensate into the frame predicted for t + H, roll out H steps with S
+  samples; the sample mean of step h is scored against the scan at t + h with its own odometry pose
+  put into that frame (``Predictor.targets``). One rollout per window: H steps of work.
+- ``per-horizon``: for each h separately, compensate into the frame predicted for t + h and roll out
+  h steps, exactly the node's job at horizon h. H (H + 1) / 2 steps of work (5.5x for H = 10).
+
+For the uncompensated SOGMP_NEMC pipeline every scan, and the ground truth, stays in its own robot
+frame.
 
 Conventions: metrics are computed on the sample-mean grid (the product the node publishes);
 values are averaged over test windows with a 95 % Student-t confidence interval over windows
@@ -53,7 +59,7 @@ def resolve(name_or_path: str, device="cpu", precision="fp32") -> Contender:
 
 def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32, split: str = "test",
              max_windows: int = 0, batch: int = 8, seed: int = 0, device: str = "cpu", precision: str = "fp32",
-             progress: bool = True) -> dict:
+             progress: bool = True, frames: str = "shared") -> dict:
     """-> {"windows": n, "models": {name: {metric: {"mean": [H], "ci95": [H]}}}, "per_window": ...}."""
     from tqdm import tqdm
     data = load_dataset(data_dir)
@@ -77,16 +83,31 @@ def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32,
         b = {k: torch.from_numpy(v) for k, v in win.batch(chunk).items()}
         obs_s, obs_p, obs_v = b["scans"][:, :OBSERVED], b["poses"][:, :OBSERVED], b["velocities"][:, :OBSERVED]
         for c in contenders:
-            for h in range(1, horizons + 1):
-                obs = c.predictor.observe(obs_s, layout, obs_p, obs_v, horizon=h)
-                truth = c.predictor.targets(b["scans"][:, OBSERVED + h - 1:OBSERVED + h], layout,
-                                            b["poses"][:, OBSERVED + h - 1:OBSERVED + h], obs.reference)[:, 0]
+            if frames == "shared":
+                # one rollout to the last horizon, in the frame predicted for t + H; step k is scored
+                # against the scan at t + k put into that frame
+                obs = c.predictor.observe(obs_s, layout, obs_p, obs_v, horizon=horizons)
+                truth = c.predictor.targets(b["scans"][:, OBSERVED:], layout, b["poses"][:, OBSERVED:],
+                                            obs.reference).float().cpu()                    # [B, H, X, Y]
                 if c.trivial:
-                    mean = obs.grids[:, -1]
+                    means = obs.grids[:, -1:].expand(-1, horizons, -1, -1)
                 else:
-                    g = seeded_generator(seed, s * 1000 + h)       # same draws for every model
-                    mean = c.predictor.rollout(obs, h, samples, generator=g).mean(1)
-                mean, truth = mean.float().cpu(), truth.float().cpu()
+                    g = seeded_generator(seed, s)
+                    means = c.predictor.rollout(obs, horizons, samples, generator=g, return_steps=True).mean(2)
+                pairs = [(h, means[:, h - 1].float().cpu(), truth[:, h - 1]) for h in range(1, horizons + 1)]
+            else:
+                pairs = []
+                for h in range(1, horizons + 1):
+                    obs = c.predictor.observe(obs_s, layout, obs_p, obs_v, horizon=h)
+                    truth = c.predictor.targets(b["scans"][:, OBSERVED + h - 1:OBSERVED + h], layout,
+                                                b["poses"][:, OBSERVED + h - 1:OBSERVED + h], obs.reference)[:, 0]
+                    if c.trivial:
+                        mean = obs.grids[:, -1]
+                    else:
+                        g = seeded_generator(seed, s * 1000 + h)       # same draws for every model
+                        mean = c.predictor.rollout(obs, h, samples, generator=g).mean(1)
+                    pairs.append((h, mean.float().cpu(), truth.float().cpu()))
+            for h, mean, truth in pairs:
                 v = values[c.name]
                 v["wmse"][s:s + len(chunk), h - 1] = M.wmse(mean, truth).numpy()
                 v["ssim"][s:s + len(chunk), h - 1] = M.ssim(mean, truth).numpy()
@@ -95,7 +116,7 @@ def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32,
             bar.update(len(chunk))
     bar.close()
     out = {"data": str(data_dir), "split": split, "windows": int(len(idx)), "horizons": horizons,
-           "samples": samples, "seed": seed, "models": {}}
+           "samples": samples, "seed": seed, "frames": frames, "models": {}}
     for name, v in values.items():
         out["models"][name] = {}
         for k, arr in v.items():

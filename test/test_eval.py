@@ -1,0 +1,55 @@
+"""sogmp eval: the trivial predictors on a static scene are exact; outputs and their shapes."""
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from sogmp_ros.cli.main import main as sogmp
+from sogmp_ros.core.models import SOGMP, ModelConfig, save_model
+from sogmp_ros.data.dataset import write_dataset
+
+N = 360
+
+
+def static_dataset(path, frames=30):
+    """A robot standing still 3 m in front of a wall (x = 3 in its frame): every scan is the same."""
+    ang = -math.pi / 2 + np.arange(N) * (math.pi / (N - 1))
+    r = np.where(np.cos(ang) > 0.2, 3.05 / np.maximum(np.cos(ang), 1e-6), np.inf).astype(np.float32)
+    scans = np.repeat(r[None], frames, 0)
+    meta = {"angle_min": -math.pi / 2, "angle_increment": math.pi / (N - 1), "num_beams": N, "range_min": 0.1,
+            "range_max": 30.0, "dt": 0.1, "splits": {"train": [], "val": [], "test": [0]}}
+    write_dataset(path, scans, np.zeros((frames, 3), np.float32), np.zeros((frames, 2), np.float32),
+                  np.arange(frames) * 0.1, np.zeros(frames, np.int32), meta)
+    return path
+
+
+@pytest.mark.parametrize("frames", ["shared", "per-horizon"])
+def test_trivial_predictors_are_exact_on_a_static_scene(tmp_path, frames):
+    data = static_dataset(tmp_path / "static")
+    torch.manual_seed(0)
+    model = save_model(tmp_path / "m.pt", SOGMP(ModelConfig(model_type="sogmp")), {})
+    out = tmp_path / "eval"
+    assert sogmp(["eval", "--data", str(data), "--model", "last-frame", "last-frame-nemc", str(model),
+                  "--horizons", "3", "--samples", "2", "--max-windows", "4", "--out", str(out),
+                  "--frames", frames, "--no-progress"]) == 0
+    res = json.loads((out / "metrics.json").read_text())
+    assert res["windows"] == 4 and res["frames"] == frames
+    for name in ("last-frame", "last-frame-nemc"):
+        m = res["models"][name]
+        assert m["wmse"]["mean"] == [0.0] * 3 and m["ospa"]["mean"] == [0.0] * 3
+        assert m["ssim"]["mean"] == pytest.approx([1.0] * 3) and m["entropy"]["mean"] == [0.0] * 3
+    untrained = res["models"]["sogmp:m"]
+    assert all(w > 0.1 for w in untrained["wmse"]["mean"])          # a random model is far from the truth
+    rows = (out / "metrics.csv").read_text().strip().splitlines()
+    assert rows[0] == "model,metric,horizon,mean,ci95" and len(rows) == 1 + 3 * 4 * 3
+    assert (out / "metrics.png").stat().st_size > 10_000
+
+
+def test_bad_model_and_data_are_one_line_errors(tmp_path, capsys):
+    data = static_dataset(tmp_path / "static")
+    assert sogmp(["eval", "--data", str(data), "--model", str(tmp_path / "nope.pt"), "--out", str(tmp_path / "o")]) == 2
+    assert "nope.pt" in capsys.readouterr().err
+    assert sogmp(["eval", "--data", str(tmp_path / "missing"), "--model", "last-frame", "--out", str(tmp_path / "o")]) == 2
+    assert "missing" in capsys.readouterr().err
