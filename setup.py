@@ -14,6 +14,7 @@ setup(
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/models", glob("models/*.pt") + glob("models/*.json")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
+        ("share/" + package_name + "/data", glob("data/*.bag")),
     ],
     python_requires=">=3.10",
     # A ROS install brings rclpy and the message packages; torch is not pinned (a Jetson brings its own).

@@ -1,8 +1,12 @@
 """`sogmp demo`: what `make demo` runs.
 
-A short lobby simulation through the shared pipeline: the 10 observed scans compensated into the
-robot frame predicted 0.6 s ahead, the SOGMP++ local static map, and -- when a packaged model is
-present -- the prediction mean and standard deviation of 8 samples, written as PNG figures.
+1. Replay of the shipped demo bag (``data/demo_jackal.bag``: a simulated outdoor run recorded with
+   SCAND's Jackal topic names in ROS 1 format) with the shipped SOGMP++ model, through
+   ``sogmp replay --preset scand-jackal``: ``out/demo/predictions/`` (ROS 2 bag), ``preview.gif``,
+   ``metrics.json``. On a CPU this predicts on every 5th full buffer (``--every``) to stay short.
+2. ``pipeline.png``: one window of a lobby simulation through the pipeline -- the 10 observed scans
+   compensated into the frame predicted 0.6 s ahead, the local static map, and the prediction mean
+   and standard deviation of 8 samples.
 """
 from __future__ import annotations
 
@@ -18,6 +22,8 @@ def add_arguments(p):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--horizon", type=int, default=6)
     p.add_argument("--samples", type=int, default=8)
+    p.add_argument("--every", type=int, default=5, help="replay: predict on every k-th full buffer")
+    p.add_argument("--bag", default=None, help="bag to replay (default: the shipped demo bag)")
 
 
 def run(args) -> int:
@@ -81,6 +87,20 @@ def run(args) -> int:
     fig.savefig(png, dpi=100)
     plt.close(fig)
     print(f"wrote {png}")
+    if trained:
+        from ..paths import share_dir
+        from ..tools.replay import PRESETS, replay, summary_line
+        bag = Path(args.bag) if args.bag else next((p for p in (share_dir() / "data" / "demo_jackal.bag",
+                                                                  Path(__file__).resolve().parents[2] / "data" /
+                                                                  "demo_jackal.bag") if p.exists()), None)
+        if bag is None:
+            print("sogmp demo: the demo bag data/demo_jackal.bag is missing", file=sys.stderr)
+            return 2
+        pre = PRESETS["scand-jackal"]
+        res = replay(bag, out, pred, scan_topic=pre["scan_topic"], odom_topic=pre["odom_topic"], samples=args.samples,
+                     horizon=args.horizon, seed=args.seed, every=args.every, progress=True)
+        print(f"replay of {bag} (--preset scand-jackal, SOGMP++): " + summary_line(res))
+        print("wrote " + ", ".join(str(f) for f in res.files))
     occ = float(obs.grids[0].mean()) * 100
     print(f"demo: {occ:.1f}% of observed cells occupied, local map {int(obs.local_map.sum())} static cells"
           + (f", mean prediction max {float(result.mean.max()):.2f}" if trained else "")
