@@ -1,8 +1,6 @@
 """The predictor as a user runs it: colcon-built, started from install/, fed over DDS, stopped with SIGINT.
 Also the launch file: it compiles and every executable, parameter and config file it names exists."""
 import ast
-import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -16,27 +14,9 @@ import pytest
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
-COLCON = Path(sys.executable).parent / "colcon"
-IGNORE = shutil.ignore_patterns(".venv", ".git", "build", "install", "log", "out", "__pycache__", "*.egg-info",
-                                ".pytest_cache", ".whl", ".gl")
 LAUNCH = REPO / "launch" / "sogmp.launch.py"
 
 pytestmark = pytest.mark.timeout(120)
-
-
-@pytest.fixture(scope="module")
-def colcon_ws(tmp_path_factory):
-    """The package built by colcon in a fresh workspace (same approach as test_package_colcon.py)."""
-    if not COLCON.exists():
-        pytest.fail(f"colcon not found at {COLCON}: install requirements-dev.txt (make venv)")
-    ws = tmp_path_factory.mktemp("ws")
-    shutil.copytree(REPO, ws / "src" / "sogmp_ros", ignore=IGNORE)
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "AMENT_PREFIX_PATH", "COLCON_PREFIX_PATH")}
-    env["PATH"] = f"{Path(sys.executable).parent}:{env.get('PATH', '')}"
-    proc = subprocess.run([str(COLCON), "build", "--base-paths", "src"], cwd=ws, env=env,
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    return ws, env
 
 
 @pytest.fixture(scope="module")

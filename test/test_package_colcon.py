@@ -1,29 +1,11 @@
 """The package builds as a ROS workspace does (colcon, ament_python) and its executables run."""
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-COLCON = Path(sys.executable).parent / "colcon"
-IGNORE = shutil.ignore_patterns(".venv", ".git", "build", "install", "log", "out", "__pycache__", "*.egg-info",
-                                ".pytest_cache", ".whl", ".gl")
-
-
-@pytest.fixture(scope="session")
-def colcon_ws(tmp_path_factory):
-    if not COLCON.exists():
-        pytest.fail(f"colcon not found at {COLCON}: install requirements-dev.txt (make venv)")
-    ws = tmp_path_factory.mktemp("ws")
-    shutil.copytree(REPO, ws / "src" / "sogmp_ros", ignore=IGNORE)
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "AMENT_PREFIX_PATH", "COLCON_PREFIX_PATH")}
-    proc = subprocess.run([str(COLCON), "build", "--base-paths", "src"], cwd=ws, env=env,
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    return ws, env
 
 
 def test_colcon_install_layout(colcon_ws):

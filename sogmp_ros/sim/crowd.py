@@ -272,7 +272,6 @@ class Crowd:
         """
         p = self.params
         rb = p.body_radius
-        n = self.n
         x, y = self.pos[:, 0], self.pos[:, 1]
         # pedestrian-pedestrian: push both apart by half the overlap
         dx = x[:, None] - x[None, :]  # x_p - x_q
