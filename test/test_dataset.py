@@ -218,10 +218,7 @@ def test_sim_same_seed_gives_byte_identical_dataset(tmp_path):
 
 
 def test_sim_cli_errors(tmp_path, capsys):
-    sim, a = _sim_args(["--navigate", "--mode", "dwa"])
-    assert sim.run(a) == 2
-    assert "not implemented yet" in capsys.readouterr().err
-    _, a = _sim_args(["--frames", "10"])
+    sim, a = _sim_args(["--frames", "10"])
     assert sim.run(a) == 2
     assert "nothing to write" in capsys.readouterr().err
     (tmp_path / "x").mkdir()

@@ -6,7 +6,9 @@ Examples::
     sogmp sim --scenario lobby --frames 300 --seed 1 --bag demo.bag --bag-format ros1 --topics scand-jackal
     sogmp sim --frames 200 --preview lobby.gif
 
-``--navigate`` (planner trials, with ``--mode/--trials/--json``) is reserved for the planner issue.
+    sogmp sim --navigate --mode dwa_pu --peds 35 --trials 10 --seed 0 --json nav.json
+
+``--navigate`` runs closed-loop planner trials instead (see sogmp_ros/planner/navigate.py).
 """
 from __future__ import annotations
 
@@ -71,11 +73,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     g.add_argument("--workers", type=_positive_int, default=1,
                    help="processes simulating episodes in parallel (output is identical for any count)")
-    g = parser.add_argument_group("navigation trials (reserved, not implemented yet)")
-    g.add_argument("--navigate", action="store_true", help="run planner trials (planner issue; not implemented yet)")
-    g.add_argument("--mode", choices=("dwa", "dwa_p", "dwa_pu"), default=None, help=argparse.SUPPRESS)
-    g.add_argument("--trials", type=int, default=None, help=argparse.SUPPRESS)
-    g.add_argument("--json", type=Path, default=None, help=argparse.SUPPRESS)
+    from sogmp_ros.planner.navigate import add_navigate_arguments
+    add_navigate_arguments(parser.add_argument_group("navigation trials (--navigate)"))
 
 
 def _error(msg: str, code: int = 1) -> int:
@@ -180,8 +179,8 @@ class _Preview:
 
 def run(args) -> int:
     if args.navigate or args.mode or args.trials or args.json:
-        return _error("--navigate (planner trials with --mode/--trials/--json) is not implemented yet; "
-                      "it comes with the planner issue", 2)
+        from sogmp_ros.planner.navigate import run_cli
+        return run_cli(args)
     if args.out is None and args.bag is None and args.preview is None:
         return _error("nothing to write: give --out DIR, --bag PATH and/or --preview GIF", 2)
     if args.peds is not None and args.peds < 0:

@@ -1,10 +1,353 @@
-"""The `planner` executable (`ros2 run sogmp_ros planner`)."""
+"""The `planner` executable (`ros2 run sogmp_ros planner`): node ``sogmp_planner``.
+
+ROS glue around the ROS-free planner core (:mod:`sogmp_ros.planner`):
+
+    odom (Odometry) ─────────┐
+    scan (LaserScan) ────────┤                                        ┌─ cmd_vel (Twist)
+    goal_pose (PoseStamped) ─┼─ 10 Hz timer: CostmapBuilder + DWAPlanner ─┤
+    prediction/mean ─────────┤   (mode dwa | dwa_p | dwa_pu)              └─ costmap (OccupancyGrid, for RViz)
+    prediction/std ──────────┘
+
+* QoS: odom and scan with the sensor-data profile; the prediction grids reliable + transient-local
+  depth 1 (as the predictor publishes them); goal_pose reliable depth 10.
+* Frames: grids, goal and the costmap are in the odometry frame (the Odometry header's frame_id);
+  a goal or grid in another frame is rejected with a warning (no TF lookups). The scan is taken to
+  be in the robot frame at the robot's centre (as the predictor assumes) and is placed at the
+  latest odometry pose.
+* Safety: zero twist when the goal is reached (the goal is then cleared), when odometry or the scan
+  is missing for more than ``input_timeout`` (0.5 s, node clock, i.e. receipt time) while a goal is
+  active, and when no admissible trajectory exists (after at most ``recovery_time`` s of rotating in
+  place). Prediction grids whose stamp is more than ``prediction_timeout`` (1 s) older than the
+  latest scan's stamp are ignored (the planner then runs on the observed layer only).
+* Without a goal the node publishes nothing on cmd_vel (teleoperation is not overridden).
+
+Parameters (declared read-only with descriptions and ranges; defaults in config/planner.yaml):
+``mode``, ``control_frequency``, ``input_timeout``, ``prediction_timeout``, ``publish_costmap``, every
+field of :class:`~sogmp_ros.planner.dwa.DWAConfig` and :class:`~sogmp_ros.planner.costmap.CostmapConfig`.
+"""
+from __future__ import annotations
+
+import array
+import math
 import sys
+import time
+from dataclasses import fields
+
+import numpy as np
+
+from ..planner.costmap import MODES, CostmapBuilder, CostmapConfig
+from ..planner.dwa import DWAConfig, DWAPlanner
+
+NODE_NAME = "sogmp_planner"
+
+_DESCRIPTIONS = {
+    "max_vel_x": "maximum forward speed (m/s)", "min_vel_x": "minimum forward speed (m/s; 0: no reversing)",
+    "max_vel_theta": "maximum yaw rate (rad/s)", "acc_lim_x": "forward acceleration limit (m/s^2)",
+    "acc_lim_theta": "yaw acceleration limit (rad/s^2)",
+    "control_period": "time the dynamic window spans (s; the control period)",
+    "sim_time": "forward simulation horizon of each (v, w) sample (s)", "sim_dt": "forward simulation step (s)",
+    "vx_samples": "forward speed samples in the dynamic window", "vtheta_samples": "yaw rate samples in the window",
+    "goal_weight": "cost per m of geodesic distance from the trajectory end to the local goal",
+    "align_weight": "cost per m of geodesic distance from the forward point (heading term)",
+    "forward_point_distance": "forward point ahead of the trajectory end (m)",
+    "path_weight": "cost per m from the global path (unused: the node has a goal, no path)",
+    "obstacle_weight": "cost per unit of the normalised costmap cost along the trajectory",
+    "obstacle_score": "mean | max of the costmap costs along a trajectory",
+    "field_cost_weight": "goal field edges weigh length x (1 + this x cost / 252): progress around costly cells",
+    "speed_weight": "cost per unit of (max_vel_x - v) / max_vel_x",
+    "xy_goal_tolerance": "goal reached within this distance (m)",
+    "lookahead": "local goal at most this far along the line to the goal (m)",
+    "window_margin": "local goal stays this far inside the costmap window (m)",
+    "field_stride": "geodesic goal field at this many costmap cells per field cell",
+    "recovery_time": "rotate-in-place recovery at most this long before stopping (s)",
+    "recovery_vel_theta": "yaw rate of the rotate-in-place recovery (rad/s)",
+    "size": "side of the rolling local costmap (m)", "resolution": "costmap resolution (m/cell)",
+    "robot_radius": "circular footprint radius = inscribed radius (m)",
+    "inflation_radius": "inflation of observed obstacles ends here (m)",
+    "cost_scaling_factor": "exponential decay of the inflation cost (1/m)",
+    "obstacle_range": "scan returns further away do not mark obstacles (m)",
+    "prediction_threshold": "mean-grid cells with p above this get a Gaussian cost",
+    "uncertainty_threshold": "std-grid cells with sigma above this get a Gaussian cost (sigma <= 0.5)",
+    "gaussian_amplitude": "Gaussian cost at a predicted/uncertain cell (0..252, below lethal)",
+    "gaussian_covariance": "isotropic variance of the Gaussian cost (m^2)",
+    "gaussian_cutoff": "Gaussian costs below this are dropped",
+}
 
 
-def main(argv=None) -> int:
-    print("sogmp_ros planner: not implemented yet in this version", file=sys.stderr)
-    return 2
+class StartupError(RuntimeError):
+    """A parameter problem found at start-up (one line)."""
+
+
+def stamp_seconds(stamp) -> float:
+    return int(stamp.sec) + 1e-9 * int(stamp.nanosec)
+
+
+try:  # the node class needs rclpy at class definition time
+    from rclpy.node import Node as _Node
+except ImportError:  # pragma: no cover
+    _Node = object
+
+
+class PlannerNode(_Node):
+    """``sogmp_planner`` (module docstring). ``**node_kwargs`` go to rclpy's Node."""
+
+    def __init__(self, **node_kwargs):
+        from geometry_msgs.msg import PoseStamped, Twist
+        from nav_msgs.msg import OccupancyGrid, Odometry
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+        from sensor_msgs.msg import LaserScan
+
+        super().__init__(NODE_NAME, **node_kwargs)
+        try:
+            self.params = self._declare_parameters()
+            p = self.params
+            if p["mode"] not in MODES:
+                raise StartupError(f"parameter mode={p['mode']!r}: expected one of {', '.join(MODES)}")
+            try:
+                self.dwa_cfg = DWAConfig.from_dict(p)
+                self.costmap_cfg = CostmapConfig.from_dict(p)
+            except ValueError as e:
+                raise StartupError(str(e)) from None
+        except Exception:
+            self.destroy_node()
+            raise
+        self.mode = p["mode"]
+        self.builder = CostmapBuilder(self.costmap_cfg, self.mode)
+        self.planner = DWAPlanner(self.dwa_cfg)
+        self._Twist, self._OccupancyGrid = Twist, OccupancyGrid
+        self.odom = None      # (pose [3], vel [2], frame_id, receipt s)
+        self.scan = None      # (ranges, angles, range_min, range_max, stamp s, receipt s)
+        self.grids = {"mean": None, "std": None}   # name -> (GridMessage, stamp s, frame_id)
+        self.goal = None      # [2]
+        self.state = "idle"   # idle | driving | stale | recovery | blocked
+        self.last_result = None
+        self.counts: dict = {}
+        self._last_warn: dict = {}
+
+        grid_qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub_cmd = self.create_publisher(Twist, "cmd_vel", 10)
+        self.pub_costmap = self.create_publisher(OccupancyGrid, "costmap", grid_qos)
+        self.create_subscription(Odometry, "odom", self._on_odom, qos_profile_sensor_data)
+        self.create_subscription(LaserScan, "scan", self._on_scan, qos_profile_sensor_data)
+        self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10)
+        self.create_subscription(OccupancyGrid, "prediction/mean", lambda m: self._on_grid("mean", m), grid_qos)
+        self.create_subscription(OccupancyGrid, "prediction/std", lambda m: self._on_grid("std", m), grid_qos)
+        self.timer = self.create_timer(1.0 / p["control_frequency"], self._control)
+        self.get_logger().info(
+            f"mode {self.mode} (layers: observed{''.join(' + ' + x for x in MODES[self.mode])}); "
+            f"{p['control_frequency']:g} Hz; max {self.dwa_cfg.max_vel_x} m/s; "
+            f"costmap {self.costmap_cfg.size} m at {self.costmap_cfg.resolution} m")
+
+    # ------------------------------------------------------------------ parameters
+    def _declare_parameters(self) -> dict:
+        from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+        from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+
+        def frange(lo, hi):
+            return {"floating_point_range": [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]}
+
+        spec = [
+            ("mode", "dwa_pu", "dwa (observed obstacles) | dwa_p (+ prediction) | dwa_pu (+ prediction and "
+                               "uncertainty)", {"additional_constraints": "dwa, dwa_p, dwa_pu"}),
+            ("control_frequency", 10.0, "control loop rate (Hz)", frange(0.5, 100.0)),
+            ("input_timeout", 0.5, "stop when odometry or the scan is older than this (s, receipt time)",
+             frange(0.01, 10.0)),
+            ("prediction_timeout", 1.0, "ignore prediction grids older than this relative to the latest scan (s)",
+             frange(0.0, 10.0)),
+            ("publish_costmap", True, "publish the combined costmap on `costmap` every cycle", {}),
+        ]
+        for cls in (DWAConfig, CostmapConfig):
+            for f in fields(cls):
+                default = f.default
+                if isinstance(default, str):
+                    extra = {"additional_constraints": "mean, max"}
+                elif isinstance(default, int) and not isinstance(default, bool):
+                    extra = {"integer_range": [IntegerRange(from_value=1, to_value=1000, step=1)]}
+                else:
+                    default = float(default)
+                    lo = -10.0 if f.name in ("min_vel_x",) else 0.0
+                    extra = frange(lo, 1000.0)
+                spec.append((f.name, default, _DESCRIPTIONS.get(f.name, f.name), extra))
+        out = {}
+        for name, default, text, extra in spec:
+            desc = ParameterDescriptor(description=text, read_only=True, **extra)
+            try:
+                value = self.declare_parameter(name, default, desc).value
+            except (InvalidParameterTypeException, InvalidParameterValueException) as e:
+                raise StartupError(f"parameter {name}: {' '.join(str(e).split())}") from None
+            out[name] = value
+        return out
+
+    # ------------------------------------------------------------------ input
+    def _warn(self, code: str, message: str, period: float = 5.0) -> None:
+        self.counts[code] = self.counts.get(code, 0) + 1
+        now = time.monotonic()
+        if now - self._last_warn.get(code, -math.inf) >= period:
+            self._last_warn[code] = now
+            self.get_logger().warning(message)
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_odom(self, msg) -> None:
+        from ..core.transforms import quaternion_to_yaw
+        p, q, tw = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
+        yaw = quaternion_to_yaw(q.x, q.y, q.z, q.w)
+        pose = np.array([p.x, p.y, yaw], dtype=np.float64)
+        vel = np.array([tw.linear.x, tw.angular.z], dtype=np.float64)
+        if not (np.all(np.isfinite(pose)) and np.all(np.isfinite(vel))):
+            self._warn("odom_nonfinite", f"{self.resolve_topic_name('odom')}: Odometry with non-finite pose or "
+                                         f"twist rejected")
+            return
+        self.odom = (pose, vel, msg.header.frame_id or "odom", self._now())
+
+    def _on_scan(self, msg) -> None:
+        n = len(msg.ranges)
+        if n == 0 or not (math.isfinite(msg.angle_min) and math.isfinite(msg.angle_increment)) \
+                or msg.angle_increment == 0.0:
+            self._warn("bad_scan", f"{self.resolve_topic_name('scan')}: LaserScan with {n} ranges, angle_min "
+                                   f"{msg.angle_min}, angle_increment {msg.angle_increment} rejected")
+            return
+        ranges = np.asarray(msg.ranges, dtype=np.float64)
+        angles = msg.angle_min + np.arange(n) * msg.angle_increment
+        self.scan = (ranges, angles, float(msg.range_min), float(msg.range_max), stamp_seconds(msg.header.stamp),
+                     self._now())
+
+    def _on_goal(self, msg) -> None:
+        frame = msg.header.frame_id
+        odom_frame = self.odom[2] if self.odom is not None else None
+        if frame and odom_frame and frame != odom_frame:
+            self._warn("goal_frame", f"{self.resolve_topic_name('goal_pose')}: goal in frame {frame!r} rejected; "
+                                     f"expected the odometry frame {odom_frame!r} (no TF lookups)", 0.0)
+            return
+        g = np.array([msg.pose.position.x, msg.pose.position.y], dtype=np.float64)
+        if not np.all(np.isfinite(g)):
+            self._warn("goal_nonfinite", f"{self.resolve_topic_name('goal_pose')}: non-finite goal rejected", 0.0)
+            return
+        self.goal = g
+        self.planner.reset()
+        self.state = "driving"
+        self.get_logger().info(f"new goal ({g[0]:.2f}, {g[1]:.2f}) in {frame or odom_frame or 'odom'}")
+
+    def _on_grid(self, name: str, msg) -> None:
+        from ..core.occgrid import GridMessage
+        from ..core.transforms import quaternion_to_yaw
+        topic = self.resolve_topic_name(f"prediction/{name}")
+        info = msg.info
+        w, h = int(info.width), int(info.height)
+        if w * h == 0 or len(msg.data) != w * h or not info.resolution > 0:
+            self._warn(f"bad_{name}", f"{topic}: OccupancyGrid {w} x {h} with {len(msg.data)} values and resolution "
+                                      f"{info.resolution} rejected")
+            return
+        o = info.origin
+        g = GridMessage(width=w, height=h, resolution=float(info.resolution), origin_x=float(o.position.x),
+                        origin_y=float(o.position.y),
+                        origin_yaw=quaternion_to_yaw(o.orientation.x, o.orientation.y, o.orientation.z,
+                                                     o.orientation.w),
+                        data=np.frombuffer(bytes(msg.data), dtype=np.int8) if isinstance(msg.data, (bytes, bytearray))
+                        else np.asarray(msg.data, dtype=np.int8))
+        self.grids[name] = (g, stamp_seconds(msg.header.stamp), msg.header.frame_id)
+
+    # ------------------------------------------------------------------ control
+    def _publish(self, v: float, w: float) -> None:
+        t = self._Twist()
+        t.linear.x, t.angular.z = float(v), float(w)
+        self.pub_cmd.publish(t)
+
+    def _fresh_grid(self, name: str, scan_stamp: float, frame: str):
+        item = self.grids[name]
+        if item is None:
+            return None
+        g, stamp, gframe = item
+        if gframe and gframe != frame:
+            self._warn(f"{name}_frame", f"{self.resolve_topic_name('prediction/' + name)}: grid in frame "
+                                        f"{gframe!r}, odometry in {frame!r}: ignored")
+            return None
+        if scan_stamp - stamp > self.params["prediction_timeout"]:
+            self._warn(f"{name}_stale", f"{self.resolve_topic_name('prediction/' + name)}: grid {scan_stamp - stamp:.2f} s "
+                                        f"older than the scan: ignored (planning on observed obstacles)")
+            return None
+        return g
+
+    def _control(self) -> None:
+        if self.goal is None:
+            return
+        now = self._now()
+        timeout = self.params["input_timeout"]
+        missing = [name for name, item, i in (("odom", self.odom, 3), ("scan", self.scan, 5))
+                   if item is None or now - item[i] > timeout]
+        if missing:
+            self.state = "stale"
+            self._publish(0.0, 0.0)
+            self._warn("stale_input", f"stopping: no {' and no '.join(self.resolve_topic_name(m) for m in missing)} "
+                                      f"for more than {timeout} s")
+            return
+        pose, vel, frame, _ = self.odom
+        ranges, angles, rmin, rmax, scan_stamp, _ = self.scan
+        mean = self._fresh_grid("mean", scan_stamp, frame) if "prediction" in MODES[self.mode] else None
+        std = self._fresh_grid("std", scan_stamp, frame) if "uncertainty" in MODES[self.mode] else None
+        cm = self.builder.build(pose, ranges, angles, mean, std, range_min=rmin, range_max=rmax)
+        res = self.planner.plan(pose, vel, cm, self.goal, now)
+        self.last_result = res
+        self._publish(res.v, res.w)
+        if self.params["publish_costmap"]:
+            self.pub_costmap.publish(self._costmap_msg(cm, frame))
+        if res.status == "goal_reached":
+            self.get_logger().info(f"goal ({self.goal[0]:.2f}, {self.goal[1]:.2f}) reached")
+            self.goal = None
+            self.state = "idle"
+        elif res.status in ("recovery", "blocked"):
+            self.state = res.status
+            self._warn(res.status, "no admissible trajectory: " + ("rotating in place" if res.status == "recovery"
+                                                                    else "stopped"))
+        else:
+            self.state = "driving"
+
+    def _costmap_msg(self, cm, frame: str):
+        g = cm.to_grid_message()
+        msg = self._OccupancyGrid()
+        msg.header.frame_id = frame
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.info.map_load_time = msg.header.stamp
+        msg.info.resolution = float(g.resolution)
+        msg.info.width, msg.info.height = int(g.width), int(g.height)
+        msg.info.origin.position.x, msg.info.origin.position.y = float(g.origin_x), float(g.origin_y)
+        msg.info.origin.orientation.w = 1.0
+        msg.data = array.array("b", g.data.astype(np.int8).tobytes())
+        return msg
+
+
+def main(args=None) -> int:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    rclpy.init(args=args)
+    try:
+        node = PlannerNode()
+    except StartupError as e:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f"cannot start: {e}")
+        rclpy.try_shutdown()
+        return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        rclpy.try_shutdown()
+        return 0
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        try:
+            if rclpy.ok():
+                node._publish(0.0, 0.0)   # leave the robot stopped
+        except Exception:
+            pass
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
 
 
 if __name__ == "__main__":

@@ -1,0 +1,405 @@
+"""Closed-loop navigation trials in the crowd simulator (``sogmp sim --navigate``).
+
+The robot of :class:`sogmp_ros.sim.runner.Simulation` is driven by :class:`PlannerController` (a
+sim :class:`~sogmp_ros.sim.robot.Controller`): every 10 Hz frame it builds the local costmap from
+the frame's scan (and, in ``dwa_p`` / ``dwa_pu``, from the latest SOGMP prediction) and runs one
+DWA cycle. Everything runs on the simulator's clock; nothing waits for wall time.
+
+Predictor in the loop: the last ``history`` frames (scan, odometry pose, velocity) go through the
+shared :class:`~sogmp_ros.core.pipeline.Predictor` (``horizon`` 6 = 0.6 s ahead, ``samples`` maps)
+every ``predict_every`` frames, seeded by ``seeded_generator(seed, stamp)``. Mean and std are encoded
+exactly as the predictor node publishes them (INTERFACES.md: ``GridMessage`` with the rotated
+origin at the predicted pose, mean round(100 p), std round(200 sigma)), so the costmap reads the
+same bytes as on the ROS topics. Grids older than ``prediction_timeout`` are ignored. CPU inference
+takes ~1-3 s per call on a busy 2-core machine, so ``predict_every`` (default 5 = 2 Hz) and
+``samples`` (default 4) trade fidelity for run time; the paper's setting is 8 samples every frame.
+
+Trials (seeded): trial k runs simulator episode k of ``Simulation(seed=seed)`` (robot start and crowd
+from ``SeedSequence([seed, k])``); the goal is a roadmap node whose roadmap distance from the start
+is in ``goal_distance`` (drawn from ``SeedSequence([seed, k, 1])``), the roadmap route is the global
+path, and the robot starts facing its first waypoint. The robot stands still for ``history``
+frames (the predictor's window fills; identical in every mode), then the trial clock starts.
+A trial succeeds when the robot gets within the planner's ``xy_goal_tolerance`` of the goal within
+``time_limit`` seconds without a collision (a move the simulator refused: the robot disc touching a
+wall or a pedestrian body); a collision ends the trial. The three modes see the same seeds, starts,
+goals and crowds and use the same planner; only the costmap layers differ (``costmap.MODES``).
+
+Figures (paper appendix B.3 metrics): success rate; average time, path length and speed
+(length / time) over the successful trials.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import warnings
+from collections import deque
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..core.occgrid import GridMessage, to_grid_message
+from .costmap import MODES, CostmapBuilder, CostmapConfig, check_mode
+from .dwa import DWAConfig, DWAPlanner, DWAResult
+
+
+def load_planner_config(path=None) -> tuple[DWAConfig, CostmapConfig, dict]:
+    """config/planner.yaml (ROS params format) -> (DWAConfig, CostmapConfig, all parameters)."""
+    import yaml
+
+    from ..paths import config_file
+
+    path = config_file("planner.yaml") if path is None else path
+    try:
+        with open(path) as f:
+            doc = yaml.safe_load(f) or {}
+        params = dict(doc["sogmp_planner"]["ros__parameters"])
+    except (OSError, KeyError, TypeError, yaml.YAMLError) as e:
+        raise ValueError(f"{path}: not a planner parameter file with sogmp_planner.ros__parameters "
+                         f"({type(e).__name__}: {e})") from None
+    return DWAConfig.from_dict(params), CostmapConfig.from_dict(params), params
+
+
+def load_predictor(model_path=None, device: str = "cpu", log=print, precision: str = "fp32"):
+    """The SOGMP predictor for the loop -> (Predictor, description). ``model_path`` None: the packaged
+    sogmp model if present, else a clear warning and a random-weights model (seeded, deterministic)."""
+    import torch
+
+    from ..core.models import SOGMP, ModelConfig, load_model
+    from ..core.pipeline import Predictor
+    from ..paths import packaged_model
+
+    if model_path is None:
+        path = packaged_model("sogmp")
+        if not path.is_file():
+            log(f"WARNING: no packaged sogmp model at {path}: using a RANDOM-WEIGHTS model; the prediction "
+                f"layers are meaningless (pass --model PATH once a trained model exists)")
+            gen_state = torch.random.get_rng_state()
+            torch.manual_seed(0)
+            model = SOGMP(ModelConfig(model_type="sogmp"))
+            torch.random.set_rng_state(gen_state)
+            return Predictor(model, device=device, precision=precision), "random weights (no packaged model)"
+        model_path = path
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model, _card = load_model(model_path)   # ModelLoadError: one line naming the file
+    return Predictor(model, device=device, precision=precision), str(model_path)
+
+
+class PredictionRunner:
+    """Keeps the last ``history`` frames and runs the predictor every ``predict_every`` frames."""
+
+    def __init__(self, predictor, layout, history: int = 10, horizon: int = 6, samples: int = 4,
+                 predict_every: int = 5, seed: int = 0):
+        if predict_every < 1 or samples < 1 or horizon < 1:
+            raise ValueError(f"predict_every ({predict_every}), samples ({samples}) and horizon ({horizon}) must be >= 1")
+        self.predictor, self.layout = predictor, layout
+        self.history, self.horizon, self.samples = history, horizon, samples
+        self.predict_every, self.seed = predict_every, seed
+        self.reset()
+
+    def reset(self) -> None:
+        self.frames: deque = deque(maxlen=self.history)
+        self.count = 0
+        self.mean: GridMessage | None = None
+        self.std: GridMessage | None = None
+        self.stamp = -math.inf
+        self.calls = 0
+
+    def observe(self, stamp: float, ranges, pose, velocity) -> bool:
+        """Add one frame; predict when due and the window is full. Returns True if it predicted."""
+        import torch
+
+        from ..core.pipeline import seeded_generator
+
+        self.frames.append((np.asarray(ranges, np.float32), np.asarray(pose, np.float32),
+                            np.asarray(velocity, np.float32)))
+        self.count += 1
+        if len(self.frames) < self.history or (self.count - self.history) % self.predict_every:
+            return False
+        r = torch.from_numpy(np.stack([f[0] for f in self.frames]))[None]
+        p = torch.from_numpy(np.stack([f[1] for f in self.frames]))[None]
+        v = torch.from_numpy(np.stack([f[2] for f in self.frames]))[None]
+        gen = seeded_generator(self.seed, int(round(stamp * 1e9)))
+        pred = self.predictor.predict(r, self.layout, p, v, horizon=self.horizon, num_samples=self.samples,
+                                      generator=gen)
+        ref = pred.observation.reference[0].double().cpu().numpy()
+        grid = self.predictor.grid
+        self.mean = to_grid_message(pred.mean[0], ref, grid, "probability")
+        self.std = to_grid_message(pred.std[0], ref, grid, "std")
+        self.stamp = stamp
+        self.calls += 1
+        return True
+
+
+class PlannerController:
+    """Sim controller: costmap + DWA towards ``goal`` along ``path`` (the ``target`` argument of the
+    Controller interface is ignored). ``clock`` returns the simulator time; ``hold`` makes it record
+    frames for the predictor but command zero."""
+
+    def __init__(self, mode: str, planner_cfg: DWAConfig = DWAConfig(), costmap_cfg: CostmapConfig = CostmapConfig(),
+                 runner: PredictionRunner | None = None, clock=None, prediction_timeout: float = 1.0):
+        self.mode = check_mode(mode)
+        if MODES[mode] and runner is None:
+            raise ValueError(f"mode {mode} needs a predictor (PredictionRunner)")
+        self.builder = CostmapBuilder(costmap_cfg, mode)
+        self.planner = DWAPlanner(planner_cfg)
+        self.runner = runner if MODES[mode] else None
+        self.clock = clock or (lambda: 0.0)
+        self.prediction_timeout = prediction_timeout
+        self.goal = None
+        self.path = None
+        self.hold = True
+        self.last: DWAResult | None = None
+        self.statuses: dict = {}
+
+    def set_goal(self, goal, path=None) -> None:
+        self.goal = np.asarray(goal, dtype=np.float64)
+        self.path = None if path is None else np.asarray(path, dtype=np.float64)
+        self.planner.reset()
+        self.statuses = {}
+
+    def compute(self, pose, velocity, ranges, angles, target) -> tuple[float, float]:
+        now = float(self.clock())
+        if self.runner is not None:
+            self.runner.observe(now, ranges, pose, velocity)
+        if self.hold or self.goal is None:
+            return 0.0, 0.0
+        mean = std = None
+        if self.runner is not None and now - self.runner.stamp <= self.prediction_timeout + 1e-9:
+            mean, std = self.runner.mean, self.runner.std
+        cm = self.builder.build(pose, ranges, angles, mean, std)
+        self.last = self.planner.plan(pose, velocity, cm, self.goal, now, self.path)
+        self.statuses[self.last.status] = self.statuses.get(self.last.status, 0) + 1
+        return self.last.v, self.last.w
+
+
+@dataclass
+class NavigationConfig:
+    mode: str = "dwa_pu"
+    scenario: str = "lobby"
+    num_peds: int | None = 35
+    trials: int = 10
+    seed: int = 0
+    time_limit: float = 60.0              # s per trial
+    goal_distance: tuple = (4.0, 7.0)     # m along the roadmap
+    predict_every: int = 5                # frames between predictions (1 = every frame, the paper)
+    samples: int = 4                      # SOGMP samples per prediction (paper: 8)
+    horizon: int = 6                      # prediction steps (0.6 s, the paper's setting)
+    prediction_timeout: float = 1.0       # s, older grids are ignored
+    model_path: str | None = None
+    device: str = "cpu"
+    precision: str = "fp32"               # fp32 | bf16 (CPU with AMX: ~1.6x faster here)
+
+
+@dataclass
+class TrialResult:
+    trial: int
+    success: bool
+    outcome: str                          # success | collision | timeout
+    time: float                           # s until the goal (or the end of the trial)
+    length: float                         # m travelled
+    speed: float                          # m/s, length / time
+    start: list = field(default_factory=list)
+    goal: list = field(default_factory=list)
+    statuses: dict = field(default_factory=dict)
+    predictions: int = 0
+
+
+def pick_goal(scenario, start_xy: np.ndarray, rng: np.random.Generator, goal_distance) -> tuple[np.ndarray, np.ndarray]:
+    """A roadmap node at roadmap distance in ``goal_distance`` from the start -> (goal [2], path [P, 2])."""
+    rm = scenario.roadmap
+    d = np.hypot(*(rm.nodes - start_xy[None]).T)
+    order = np.argsort(d)[:12]
+    vis = scenario.line_of_sight(np.repeat(start_xy[None], len(order), 0), rm.nodes[order])
+    s = int(order[np.argmax(vis)]) if vis.any() else int(order[0])
+    total = rm.dist[s] + d[s]
+    lo, hi = goal_distance
+    cand = np.flatnonzero((total >= lo) & (total <= hi) & np.isfinite(total))
+    if len(cand) == 0:
+        cand = np.flatnonzero(np.isfinite(total) & (total >= min(lo, np.nanmax(total[np.isfinite(total)]))))
+    g = int(rng.choice(cand))
+    nodes = rm.nodes[rm.path(s, g)]
+    return nodes[-1].copy(), np.vstack([start_xy[None], nodes])
+
+
+def run_trials(cfg: NavigationConfig, planner_cfg: DWAConfig | None = None, costmap_cfg: CostmapConfig | None = None,
+               progress: bool = False, log=print, predictor=None) -> dict:
+    """Run ``cfg.trials`` seeded trials in one mode -> summary dict (figures + per-trial records).
+
+    ``predictor``: a ready :class:`~sogmp_ros.core.pipeline.Predictor` (or anything with its
+    ``predict``/``grid``/``model`` API) instead of loading ``cfg.model_path``."""
+    from ..core.scan import ScanLayout
+    from ..sim.robot import wrap_angle
+    from ..sim.runner import Simulation
+
+    check_mode(cfg.mode)
+    if cfg.trials < 1:
+        raise ValueError(f"trials must be >= 1, got {cfg.trials}")
+    if cfg.predict_every * 0.1 > cfg.prediction_timeout + 1e-9:
+        raise ValueError(f"predict_every {cfg.predict_every} frames is longer than the prediction timeout "
+                         f"{cfg.prediction_timeout} s: every grid would be stale before the next one")
+    if planner_cfg is None or costmap_cfg is None:
+        p, c, _ = load_planner_config()
+        planner_cfg, costmap_cfg = planner_cfg or p, costmap_cfg or c
+    sim = Simulation(cfg.scenario, seed=cfg.seed, num_peds=cfg.num_peds)
+    lid = sim.lidar
+    layout = ScanLayout.from_fields(lid.angle_min, lid.angle_increment, lid.num_beams, lid.range_min, lid.range_max)
+    runner, model_note = None, "none (mode dwa)"
+    history = 10
+    if MODES[cfg.mode]:
+        if predictor is None:
+            predictor, model_note = load_predictor(cfg.model_path, cfg.device, log=log, precision=cfg.precision)
+        else:
+            model_note = f"given ({type(predictor).__name__})"
+        history = int(getattr(predictor.model.cfg, "history", 10) or 10)
+        runner = PredictionRunner(predictor, layout, history=history, horizon=cfg.horizon, samples=cfg.samples,
+                                  predict_every=cfg.predict_every, seed=cfg.seed)
+    ctrl = PlannerController(cfg.mode, planner_cfg, costmap_cfg, runner, clock=lambda: sim.time,
+                             prediction_timeout=cfg.prediction_timeout)
+    sim.controller = ctrl
+    max_steps = int(round(cfg.time_limit / sim.dt))
+    results: list[TrialResult] = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=cfg.trials, desc=f"navigate {cfg.mode}", unit="trial", dynamic_ncols=True, file=sys.stderr)
+    for k in range(cfg.trials):
+        sim.reset(episode=k, length=max_steps + history + 10, start_time=0.0)
+        rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, k, 1]))
+        start = sim.robot.pose[:2].copy()
+        goal, path = pick_goal(sim.scenario, start, rng, cfg.goal_distance)
+        ahead = path[1] if np.hypot(*(path[1] - start)) > 0.3 or len(path) < 3 else path[2]
+        sim.robot.pose[2] = float(wrap_angle(math.atan2(ahead[1] - start[1], ahead[0] - start[0])))
+        sim.odom_pose = sim.robot.pose.copy()
+        if runner is not None:
+            runner.reset()
+        ctrl.set_goal(goal, path)
+        ctrl.hold = True
+        for _ in range(history):          # stand still while the predictor's window fills
+            sim.step()
+        ctrl.hold = False
+        length, outcome, steps = 0.0, "timeout", max_steps
+        for i in range(max_steps):
+            prev = sim.robot.pose[:2].copy()
+            sim.step()
+            length += float(np.hypot(*(sim.robot.pose[:2] - prev)))
+            if sim.collided:
+                outcome, steps = "collision", i + 1
+                break
+            if np.hypot(*(sim.robot.pose[:2] - goal)) < planner_cfg.xy_goal_tolerance:
+                outcome, steps = "success", i + 1
+                break
+        t = steps * sim.dt
+        results.append(TrialResult(k, outcome == "success", outcome, round(t, 3), round(length, 4),
+                                   round(length / t if t > 0 else 0.0, 4), start.round(4).tolist(),
+                                   goal.round(4).tolist(), dict(ctrl.statuses),
+                                   runner.calls if runner is not None else 0))
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(success=f"{sum(r.success for r in results)}/{len(results)}")
+    if bar is not None:
+        bar.close()
+    ok = [r for r in results if r.success]
+
+    def avg(xs):
+        return round(float(np.mean(xs)), 4) if xs else None
+
+    return {
+        "mode": cfg.mode, "scenario": cfg.scenario, "peds": sim.num_peds, "trials": cfg.trials, "seed": cfg.seed,
+        "success_rate": round(len(ok) / len(results), 4),
+        "average_time_s": avg([r.time for r in ok]),
+        "average_length_m": avg([r.length for r in ok]),
+        "average_speed_mps": avg([r.speed for r in ok]),
+        "collisions": sum(r.outcome == "collision" for r in results),
+        "timeouts": sum(r.outcome == "timeout" for r in results),
+        "model": model_note, "layers": ["observed", *MODES[cfg.mode]],
+        "settings": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()},
+        "planner": asdict(planner_cfg), "costmap": asdict(costmap_cfg),
+        "per_trial": [asdict(r) for r in results],
+    }
+
+
+def format_summary(s: dict) -> str:
+    def f(x, spec):
+        return "n/a" if x is None else format(x, spec)
+    return (f"mode {s['mode']}: success rate {s['success_rate']:.2f} ({round(s['success_rate'] * s['trials'])}/"
+            f"{s['trials']}; {s['collisions']} collisions, {s['timeouts']} timeouts), "
+            f"average time {f(s['average_time_s'], '.2f')} s, average length {f(s['average_length_m'], '.2f')} m, "
+            f"average speed {f(s['average_speed_mps'], '.2f')} m/s (averages over successful trials); "
+            f"predictor: {s['model']}")
+
+
+# ------------------------------------------------------------------------------------------------ CLI
+def add_navigate_arguments(g) -> None:
+    """The ``sogmp sim --navigate`` flags (``--scenario``, ``--seed`` and ``--peds`` are the sim's own)."""
+    from pathlib import Path
+
+    g.add_argument("--navigate", action="store_true",
+                   help="run closed-loop planner trials (random seeded start/goal pairs) instead of writing data; "
+                        "prints success rate, average time, path length and speed")
+    g.add_argument("--mode", choices=tuple(MODES), default=None,
+                   help="planner costmap layers: dwa (observed), dwa_p (+ prediction), dwa_pu (+ prediction and "
+                        "uncertainty; default)")
+    g.add_argument("--trials", type=int, default=None, help="number of trials (default 10)")
+    g.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the figures and per-trial records")
+    g.add_argument("--model", default=None, metavar="PATH",
+                   help="SOGMP model file for dwa_p/dwa_pu (default: the packaged sogmp model; random weights "
+                        "with a warning when there is none)")
+    g.add_argument("--predict-every", type=int, default=5, metavar="K",
+                   help="run the predictor every K frames (default 5 = 2 Hz; 1 = every frame as in the paper; "
+                        "CPU inference takes ~1-3 s per call)")
+    g.add_argument("--samples", type=int, default=4, metavar="S",
+                   help="SOGMP samples per prediction (default 4; the paper uses 8)")
+    g.add_argument("--precision", choices=("fp32", "bf16"), default="fp32",
+                   help="predictor precision on the CPU (bf16 needs AMX/AVX512-BF16; ~1.6x faster here)")
+    g.add_argument("--time-limit", type=float, default=60.0, metavar="SEC", help="seconds per trial (default 60)")
+    g.add_argument("--goal-distance", type=float, nargs=2, default=(4.0, 7.0), metavar=("MIN", "MAX"),
+                   help="start-goal distance along the roadmap in m (default 4 7)")
+    g.add_argument("--planner-config", default=None, metavar="YAML",
+                   help="planner parameters (default: config/planner.yaml)")
+
+
+def run_cli(args) -> int:
+    """``sogmp sim --navigate ...`` -> exit code."""
+    import json
+
+    def error(msg: str, code: int = 2) -> int:
+        print(f"sogmp sim: error: {msg}", file=sys.stderr)
+        return code
+
+    if not args.navigate:
+        return error("--mode/--trials/--json are navigation flags: add --navigate")
+    trials = 10 if args.trials is None else args.trials
+    if trials < 1:
+        return error(f"--trials must be >= 1, got {trials}")
+    if args.peds is not None and args.peds < 0:
+        return error(f"--peds must be >= 0, got {args.peds}")
+    if args.predict_every < 1 or args.samples < 1:
+        return error("--predict-every and --samples must be >= 1")
+    if not (args.time_limit > 0 and math.isfinite(args.time_limit)):
+        return error(f"--time-limit must be > 0, got {args.time_limit}")
+    lo, hi = args.goal_distance
+    if not 0 < lo <= hi:
+        return error(f"--goal-distance needs 0 < MIN <= MAX, got {lo} {hi}")
+    try:
+        planner_cfg, costmap_cfg, _ = load_planner_config(args.planner_config)
+    except ValueError as e:
+        return error(str(e), 1)
+    cfg = NavigationConfig(mode=args.mode or "dwa_pu", scenario=args.scenario, num_peds=args.peds, trials=trials,
+                           seed=args.seed, time_limit=args.time_limit, goal_distance=(lo, hi),
+                           predict_every=args.predict_every, samples=args.samples, model_path=args.model,
+                           precision=args.precision)
+    from ..core.models import ModelLoadError
+    try:
+        summary = run_trials(cfg, planner_cfg, costmap_cfg, progress=True,
+                             log=lambda m: print(m, file=sys.stderr))
+    except ModelLoadError as e:
+        return error(str(e), 1)
+    except ValueError as e:
+        return error(str(e))
+    print(format_summary(summary))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(summary, indent=1) + "\n")
+        print(f"json: {args.json}")
+    return 0

@@ -1,0 +1,120 @@
+"""Closed-loop navigation trials in the simulator (tiny, seeded runs)."""
+import argparse
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+from sogmp_ros.core.grid import DEFAULT_GRID
+from sogmp_ros.planner.navigate import NavigationConfig, format_summary, load_predictor, run_trials
+
+SMALL = dict(scenario="lobby", num_peds=35, trials=2, time_limit=20.0, goal_distance=(3.0, 5.0))
+
+
+class FakePredictor:
+    """The Predictor API with a fixed answer: mean = ``p`` everywhere, std 0; counts its calls."""
+
+    def __init__(self, p=0.0):
+        self.p = p
+        self.grid = DEFAULT_GRID
+        self.model = SimpleNamespace(cfg=SimpleNamespace(history=10))
+        self.calls = []
+
+    def predict(self, ranges, layout, poses, velocities, horizon=6, num_samples=8, generator=None):
+        assert ranges.shape == (1, 10, layout.num_beams) and poses.shape == (1, 10, 3)
+        self.calls.append((horizon, num_samples))
+        mean = torch.full((1, *DEFAULT_GRID.shape), float(self.p))
+        return SimpleNamespace(mean=mean, std=torch.zeros_like(mean),
+                               observation=SimpleNamespace(reference=poses[:, -1].double()))
+
+
+@pytest.fixture(scope="module")
+def dwa_run():
+    return run_trials(NavigationConfig(mode="dwa", seed=3, **SMALL))
+
+
+def strip(summary):
+    """The figures and per-trial outcomes (not the settings or predictor bookkeeping)."""
+    keys = ("success_rate", "average_time_s", "average_length_m", "average_speed_mps", "collisions", "timeouts")
+    trials = [{k: v for k, v in t.items() if k not in ("predictions",)} for t in summary["per_trial"]]
+    return {k: summary[k] for k in keys}, trials
+
+
+def test_same_seed_same_figures(dwa_run):
+    again = run_trials(NavigationConfig(mode="dwa", seed=3, **SMALL))
+    assert strip(again) == strip(dwa_run)
+    s = dwa_run
+    assert s["trials"] == 2 and len(s["per_trial"]) == 2 and s["peds"] == 35
+    for t in s["per_trial"]:
+        assert t["outcome"] in ("success", "collision", "timeout")
+        assert t["success"] == (t["outcome"] == "success")
+        assert 0 < t["time"] <= 20.0 and t["length"] >= 0
+        assert t["speed"] == pytest.approx(t["length"] / t["time"], abs=1e-3)
+        assert t["speed"] <= 0.5 + 1e-6                          # the planner's max_vel_x
+        dist = np.hypot(*(np.array(t["goal"]) - np.array(t["start"])))
+        assert dist <= 5.0 + 1e-6                                # goal within the roadmap distance range
+        if t["success"]:
+            assert t["length"] >= dist - 0.3 - 1e-6             # at least the straight line less the tolerance
+    ok = [t for t in s["per_trial"] if t["success"]]
+    assert s["success_rate"] == len(ok) / 2
+    if ok:
+        assert s["average_time_s"] == pytest.approx(np.mean([t["time"] for t in ok]), abs=1e-3)
+    other = run_trials(NavigationConfig(mode="dwa", seed=4, **{**SMALL, "trials": 1}))
+    assert other["per_trial"][0]["start"] != s["per_trial"][0]["start"]   # a different seed, other trials
+    assert "success rate" in format_summary(s) and "average speed" in format_summary(s)
+
+
+def test_modes_differ_only_in_the_costmap_layers(dwa_run):
+    # a predictor that sees nothing: dwa_p and dwa_pu must drive exactly as dwa does
+    for mode in ("dwa_p", "dwa_pu"):
+        fake = FakePredictor(0.0)
+        s = run_trials(NavigationConfig(mode=mode, seed=3, predict_every=4, samples=3, **SMALL), predictor=fake)
+        assert strip(s) == strip(dwa_run), mode
+        assert s["layers"] == ["observed", "prediction"] + (["uncertainty"] if mode == "dwa_pu" else [])
+        # the predictor ran every 4th frame once its 10-frame window was full, with the given budget
+        frames = [10 + round(t["time"] / 0.1) for t in s["per_trial"]]
+        assert len(fake.calls) == sum((f - 10) // 4 + 1 for f in frames)
+        assert set(fake.calls) == {(6, 3)}
+    # a predictor that sees an obstacle everywhere changes what dwa_p does (same seeds, same trials)
+    s = run_trials(NavigationConfig(mode="dwa_p", seed=3, predict_every=4, samples=3, **SMALL),
+                   predictor=FakePredictor(1.0))
+    assert strip(s) != strip(dwa_run)
+
+
+def test_missing_packaged_model_warns_and_uses_random_weights(monkeypatch, tmp_path):
+    import sogmp_ros.paths as paths
+    monkeypatch.setattr(paths, "packaged_model", lambda t: tmp_path / "missing" / "sogmp.pt")
+    said = []
+    pred, note = load_predictor(None, log=said.append)
+    assert "random weights" in note and len(said) == 1 and "RANDOM-WEIGHTS" in said[0]
+    pred2, _ = load_predictor(None, log=said.append)
+    for a, b in zip(pred.model.state_dict().values(), pred2.model.state_dict().values()):
+        assert torch.equal(a, b)                                  # seeded: the same random model each time
+    from sogmp_ros.core.models import ModelLoadError
+    with pytest.raises(ModelLoadError, match="nope.pt"):
+        load_predictor(str(tmp_path / "nope.pt"))
+
+
+def test_cli_prints_the_figures_and_writes_json(tmp_path, capsys):
+    from sogmp_ros.cli import sim
+
+    parser = argparse.ArgumentParser()
+    sim.add_arguments(parser)
+    out = tmp_path / "nav.json"
+    args = parser.parse_args(["--navigate", "--mode", "dwa", "--peds", "10", "--trials", "1", "--seed", "1",
+                              "--time-limit", "15", "--goal-distance", "3", "4", "--json", str(out)])
+    assert sim.run(args) == 0
+    text = capsys.readouterr().out
+    assert "mode dwa: success rate" in text and "average time" in text and "average length" in text
+    s = json.loads(out.read_text())
+    assert s["mode"] == "dwa" and s["trials"] == 1 and s["peds"] == 10 and s["settings"]["time_limit"] == 15.0
+    assert s["planner"]["max_vel_x"] == 0.5 and s["costmap"]["gaussian_amplitude"] == 200.0
+    # flags without --navigate, and bad values, are one-line errors
+    assert sim.run(parser.parse_args(["--trials", "3"])) == 2
+    assert sim.run(parser.parse_args(["--navigate", "--trials", "0"])) == 2
+    assert sim.run(parser.parse_args(["--navigate", "--mode", "dwa_p", "--model", str(tmp_path / "x.pt"),
+                                      "--trials", "1"])) == 1
+    err = capsys.readouterr().err
+    assert "add --navigate" in err and "--trials must be >= 1" in err and "x.pt" in err

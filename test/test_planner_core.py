@@ -1,0 +1,288 @@
+"""Planner core (ROS-free): costmap layers, DWA pieces, behaviour in small kinematic loops."""
+import functools
+import math
+
+import numpy as np
+import pytest
+
+from sogmp_ros.core.occgrid import GridMessage, to_grid_message
+from sogmp_ros.planner import INSCRIBED, LETHAL, CostmapBuilder, CostmapConfig, DWAConfig, DWAPlanner
+from sogmp_ros.planner.costmap import inflate, window_origin
+from sogmp_ros.planner.dwa import dynamic_window, rollout, sample_window
+from sogmp_ros.sim.lidar import cast_rays
+from sogmp_ros.sim.robot import unicycle_step
+
+ANGLES = np.linspace(-np.pi, np.pi, 720, endpoint=False)
+
+
+def scan_of(pose, segments):
+    return cast_rays(np.asarray(pose)[None, :2], np.asarray(pose)[None, 2], ANGLES, segments)[0]
+
+
+def wall(x0, y0, x1, y1):
+    """A thin two-sided wall (both orientations so the ray cast sees it from either side)."""
+    return np.array([[x0, y0, x1, y1], [x1, y1, x0, y0]], dtype=np.float64)
+
+
+def blob_grids(center, radius, ring=None, pose=(0.0, 0.0, 0.0), p=0.9, sigma=0.3):
+    """Mean grid with p inside a disc (world frame) and a std grid with sigma on a ring around it,
+    both for the robot at ``pose`` (INTERFACES.md geometry)."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    gx, gy = np.meshgrid((np.arange(64) + 0.5) * 0.1, -3.2 + (np.arange(64) + 0.5) * 0.1, indexing="ij")
+    wx, wy = pose[0] + c * gx - s * gy, pose[1] + s * gx + c * gy
+    d = np.hypot(wx - center[0], wy - center[1])
+    mean = np.where(d <= radius, p, 0.0)
+    std = np.where((d > radius) & (d <= (ring or radius)), sigma, 0.0)
+    return to_grid_message(mean, pose), to_grid_message(std, pose, encoding="std")
+
+
+def drive(mode, steps, goal, segments=None, grids=(None, None), v0=0.0, planner_cfg=DWAConfig(),
+          costmap_cfg=CostmapConfig()):
+    """Kinematic closed loop at 10 Hz: returns poses [steps+1, 3] and the final status."""
+    b, p = CostmapBuilder(costmap_cfg, mode), DWAPlanner(planner_cfg)
+    pose, vel = np.zeros(3), np.array([v0, 0.0])
+    poses, status = [pose], None
+    for k in range(steps):
+        r = scan_of(pose, segments) if segments is not None else None
+        cm = b.build(pose, r, ANGLES if r is not None else None, *grids)
+        res = p.plan(pose, vel, cm, goal, 0.1 * k)
+        status = res.status
+        if status == "goal_reached":
+            break
+        if res.best >= 0:   # the command's own trajectory is admissible on this costmap
+            assert (cm.lookup(res.trajectory[1:, 0], res.trajectory[1:, 1]) < INSCRIBED).all()
+        vel = np.array([res.v, res.w])
+        pose = unicycle_step(pose, res.v, res.w, 0.1)
+        poses.append(pose)
+    return np.array(poses), status
+
+
+# ------------------------------------------------------------------------------------------ pieces
+def test_dynamic_window_and_samples():
+    cfg = DWAConfig(max_vel_x=0.5, acc_lim_x=1.0, acc_lim_theta=2.0, control_period=0.1, max_vel_theta=1.0,
+                    vx_samples=3, vtheta_samples=5)
+    assert dynamic_window(0.3, 0.0, cfg) == pytest.approx((0.2, 0.4, -0.2, 0.2))
+    assert dynamic_window(0.45, 0.95, cfg) == pytest.approx((0.35, 0.5, 0.75, 1.0))
+    assert dynamic_window(0.0, 0.0, cfg)[:2] == pytest.approx((0.0, 0.1))       # no reversing
+    s = sample_window(0.3, 0.0, cfg)
+    assert sorted(set(np.round(s[:, 0], 6))) == [0.2, 0.3, 0.4]
+    assert sorted(set(np.round(s[:, 1], 6))) == [-0.2, -0.1, 0.0, 0.1, 0.2]
+    assert len(s) == 15
+
+
+def test_rollout_is_the_exact_arc():
+    tr = rollout([1.0, 2.0, 0.5], np.array([[0.5, 0.5], [0.4, 0.0], [0.0, 1.0]]), 1.5, 0.1)
+    assert tr.shape == (3, 16, 3)
+    th = 0.5 + 0.75   # radius v/w = 1 m
+    assert tr[0, -1] == pytest.approx([1.0 + math.sin(th) - math.sin(0.5), 2.0 - math.cos(th) + math.cos(0.5), th])
+    assert tr[1, -1] == pytest.approx([1.0 + 0.6 * math.cos(0.5), 2.0 + 0.6 * math.sin(0.5), 0.5])
+    assert tr[2, -1] == pytest.approx([1.0, 2.0, 2.0])
+    assert tr[:, 0] == pytest.approx(np.tile([1.0, 2.0, 0.5], (3, 1)))
+
+
+def test_inflation_values_by_hand():
+    cfg = CostmapConfig(resolution=0.05, robot_radius=0.2, inflation_radius=0.55, cost_scaling_factor=10.0)
+    lethal = np.zeros((41, 41), bool)
+    lethal[20, 20] = True
+    c = inflate(lethal, 0.05, cfg)
+    assert c[20, 20] == LETHAL
+    assert c[20, 24] == INSCRIBED                                   # 0.20 m: inscribed
+    assert c[20, 25] == round(252 * math.exp(-10 * 0.05))           # 0.25 m: 153
+    assert c[20, 30] == round(252 * math.exp(-10 * 0.30))           # 0.50 m: 13
+    assert c[20, 32] == 0                                           # 0.60 m > inflation radius
+
+
+def test_rolling_window_snaps_to_the_resolution():
+    cfg = CostmapConfig(size=8.0, resolution=0.05)
+    ox, oy = window_origin(1.23, -0.51, cfg)
+    assert (ox, oy) == pytest.approx((-2.8, -4.55))
+    cm = CostmapBuilder(cfg, "dwa").build([1.23, -0.51, 0.3], np.array([1.0]), np.array([0.0]))
+    assert cm.cost.shape == (160, 160)
+    # the hit at 1 m straight ahead of the robot (heading 0.3) is lethal in the odometry frame
+    assert cm.lookup(1.23 + math.cos(0.3), -0.51 + math.sin(0.3)) == LETHAL
+
+
+# ------------------------------------------------------------------------------------------ layers
+def test_gaussian_prediction_layer_values_and_never_lethal():
+    mean, std = blob_grids((2.0, 0.0), 0.2)
+    cm = CostmapBuilder(CostmapConfig(), "dwa_p").build([0.0, 0.0, 0.0], None, None, mean, std)
+    pred = cm.layers["prediction"]
+    assert pred.max() == 200 and cm.cost.max() == 200                 # amplitude, below inscribed
+    assert cm.lookup(2.0, 0.0) == 200
+    # 0.5 m beyond the outermost occupied cell centre (x = 2.15 m): 200 exp(-0.5^2 / (2 * 0.25)) = 121
+    assert cm.lookup(2.15 + 0.5 + 0.025, 0.0) == pytest.approx(200 * math.exp(-0.5), abs=4)
+    # cutoff 10: 200 exp(-d^2 / 0.5) < 10 for d > 1.224 m
+    assert cm.lookup(2.15 + 1.30, 0.0) == 0 and cm.lookup(2.15 + 1.15, 0.0) > 10
+
+
+def test_rotated_grid_origin_lands_where_the_world_geometry_says():
+    yaw, ox, oy = 2.3, 1.0, -0.5
+    data = np.zeros((64, 64), np.int8)          # [i, j]
+    data[12, 40] = 100
+    msg = GridMessage(width=64, height=64, resolution=0.1, origin_x=ox, origin_y=oy, origin_yaw=yaw,
+                      data=np.ascontiguousarray(data.T).ravel())
+    # cell (col 12, row 40): local (1.25, 4.05) rotated by 2.3 rad about the origin
+    wx = ox + math.cos(yaw) * 1.25 - math.sin(yaw) * 4.05
+    wy = oy + math.sin(yaw) * 1.25 + math.cos(yaw) * 4.05
+    assert msg.cell_to_world(12, 40) == pytest.approx((wx, wy))
+    cm = CostmapBuilder(CostmapConfig(), "dwa_p").build([0.0, 0.0, 0.0], None, None, msg, None)
+    layer = cm.layers["prediction"]
+    assert cm.lookup(wx, wy, "prediction") == 200
+    cx, cy = cm.cell_centers()
+    hot = layer == 200
+    # the peak cells are exactly the costmap cells whose centres fall into that rotated 0.1 m cell
+    col, row, inside = msg.world_to_cell(cx, cy)
+    assert np.array_equal(hot, inside & (col == 12) & (row == 40))
+    assert np.hypot(cx[hot] - wx, cy[hot] - wy).max() < 0.0708
+    # 1 m away the Gaussian reads 200 exp(-1 / 0.5) = 27 (+- the cell extent)
+    assert 20 <= cm.lookup(wx + 1.0, wy, "prediction") <= 36
+    # the same through to_grid_message: a robot-frame point lands at the world point of the pose
+    pose = (3.0, 1.0, -0.8)
+    g = np.zeros((64, 64))
+    g[30, 10] = 1.0                              # robot frame (3.05, -2.15)
+    m2 = to_grid_message(g, pose)
+    px = pose[0] + math.cos(pose[2]) * 3.05 - math.sin(pose[2]) * -2.15
+    py = pose[1] + math.sin(pose[2]) * 3.05 + math.cos(pose[2]) * -2.15
+    cm2 = CostmapBuilder(CostmapConfig(), "dwa_p").build(pose, None, None, m2, None)
+    assert cm2.lookup(px, py, "prediction") == 200
+
+
+def test_unknown_and_low_cells_add_nothing_and_thresholds_apply():
+    vals = np.full((64, 64), 0.49)
+    vals[20:30, 20:30] = np.nan                   # unknown (-1 on the wire): robot frame x 2..3, y -1.2..-0.2
+    msg = to_grid_message(vals, (0, 0, 0))
+    assert msg.data.min() == -1
+    cm = CostmapBuilder(CostmapConfig(prediction_threshold=0.5), "dwa_p").build([0, 0, 0], None, None, msg, None)
+    assert cm.cost.max() == 0
+    cm = CostmapBuilder(CostmapConfig(prediction_threshold=0.48), "dwa_p").build([0, 0, 0], None, None, msg, None)
+    assert cm.lookup(1.0, 1.0) == 200
+    # the unknown block is not occupied: its centre cell (2.525, -0.675) is 0.5 m from the nearest
+    # occupied costmap cell centre -> 200 exp(-0.5^2 / 0.5) = 121
+    assert cm.lookup(2.52, -0.68) == round(200 * math.exp(-0.5))
+
+
+def test_modes_differ_only_by_layers():
+    pose = [0.3, -0.2, 0.4]
+    mean, std = blob_grids((2.0, 0.5), 0.3, ring=0.8, pose=pose)
+    r = scan_of(pose, wall(1.0, -2.0, 1.0, -0.5))
+    out = {m: CostmapBuilder(CostmapConfig(), m).build(pose, r, ANGLES, mean, std) for m in ("dwa", "dwa_p", "dwa_pu")}
+    obs = out["dwa"].layers["observed"]
+    assert obs.max() == LETHAL
+    for m, cm in out.items():
+        assert np.array_equal(cm.layers["observed"], obs)
+    assert set(out["dwa"].layers) == {"observed"} and np.array_equal(out["dwa"].cost, obs)
+    assert np.array_equal(out["dwa_p"].cost, np.maximum(obs, out["dwa_p"].layers["prediction"]))
+    assert np.array_equal(out["dwa_pu"].layers["prediction"], out["dwa_p"].layers["prediction"])
+    assert np.array_equal(out["dwa_pu"].cost, np.maximum.reduce([obs, out["dwa_pu"].layers["prediction"],
+                                                                 out["dwa_pu"].layers["uncertainty"]]))
+    assert (out["dwa_pu"].cost >= out["dwa_p"].cost).all() and (out["dwa_pu"].cost > out["dwa_p"].cost).any()
+    with pytest.raises(ValueError, match="mode"):
+        CostmapBuilder(CostmapConfig(), "dwa_x")
+
+
+# ------------------------------------------------------------------------------------------ DWA behaviour
+def test_reaches_a_goal_around_a_static_wall():
+    seg = wall(2.0, -1.5, 2.0, 1.5)                 # 3 m wall across the straight line to the goal
+    poses, status = drive("dwa", 250, np.array([4.0, 0.0]), seg)
+    assert status == "goal_reached"
+    assert np.hypot(*(poses[-1, :2] - [4.0, 0.0])) < 0.3
+    assert np.abs(poses[:, 1]).max() > 1.5          # it went around an end of the wall
+    # the disc never touched the wall: distance of the centre to the segment
+    x, y = poses[:, 0], poses[:, 1]
+    d = np.where(np.abs(y) <= 1.5, np.abs(x - 2.0), np.hypot(x - 2.0, np.abs(y) - 1.5))
+    assert d.min() > 0.2 - 0.05                     # robot radius less the 0.05 m cell discretisation
+
+
+def test_never_picks_a_trajectory_through_a_lethal_cell():
+    seg = wall(0.9, -1.0, 0.9, 1.0)                 # wall 0.9 m ahead while driving at 0.5 m/s
+    pose = np.zeros(3)
+    cm = CostmapBuilder(CostmapConfig(), "dwa").build(pose, scan_of(pose, seg), ANGLES)
+    res = DWAPlanner(DWAConfig()).plan(pose, [0.5, 0.0], cm, [3.0, 0.0], 0.0)
+    hits = (cm.lookup(res.trajectories[:, 1:, 0], res.trajectories[:, 1:, 1]) >= INSCRIBED).any(axis=1)
+    assert hits.any() and (~hits).any()            # some samples run into the wall, some do not
+    assert np.array_equal(res.admissible, ~hits)
+    assert np.isinf(res.costs[hits]).all() and np.isfinite(res.costs[~hits]).all()
+    assert res.status == "ok" and not hits[res.best]
+    assert (res.v, res.w) == tuple(res.samples[res.best])
+
+
+def test_boxed_in_rotates_for_a_bounded_time_then_stops():
+    seg = np.concatenate([wall(0.3, -1, 0.3, 1), wall(-0.3, -1, -0.3, 1), wall(-1, 0.3, 1, 0.3), wall(-1, -0.3, 1, -0.3)])
+    pose = np.zeros(3)
+    cm = CostmapBuilder(CostmapConfig(robot_radius=0.2), "dwa").build(pose, scan_of(pose, seg), ANGLES)
+    p = DWAPlanner(DWAConfig(recovery_time=0.3, recovery_vel_theta=0.6))
+    goal = [0.0, 3.0]                                # to the left: rotate counter-clockwise
+    out = [p.plan(pose, [0.2, 0.0], cm, goal, t) for t in (10.0, 10.1, 10.2, 10.35, 11.0)]
+    assert [r.status for r in out] == ["recovery"] * 3 + ["blocked"] * 2
+    assert all(not r.admissible.any() for r in out)
+    assert [(r.v, r.w) for r in out] == [(0.0, 0.6)] * 3 + [(0.0, 0.0)] * 2
+    # an open costmap ends the recovery state
+    free = CostmapBuilder(CostmapConfig(), "dwa").build(pose, None, None)
+    assert p.plan(pose, [0.0, 0.0], free, goal, 11.1).status == "ok"
+    assert p.plan(pose, [0.2, 0.0], cm, goal, 11.2).status == "recovery"   # the timer started again
+
+
+def test_goal_reached_stops():
+    cm = CostmapBuilder(CostmapConfig(), "dwa").build([1.0, 1.0, 0.0], None, None)
+    r = DWAPlanner(DWAConfig(xy_goal_tolerance=0.3)).plan([1.0, 1.0, 0.0], [0.4, 0.3], cm, [1.2, 1.1], 0.0)
+    assert (r.status, r.v, r.w) == ("goal_reached", 0.0, 0.0)
+
+
+BLOB = np.array([1.8, 0.1])        # a predicted pedestrian just left of the straight line to the goal
+BLOB_GRIDS = blob_grids(BLOB, 0.25, ring=0.6)   # mean: p 0.9 inside 0.25 m; std: sigma 0.3 out to 0.6 m
+
+
+@functools.lru_cache(maxsize=None)
+def blob_run(mode):
+    """The same drive past the blob in each mode -> (min distance to the blob centre, status)."""
+    poses, status = drive(mode, 150, np.array([4.0, 0.0]), grids=BLOB_GRIDS, v0=0.3)
+    return float(np.hypot(poses[:, 0] - BLOB[0], poses[:, 1] - BLOB[1]).min()), status
+
+
+def test_predicted_obstacle_shifts_the_trajectory_away():
+    # without the prediction layer DWA drives through the predicted (non-lethal) cells; with it the
+    # robot keeps away and still reaches the goal
+    (d0, s0), (dp, sp) = blob_run("dwa"), blob_run("dwa_p")
+    assert s0 == sp == "goal_reached"
+    assert d0 < 0.25                             # straight through the predicted cells
+    assert dp > 0.25 + 0.3                       # around them, with room to spare
+    # the first command already turns away from the blob (to the right, w < 0), at the window's edge
+    goal = np.array([4.0, 0.0])
+    cm = CostmapBuilder(CostmapConfig(), "dwa_p").build([0.0, 0.0, 0.0], None, None, *BLOB_GRIDS)
+    plain = CostmapBuilder(CostmapConfig(), "dwa").build([0.0, 0.0, 0.0], None, None, *BLOB_GRIDS)
+    w_p = DWAPlanner(DWAConfig()).plan([0.0, 0.0, 0.0], [0.3, 0.0], cm, goal, 0.0).w
+    w_0 = DWAPlanner(DWAConfig()).plan([0.0, 0.0, 0.0], [0.3, 0.0], plain, goal, 0.0).w
+    assert w_p == pytest.approx(-0.2) and abs(w_0) < 0.06
+
+
+def test_predicted_obstacle_never_blocks():
+    # corridor 1 m wide, fully covered by a predicted obstacle: the robot still drives through it
+    seg = np.concatenate([wall(-1, 0.5, 6, 0.5), wall(-1, -0.5, 6, -0.5)])
+    grids = blob_grids((2.0, 0.0), 0.6)
+    poses, status = drive("dwa_p", 120, np.array([4.0, 0.0]), seg, grids=grids, v0=0.3)
+    assert status == "goal_reached"
+    assert ((poses[:, 0] > 1.5) & (poses[:, 0] < 2.5)).any()   # it crossed the predicted region
+
+
+def test_uncertainty_layer_adds_clearance():
+    (dp, sp), (du, su) = blob_run("dwa_p"), blob_run("dwa_pu")
+    assert sp == su == "goal_reached"
+    assert du > dp + 0.1
+    # the std ring alone (no mean grid) also pushes the robot off the line
+    poses, _ = drive("dwa_pu", 60, np.array([4.0, 0.0]), grids=(None, BLOB_GRIDS[1]), v0=0.3)
+    assert poses[-1, 0] > BLOB[0] + 0.3          # it is past the blob ...
+    assert np.hypot(poses[:, 0] - BLOB[0], poses[:, 1] - BLOB[1]).min() > 0.6   # ... with clearance
+
+
+def test_bad_config_and_input_are_one_line_errors():
+    with pytest.raises(ValueError, match="gaussian_amplitude"):
+        CostmapConfig(gaussian_amplitude=253)
+    with pytest.raises(ValueError, match="max_vel_x"):
+        DWAConfig(max_vel_x=0.0)
+    with pytest.raises(ValueError, match="obstacle_score"):
+        DWAConfig(obstacle_score="sum")
+    cm = CostmapBuilder(CostmapConfig(), "dwa").build([0, 0, 0], None, None)
+    with pytest.raises(ValueError, match="non-finite"):
+        DWAPlanner().plan([0, 0, math.nan], [0, 0], cm, [1, 0], 0.0)
+    with pytest.raises(ValueError, match="ranges"):
+        CostmapBuilder(CostmapConfig(), "dwa").build([0, 0, 0], np.ones(5), np.ones(4))
