@@ -30,7 +30,6 @@ setup(
     maintainer_email="dev@sogmp-ros.invalid",
     description="Stochastic occupancy grid map prediction (SOGMP / SOGMP++) for ROS 2",
     license="MIT",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "predictor = sogmp_ros.nodes.predictor:main",
