@@ -45,3 +45,23 @@ def replay_table(paths: dict, metrics=("wmse", "ssim", "ospa")) -> str:
 if __name__ == "__main__":
     for a in sys.argv[1:]:
         print(eval_table(a))
+
+
+def target_checks(path) -> list[str]:
+    """The issue's targets on one eval: models vs the compensated last frame, SOGMP++ vs SOGMP."""
+    res = json.loads(Path(path).read_text())
+    ms = res["models"]
+    base = ms.get("last-frame")
+    names = [n for n in ms if n not in ("last-frame", "last-frame-nemc")]
+    out = []
+    H = res["horizons"]
+    for n in names:
+        w = [h + 1 for h in range(H) if ms[n]["wmse"]["mean"][h] < base["wmse"]["mean"][h]]
+        o = [h + 1 for h in range(2, H) if ms[n]["ospa"]["mean"][h] < base["ospa"]["mean"][h]]
+        out.append(f"{n}: WMSE below last-frame at {len(w)}/{H} horizons {w}; OSPA below at {len(o)}/{H - 2} of h3..h{H} {o}")
+    pp = next((n for n in names if n.startswith("sogmp++")), None)
+    s = next((n for n in names if n.startswith("sogmp:")), None)
+    if pp and s:
+        hs = [h + 1 for h in range(5, H) if ms[pp]["ssim"]["mean"][h] >= ms[s]["ssim"]["mean"][h]]
+        out.append(f"SOGMP++ SSIM >= SOGMP at {len(hs)}/{H - 5} of h6..h{H} {hs}")
+    return out
