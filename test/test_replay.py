@@ -208,7 +208,7 @@ def test_play_into_predictor_subprocess(tmp_path, model):
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
     from sogmp_ros.tools.play import play
-    a, lidar = sim_frames(14)
+    a, lidar = sim_frames(16)
     bag = write(tmp_path / "p", "mcap", a, lidar)
     params = tmp_path / "p.yaml"
     params.write_text(f"sogmp_predictor:\n  ros__parameters:\n    model_type: sogmp\n    model_path: '{model}'\n"
@@ -232,7 +232,7 @@ def test_play_into_predictor_subprocess(tmp_path, model):
             time.sleep(0.2)
         assert node.count_subscribers("/scan") >= 1, "predictor did not come up"
         sent = play(bag, "/scan", "/odom", rate=2.0, node=node)
-        assert sent == 28
+        assert sent == 32
         deadline = time.monotonic() + 60
         while not got and time.monotonic() < deadline:
             time.sleep(0.2)

@@ -13,6 +13,7 @@ def add_arguments(p):
     p.add_argument("--odom-topic", default=None, help="Odometry topic in the bag (default /odom or the preset's)")
     p.add_argument("--remap-scan", default=None, help="publish the scans on this topic instead (e.g. scan)")
     p.add_argument("--remap-odom", default=None, help="publish the odometry on this topic instead (e.g. odom)")
+    p.add_argument("--wait", type=float, default=5.0, help="seconds to wait for subscribers before playing (default 5)")
 
 
 def run(args) -> int:
@@ -23,7 +24,8 @@ def run(args) -> int:
     scan_topic = args.scan_topic or preset.get("scan_topic", "/scan")
     odom_topic = args.odom_topic or preset.get("odom_topic", "/odom")
     try:
-        n = play(args.bag, scan_topic, odom_topic, args.rate, args.loop, args.remap_scan, args.remap_odom)
+        n = play(args.bag, scan_topic, odom_topic, args.rate, args.loop, args.remap_scan, args.remap_odom,
+                 wait_for_subscribers=args.wait)
     except (BagError, ValueError) as e:
         print(f"sogmp play: {e}", file=sys.stderr)
         return 2

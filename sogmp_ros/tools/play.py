@@ -39,8 +39,11 @@ def _to_ros(kind: str, m, LaserScan, Odometry):
 
 
 def play(bag, scan_topic="/scan", odom_topic="/odom", rate=1.0, loop=False, out_scan=None, out_odom=None,
-         max_loops: int | None = None, node=None, progress=False) -> int:
-    """Publish; returns the number of messages sent. ``node``: an existing rclpy node (tests)."""
+         max_loops: int | None = None, node=None, progress=False, wait_for_subscribers: float = 5.0) -> int:
+    """Publish; returns the number of messages sent. ``node``: an existing rclpy node (tests).
+
+    A new publisher is not yet matched with the subscribers (DDS discovery), so messages sent at once
+    would be lost: wait up to ``wait_for_subscribers`` seconds for both topics to have one."""
     import rclpy
     from nav_msgs.msg import Odometry
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -55,6 +58,11 @@ def play(bag, scan_topic="/scan", odom_topic="/odom", rate=1.0, loop=False, out_
     pubs = {"scan": node.create_publisher(LaserScan, out_scan or scan_topic, qos),
             "odom": node.create_publisher(Odometry, out_odom or odom_topic, qos)}
     sent, loops = 0, 0
+    deadline = time.monotonic() + wait_for_subscribers
+    while time.monotonic() < deadline and min(p.get_subscription_count() for p in pubs.values()) < 1:
+        time.sleep(0.05)
+    if wait_for_subscribers > 0:
+        time.sleep(0.2)     # matched on our side; give the other side's reader a moment too
     try:
         while True:
             t_bag0 = t_wall0 = None
