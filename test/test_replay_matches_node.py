@@ -75,10 +75,10 @@ def test_replay_and_node_agree(tmp_path):
     finally:
         node.close()
         ex.shutdown()
+        th.join(5)              # the spin thread ends before its nodes go away
         node.destroy_node()
         io.destroy_node()
         rclpy.shutdown(context=ctx)
-        th.join(5)
     assert len(got) == 4, sorted(got)
 
     out = tmp_path / "replay"
