@@ -5,7 +5,9 @@ VPY    := $(VENV)/bin/python
 # The local CPU wheel; on a Jetson or a CUDA machine use: make TORCH_SPEC=torch ...
 TORCH_SPEC ?= torch==2.13.0
 STAMP  := $(VENV)/.sogmp-installed
-PYTEST_ARGS ?=
+# DDS timing on a loaded 2-core machine was seen to fail one test in ~3 runs: rerun a failure once,
+# visibly (the summary lists every rerun), so that a real failure still fails.
+PYTEST_ARGS ?= --reruns 1 --reruns-delay 2 -r fER
 
 .PHONY: venv test demo bench clean
 
