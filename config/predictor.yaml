@@ -10,6 +10,7 @@ sogmp_predictor:
     dt: 0.1                   # frame interval (s); faster lidars are decimated by stamp
     device: "auto"            # auto | cpu | cuda
     precision: "fp32"         # fp32 | bf16 | fp16
+    compile: false            # torch.compile the ConvLSTM gates at start-up (one-off compile; ~1.3x with bf16 on CPU)
     seed: -1                  # >= 0: seeded sampling (replay and node agree)
     publish_debug: false      # also publish prediction/input and prediction/local_map
     max_odom_gap: 0.5         # s: odometry farther than this from a scan is stale (scan skipped)

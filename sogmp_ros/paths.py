@@ -21,6 +21,12 @@ def share_dir() -> Path:
     return _SOURCE_ROOT
 
 
+def demo_bag() -> Path | None:
+    """The shipped demo bag data/demo_jackal.bag (install space or source tree), or None."""
+    return next((p for p in (share_dir() / "data" / "demo_jackal.bag", _SOURCE_ROOT / "data" / "demo_jackal.bag")
+                 if p.is_file()), None)
+
+
 def packaged_model(model_type: str) -> Path:
     """The shipped weights for ``model_type`` (sogmp | sogmp++); $SOGMP_MODELS_DIR overrides."""
     if model_type not in MODEL_FILES:

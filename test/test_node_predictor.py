@@ -395,8 +395,9 @@ def test_parameters_have_descriptors_and_the_config_file_loads(model_files):
         n = h.node
         assert n.cfg["num_samples"] == 3 and n.cfg["horizon"] == 6 and n.cfg["dt"] == 0.1
         assert n.cfg["model_type"] == "sogmp++" and n.cfg["seed"] == -1 and n.cfg["publish_debug"] is False
+        assert n.cfg["compile"] is False and not n.predictor.compiled
         for name in ("model_type", "model_path", "num_samples", "horizon", "history", "dt", "device",
-                     "precision", "seed", "publish_debug"):
+                     "precision", "compile", "seed", "publish_debug"):
             d = n.describe_parameter(name)
             assert d.description and d.read_only, name
         assert n.describe_parameter("num_samples").integer_range[0].from_value == 1

@@ -88,3 +88,25 @@ def test_bad_precision_and_shapes_rejected():
         Predictor(model, precision="fp16", device="cpu")
     with pytest.raises(ValueError, match=r"ranges \[B,T,N\]"):
         Predictor(model).observe(torch.ones(10, 1080), L, torch.zeros(10, 3), torch.zeros(10, 2), 6)
+
+
+def test_compiled_gates_match_eager_and_fall_back_cleanly(monkeypatch):
+    r, p, v = synthetic_window(1, seed=3)
+    model = sharp_model("sogmp++")
+    eager = Predictor(model)
+    ref = eager.predict(r, L, p, v, horizon=4, num_samples=3, generator=torch.Generator().manual_seed(2))
+    import copy
+    fused = Predictor(copy.deepcopy(model), compile=True)
+    if not fused.compiled:
+        pytest.skip(f"torch.compile unavailable here: {fused.compile_error}")
+    got = fused.predict(r, L, p, v, horizon=4, num_samples=3, generator=torch.Generator().manual_seed(2))
+    assert ref.std.max() > 0.05
+    torch.testing.assert_close(got.samples, ref.samples, rtol=0, atol=1e-4)
+    # a backend that cannot compile: the eager cell stays and the reason is kept
+    def broken(*a, **k):
+        raise RuntimeError("no C++ compiler")
+    monkeypatch.setattr(torch, "compile", broken)
+    fallback = Predictor(copy.deepcopy(model), compile=True)
+    assert not fallback.compiled and "no C++ compiler" in fallback.compile_error
+    again = fallback.predict(r, L, p, v, horizon=4, num_samples=3, generator=torch.Generator().manual_seed(2))
+    torch.testing.assert_close(again.samples, ref.samples, rtol=0, atol=0)

@@ -1,4 +1,5 @@
 """Training: loss goes down on a fixed batch, checkpoints resume exactly, DDP runs with gloo."""
+import math
 import os
 import subprocess
 import sys
@@ -89,3 +90,23 @@ def test_ddp_two_processes_gloo(tiny_dataset, tmp_path):
     ck = torch.load(tmp_path / "ddp.ckpt", weights_only=False)
     assert ck["step"] == 2
     assert (tmp_path / "ddp.pt").exists() and (tmp_path / "ddp.json").exists()
+
+
+def test_lr_schedule_constant_then_cosine_and_applied_on_resume(tiny_dataset, tmp_path):
+    t = Trainer(cfg(tiny_dataset, tmp_path / "lr.ckpt", max_steps=10, lr=1e-3, lr_final=1e-4, decay_start=4),
+                progress=False)
+    lrs = [t.lr_at(s) for s in range(11)]
+    assert lrs[:5] == [1e-3] * 5                                  # constant until decay_start (step 4 = start)
+    assert lrs[7] == pytest.approx(1e-4 + 0.5 * 9e-4 * (1 + math.cos(math.pi * 3 / 6)))   # = 5.5e-4 midway
+    assert lrs[10] == pytest.approx(1e-4) and all(a >= b for a, b in zip(lrs, lrs[1:]))
+    # a model trained at constant lr, resumed with a decay: the optimizer follows the new schedule,
+    # not the lr its checkpoint restored
+    const = Trainer(cfg(tiny_dataset, tmp_path / "c.ckpt", max_steps=6, lr=1e-3), progress=False)
+    const.fit()
+    again = Trainer(cfg(tiny_dataset, tmp_path / "c.ckpt", max_steps=8, lr=1e-3, lr_final=2e-4, decay_start=6),
+                    progress=False)
+    again.load(tmp_path / "c.ckpt")
+    out = again.train_step(again.permutation(0)[again.pos:again.pos + 2])
+    assert out["lr"] == pytest.approx(1e-3) and again.opt.param_groups[0]["lr"] == pytest.approx(1e-3)
+    again.step = 7
+    assert again.train_step(again.permutation(0)[:2])["lr"] == pytest.approx(2e-4 + 0.5 * 8e-4 * (1 + math.cos(math.pi / 2)))

@@ -3,13 +3,18 @@
 - ``mapping``: the vectorised mapper g() vs a straightforward per-window, per-scan loop with traced
   beams (``map_logodds_reference``), for one 10 x 1080 window and for a batch of windows.
 - ``prediction``: the node's job (8 samples, horizon 6, mapping included) for SOGMP and SOGMP++,
-  fast rollout vs the naive re-run-the-window algorithm of the authors' demo, fp32 and bf16.
+  fast rollout (eager, and with the gate arithmetic fused by torch.compile) vs the naive
+  re-run-the-window algorithm of the authors' demo, fp32 and bf16, alternating in rounds.
+- ``node``: the live predictor node over DDS fed a bag at its recorded timing (the shipped demo
+  bag by default): latency, compute time and publish rate for SOGMP / SOGMP++ in fp32, bf16 and
+  bf16 with compiled gates (``sogmp_ros/tools/node_bench.py``).
 """
 from __future__ import annotations
 
 import json
 import platform
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -21,7 +26,11 @@ from ..core.scan import HOKUYO_UTM30LX
 
 
 def add_arguments(p):
-    p.add_argument("--what", default="mapping,prediction", help="comma list: mapping, prediction")
+    p.add_argument("--what", default="mapping,prediction", help="comma list: mapping, prediction, node")
+    p.add_argument("--bag", default=None, help="node: bag to play into the node (default: the shipped demo bag)")
+    p.add_argument("--scan-topic", default="/velodyne_2dscan", help="node: scan topic in --bag")
+    p.add_argument("--odom-topic", default="/jackal_velocity_controller/odom", help="node: odometry topic in --bag")
+    p.add_argument("--loops", type=int, default=2, help="node: times the bag is played per configuration")
     p.add_argument("--repeats", type=int, default=20, help="timed repetitions per figure (median reported)")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch default)")
     p.add_argument("--out", default=None, help="directory to write bench.json into")
@@ -82,6 +91,15 @@ def bench_mapping(repeats: int) -> dict:
 
 
 def bench_prediction(repeats: int) -> dict:
+    """The node's job for SOGMP and SOGMP++: every variant is timed once per round, rounds
+    alternate the variants (this VM's speed drifts by tens of percent within a minute), and each
+    speed-up is the median over rounds of (naive fp32 eager) / (variant) measured in that round.
+
+    Variants: ``fast`` (``Predictor.rollout``) and ``naive`` (``rollout_naive``), in fp32 and
+    bf16, eager, plus ``fast`` with the gate arithmetic fused by ``torch.compile``
+    (``Predictor(compile=True)``; its compile time is reported separately)."""
+    import copy
+
     from ..core.models import SOGMP, ModelConfig
     from ..core.pipeline import Predictor
     L = HOKUYO_UTM30LX
@@ -90,17 +108,40 @@ def bench_prediction(repeats: int) -> dict:
     for mtype in ("sogmp", "sogmp++"):
         torch.manual_seed(0)
         model = SOGMP(ModelConfig(model_type=mtype))
+        preds, compile_s = {}, {}
         for precision in ("fp32", "bf16"):
-            pred = Predictor(model, precision=precision, device="cpu")
-            g = torch.Generator().manual_seed(0)
-            fast = timeit(lambda: pred.predict(r, L, p, v, horizon=6, num_samples=8, generator=g), repeats)
-            naive = timeit(lambda: pred.predict(r, L, p, v, horizon=6, num_samples=8, generator=g, naive=True),
-                           max(3, repeats // 4), warmup=1)
-            out[f"{mtype}/{precision}"] = {"fast_ms": round(fast, 2), "naive_ms": round(naive, 2)}
-        base = out[f"{mtype}/fp32"]["naive_ms"]
+            preds[f"eager/{precision}"] = Predictor(model, precision=precision, device="cpu")
+            t0 = time.perf_counter()
+            pc = Predictor(copy.deepcopy(model), precision=precision, device="cpu", compile=True)
+            compile_s[precision] = round(time.perf_counter() - t0, 1)
+            if pc.compiled:
+                preds[f"compiled/{precision}"] = pc
+            else:
+                out.setdefault("compile_error", pc.compile_error)
+        jobs = {f"fast {k}": (lambda pr=pr: pr.predict(r, L, p, v, horizon=6, num_samples=8,
+                                                       generator=torch.Generator().manual_seed(0)))
+                for k, pr in preds.items()}
         for precision in ("fp32", "bf16"):
-            e = out[f"{mtype}/{precision}"]
-            e["speedup_vs_naive_fp32"] = round(base / e["fast_ms"], 2)
+            pr = preds[f"eager/{precision}"]
+            jobs[f"naive eager/{precision}"] = (lambda pr=pr: pr.predict(r, L, p, v, horizon=6, num_samples=8,
+                                                                         generator=torch.Generator().manual_seed(0),
+                                                                         naive=True))
+        for fn in jobs.values():                                        # warm-up (oneDNN primitives, caches)
+            fn()
+        times = {k: [] for k in jobs}
+        for _ in range(repeats):
+            for k, fn in jobs.items():
+                t0 = time.perf_counter()
+                fn()
+                times[k].append((time.perf_counter() - t0) * 1e3)
+        base = times["naive eager/fp32"]
+        res = {}
+        for k, ts in times.items():
+            res[k] = {"ms": round(statistics.median(ts), 1),
+                      "speedup_vs_naive_fp32": round(statistics.median(b / t for b, t in zip(base, ts)), 2)}
+        res["compile_s"] = compile_s
+        out[mtype] = res
+    out["rounds"] = repeats
     return out
 
 
@@ -114,6 +155,18 @@ def run(args) -> int:
         report["mapping"] = bench_mapping(args.repeats)
     if "prediction" in what:
         report["prediction"] = bench_prediction(max(3, args.repeats // 2))
+    if "node" in what:
+        from ..paths import demo_bag
+        from ..tools.node_bench import bench_node
+        bag = args.bag or demo_bag()
+        if bag is None:
+            print("sogmp bench: no --bag given and the demo bag data/demo_jackal.bag is missing", file=sys.stderr)
+            return 2
+        report["node"] = [bench_node(bag, args.scan_topic, args.odom_topic, model_type=m, precision=prec,
+                                     compile=comp, loops=args.loops)
+                          for m in ("sogmp", "sogmp++")
+                          for prec, comp in (("fp32", False), ("bf16", False), ("bf16", True))]
+        report["node_bag"] = str(bag)
     text = json.dumps(report, indent=2)
     print(text)
     if args.out:

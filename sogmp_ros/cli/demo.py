@@ -88,11 +88,9 @@ def run(args) -> int:
     plt.close(fig)
     print(f"wrote {png}")
     if trained:
-        from ..paths import share_dir
+        from ..paths import demo_bag
         from ..tools.replay import PRESETS, replay, summary_line
-        bag = Path(args.bag) if args.bag else next((p for p in (share_dir() / "data" / "demo_jackal.bag",
-                                                                  Path(__file__).resolve().parents[2] / "data" /
-                                                                  "demo_jackal.bag") if p.exists()), None)
+        bag = Path(args.bag) if args.bag else demo_bag()
         if bag is None:
             print("sogmp demo: the demo bag data/demo_jackal.bag is missing", file=sys.stderr)
             return 2

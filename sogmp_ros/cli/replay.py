@@ -37,6 +37,7 @@ def add_arguments(p):
     p.add_argument("--debug-topics", action="store_true", help="also write prediction/input and prediction/local_map")
     p.add_argument("--device", default="cpu")
     p.add_argument("--precision", default="fp32", choices=["fp32", "bf16", "fp16"])
+    p.add_argument("--compile", action="store_true", help="torch.compile the ConvLSTM gate arithmetic (as the node's compile)")
     p.add_argument("--preview-frames", type=int, default=80, help="at most this many frames in preview.gif")
     p.add_argument("--no-progress", action="store_true")
 
@@ -51,7 +52,9 @@ def run(args) -> int:
     odom_topic = args.odom_topic or preset.get("odom_topic", "/odom")
     try:
         model, _ = load_model(resolve_model_path(args.model), device=args.device)
-        pred = Predictor(model, device=args.device, precision=args.precision)
+        pred = Predictor(model, device=args.device, precision=args.precision, compile=args.compile)
+        if args.compile and not pred.compiled:
+            print(f"sogmp replay: torch.compile failed, running eager: {pred.compile_error}", file=sys.stderr)
         res = replay(args.bag, args.out, pred, scan_topic=scan_topic, odom_topic=odom_topic,
                      twist_in_odom_frame=args.twist_in_odom_frame or preset.get("twist_in_odom_frame", False),
                      samples=args.samples, horizon=args.horizon, seed=args.seed, debug_topics=args.debug_topics,

@@ -16,6 +16,9 @@ def add_arguments(p):
     p.add_argument("--steps", type=int, default=0, help="stop after this many steps in total (0: epochs decide)")
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--lr", type=float, default=5e-4)
+    p.add_argument("--lr-final", type=float, default=None,
+                   help="cosine-decay the lr to this value at the last step (default: constant lr)")
+    p.add_argument("--decay-start", type=int, default=0, help="step at which the cosine decay begins")
     p.add_argument("--weight-decay", type=float, default=1e-3)
     p.add_argument("--precision", default="bf16", choices=["fp32", "bf16", "fp16"])
     p.add_argument("--device", default="auto")
@@ -37,7 +40,8 @@ def run(args) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     cfg = TrainConfig(model_type=args.model, data=list(args.data), val=args.val, out=args.out,
-                      batch_size=args.batch_size, lr=args.lr, weight_decay=args.weight_decay, epochs=args.epochs,
+                      batch_size=args.batch_size, lr=args.lr, lr_final=args.lr_final,
+                      decay_start=args.decay_start, weight_decay=args.weight_decay, epochs=args.epochs,
                       max_steps=args.steps, precision=args.precision, device=args.device, seed=args.seed,
                       val_every=args.val_every, val_windows=args.val_windows, ckpt_every=args.ckpt_every,
                       train_split=args.train_split, stride=args.stride, log_dir=args.log_dir)

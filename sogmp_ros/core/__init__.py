@@ -2,4 +2,6 @@
 
 Plain torch / numpy, batched over a leading batch dimension, device agnostic.
 """
-from .grid import DEFAULT_GRID, GridSpec  # noqa: F401
+from .grid import DEFAULT_GRID, GridSpec
+
+__all__ = ["DEFAULT_GRID", "GridSpec"]

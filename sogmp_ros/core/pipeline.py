@@ -83,7 +83,8 @@ class Predictor:
     """SOGMP / SOGMP++ multi-sample prediction at horizon n from raw scans and odometry."""
 
     def __init__(self, model: torch.nn.Module, grid: GridSpec = DEFAULT_GRID, mapper: MapperConfig = MapperConfig(),
-                 history: int = 10, dt: float = 0.1, device: str | torch.device = "cpu", precision: str = "fp32"):
+                 history: int = 10, dt: float = 0.1, device: str | torch.device = "cpu", precision: str = "fp32",
+                 compile: bool = False):
         self.device = device if isinstance(device, torch.device) else resolve_device(device)
         self.model = model.to(self.device).eval()
         if self.device.type == "cpu":   # oneDNN convolutions run faster in NHWC (same values)
@@ -94,6 +95,34 @@ class Predictor:
         self.grid, self.mapper, self.history, self.dt = grid, mapper, history, dt
         self.precision = precision
         autocast_context(self.device, precision)  # validate early
+        self.compiled = False
+        self.compile_error: str | None = None
+        if compile:
+            self.compile_gates()
+
+    def compile_gates(self) -> bool:
+        """Fuse the ConvLSTM gate arithmetic with ``torch.compile`` and compile it now, on a dummy
+        rollout that exercises the batch shapes a rollout uses (so the node pays the compile time at
+        start-up, tens of seconds on a small CPU, cached on disk for later runs, not on its first
+        scan). On any failure (no C++ compiler, unsupported backend) the eager cell stays,
+        ``compile_error`` says why and False is returned."""
+        cell = getattr(self.model, "cell", None)
+        if cell is None or not hasattr(cell, "compile_pointwise"):
+            self.compile_error = "model has no ConvLSTM cell to compile"
+            return False
+        try:
+            cell.compile_pointwise()
+            X, Y = self.grid.shape
+            obs = Observation(grids=torch.zeros((1, self.history, X, Y), device=self.device),
+                              local_map=torch.zeros((1, X, Y), device=self.device) if self.use_map else None,
+                              reference=torch.zeros((1, 3), device=self.device))
+            self.rollout(obs, horizon=3, num_samples=2, generator=torch.Generator().manual_seed(0))
+        except Exception as e:  # noqa: BLE001 - fall back to eager, say why
+            cell.eager_pointwise()
+            self.compile_error = " ".join(f"{type(e).__name__}: {e}".split())[:300]
+            return False
+        self.compiled = True
+        return True
 
     # ---------------------------------------------------------------- inputs
     def observe(self, ranges: torch.Tensor, layout: ScanLayout, poses: torch.Tensor, velocities: torch.Tensor,
@@ -135,16 +164,17 @@ class Predictor:
         eps = self.draw_noise(B, n, S, generator) if eps is None else eps
         m_s = None if obs.local_map is None else obs.local_map.repeat_interleave(S, 0)       # [B*S, X, Y]
         with autocast_context(self.device, self.precision):
-            # observed prefixes o_k .. o_tau for k = 1 .. min(n, tau), all in one pass of tau steps
+            # observed prefixes o_k .. o_tau for k = 1 .. min(n, tau), all in one pass of tau steps:
+            # prefix k joins the batch (zero state) at frame k, so step j runs only the live ones
             K = min(n, tau)
-            frames = obs.grids.unsqueeze(0).expand(K, -1, -1, -1, -1).reshape(K * B, tau, X, Y)
-            start = torch.arange(K, device=self.device).repeat_interleave(B)                  # [K*B]
-            h, c = model.init_state(K * B, self.device, torch.float32)
+            h = c = None                                                                        # [live*B,hid,X,Y]
             for j in range(tau):
-                h, c = model.convlstm_step(frames[:, j:j + 1], (h, c))
-                keep = (start <= j).view(-1, 1, 1, 1).to(h.dtype)
-                h, c = h * keep, c * keep                                                      # not started: zero
-            prefix = (h.view(K, B, *h.shape[1:]), c.view(K, B, *c.shape[1:]))
+                if j < K:
+                    h0, c0 = model.init_state(B, self.device, torch.float32)
+                    h, c = (h0, c0) if h is None else (torch.cat([h, h0]), torch.cat([c, c0]))
+                live = min(j + 1, K)
+                h, c = model.convlstm_step(obs.grids[:, j:j + 1].repeat(live, 1, 1, 1), (h, c))
+            prefix = (h.view(K, B, *h.shape[1:]), c.view(K, B, *c.shape[1:]))                # row k*B+b
             preds = []                                                                          # p_1 .. [B*S, X, Y]
             for k in range(n):
                 if k < tau:

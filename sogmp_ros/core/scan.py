@@ -6,6 +6,7 @@ Any beam count and field of view. A return is valid (a hit) only when it is fini
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -30,7 +31,11 @@ class ScanLayout:
 
     @classmethod
     def from_fields(cls, angle_min, angle_increment, num_beams, range_min=0.0, range_max=float("inf")):
-        return cls(float(angle_min), float(angle_increment), int(num_beams), float(range_min), float(range_max))
+        """From LaserScan fields; a stream's repeated layout is built (and validated) once (cached)."""
+        if cls is not ScanLayout:
+            return cls(float(angle_min), float(angle_increment), int(num_beams), float(range_min), float(range_max))
+        return _cached_layout(float(angle_min), float(angle_increment), int(num_beams), float(range_min),
+                              float(range_max))
 
     @classmethod
     def from_meta(cls, meta: dict):
@@ -59,6 +64,12 @@ class ScanLayout:
     def check(self, ranges: torch.Tensor) -> None:
         if ranges.shape[-1] != self.num_beams:
             raise ValueError(f"scan has {ranges.shape[-1]} ranges but the layout has {self.num_beams} beams")
+
+
+@functools.lru_cache(maxsize=32)
+def _cached_layout(angle_min: float, angle_increment: float, num_beams: int, range_min: float,
+                   range_max: float) -> ScanLayout:
+    return ScanLayout(angle_min, angle_increment, num_beams, range_min, range_max)
 
 
 # The Hokuyo UTM-30LX layout of the OGM-Turtlebot2 data (1080 beams over -135..135 degrees).

@@ -228,6 +228,24 @@ class FrameBuffer:
                       layout=self._layout, stamps_ns=np.array([x.stamp_ns for x in f], dtype=np.int64))
 
     # ------------------------------------------------------------------ input
+    def _out_of_order(self, up: Update, source: str, stamp: float, newest: float | None) -> bool:
+        """Time order of a ``source`` ("scan" | "odom") message against the newest one of its kind.
+        A jump back by more than ``time_jump`` (bag loop, restart) resets the buffer and the message
+        is taken; a smaller step back is an out-of-order message: True, skip it."""
+        if newest is None or stamp > newest:
+            return False
+        what = "odometry" if source == "odom" else "scan"
+        if newest - stamp > self.time_jump:
+            self._note(up, "time_backwards", source, stamp,
+                       f"{what} time jumped backwards from {newest:.3f} s to {stamp:.3f} s "
+                       f"(bag loop or restart?): buffer reset")
+            self.reset()
+            return False
+        self._note(up, f"{source}_out_of_order", source, stamp,
+                   f"{what} at t={stamp:.3f} s is not after the newest {'sample' if source == 'odom' else 'scan'} "
+                   f"({newest:.3f} s): {'sample' if source == 'odom' else 'scan'} skipped")
+        return True
+
     def add_odom(self, stamp: float, pose, twist) -> Update:
         """One odometry sample: ``pose`` [x, y, theta] in the odometry frame; ``twist`` [v, w] or
         [vx, vy, w] (robot frame, or odometry frame with ``twist_in_odom_frame``)."""
@@ -242,17 +260,8 @@ class FrameBuffer:
             return self._note(up, "odom_nan", "odom", stamp,
                               f"odometry at t={stamp:.3f} s has a non-finite stamp, pose {pose.tolist()} or "
                               f"twist {twist.tolist()}: sample skipped")
-        if self._odom_t and stamp <= self._odom_t[-1]:
-            newest = self._odom_t[-1]
-            if newest - stamp > self.time_jump:
-                self._note(up, "time_backwards", "odom", stamp,
-                           f"odometry time jumped backwards from {newest:.3f} s to {stamp:.3f} s "
-                           f"(bag loop or restart?): buffer reset")
-                self.reset()
-            else:
-                return self._note(up, "odom_out_of_order", "odom", stamp,
-                                  f"odometry at t={stamp:.3f} s is not after the newest sample "
-                                  f"({newest:.3f} s): sample skipped")
+        if self._out_of_order(up, "odom", stamp, self._odom_t[-1] if self._odom_t else None):
+            return up
         vx, vy, w = (twist[0], 0.0, twist[1]) if twist.shape == (2,) else twist
         if self.twist_in_odom_frame:
             v = math.cos(pose[2]) * vx + math.sin(pose[2]) * vy   # odometry-frame velocity -> forward speed
@@ -282,16 +291,8 @@ class FrameBuffer:
             return self._note(up, "bad_scan", "scan", stamp,
                               f"scan at t={stamp:.3f} s has {ranges.shape[0]} ranges but its layout "
                               f"{layout.num_beams} beams: scan skipped")
-        if self._last_scan is not None and stamp <= self._last_scan:
-            if self._last_scan - stamp > self.time_jump:
-                self._note(up, "time_backwards", "scan", stamp,
-                           f"scan time jumped backwards from {self._last_scan:.3f} s to {stamp:.3f} s "
-                           f"(bag loop or restart?): buffer reset")
-                self.reset()
-            else:
-                return self._note(up, "scan_out_of_order", "scan", stamp,
-                                  f"scan at t={stamp:.3f} s is not after the newest scan "
-                                  f"({self._last_scan:.3f} s): scan skipped")
+        if self._out_of_order(up, "scan", stamp, self._last_scan):
+            return up
         self._last_scan = stamp
         if self._layout is not None and layout != self._layout:
             self._note(up, "layout_changed", "scan", stamp,

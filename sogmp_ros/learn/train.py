@@ -40,6 +40,8 @@ class TrainConfig:
     out: str = "checkpoints/sogmp.ckpt"
     batch_size: int = 32                         # global batch (split across ranks)
     lr: float = 5e-4
+    lr_final: float | None = None                # None: constant lr; else cosine decay lr -> lr_final
+    decay_start: int = 0                         # step at which the cosine decay begins
     weight_decay: float = 1e-3
     beta: float = 0.01
     epochs: int = 1
@@ -151,6 +153,17 @@ class Trainer:
         total = self.cfg.epochs * self.steps_per_epoch
         return min(total, self.cfg.max_steps) if self.cfg.max_steps else total
 
+    def lr_at(self, step: int) -> float:
+        """Learning rate of ``step``: constant ``lr`` until ``decay_start``, then a half cosine down to
+        ``lr_final`` at ``total_steps``. A function of the step only, so a resumed run (which may
+        change the schedule, e.g. to decay a model trained at constant lr) is still deterministic."""
+        cfg = self.cfg
+        if cfg.lr_final is None or step < cfg.decay_start:
+            return cfg.lr
+        span = max(self.total_steps - cfg.decay_start, 1)
+        t = min((step - cfg.decay_start) / span, 1.0)
+        return cfg.lr_final + 0.5 * (cfg.lr - cfg.lr_final) * (1.0 + math.cos(math.pi * t))
+
     def permutation(self, epoch: int) -> np.ndarray:
         return np.random.default_rng([self.cfg.seed, epoch]).permutation(len(self.train))
 
@@ -213,6 +226,9 @@ class Trainer:
     def train_step(self, indices: np.ndarray) -> dict:
         cfg = self.cfg
         mine = indices[self.rank::self.world]
+        lr = self.lr_at(self.step)
+        for group in self.opt.param_groups:                 # overrides the lr a checkpoint restored
+            group["lr"] = lr
         grids, m, target = make_batch(self.pred, self.train, mine)
         self.net.train()
         with autocast_context(self.device, cfg.precision):
@@ -223,7 +239,7 @@ class Trainer:
         if cfg.grad_clip:
             torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)
         self.opt.step()
-        return {"loss": float(loss.detach()), "bce": float(bce.detach()), "kl": float(kl.detach())}
+        return {"loss": float(loss.detach()), "bce": float(bce.detach()), "kl": float(kl.detach()), "lr": lr}
 
     @torch.no_grad()
     def validate(self) -> dict | None:
@@ -278,7 +294,7 @@ class Trainer:
                 bar.set_postfix(loss=f"{last['loss']:.1f}", kl=f"{last['kl']:.1f}")
                 if self.step % 20 == 0:
                     dt = time.perf_counter() - t0
-                    self._log("train", {**last, "windows_per_s": w0 / dt, "lr": cfg.lr})
+                    self._log("train", {**last, "windows_per_s": w0 / dt})
                     t0, w0 = time.perf_counter(), 0
                 if cfg.val_every and self.step % cfg.val_every == 0:
                     self._validate_and_keep_best()
@@ -302,6 +318,7 @@ class Trainer:
             "training": {"data": [str(p) for p in self.cfg.data], "val": self.cfg.val, "steps": self.step,
                          "epochs_completed": self.epoch, "windows_seen": self.step * self.cfg.batch_size,
                          "batch_size": self.cfg.batch_size, "lr": self.cfg.lr,
+                         "lr_final": self.cfg.lr_final, "decay_start": self.cfg.decay_start,
                          "weight_decay": self.cfg.weight_decay, "beta": self.cfg.beta,
                          "precision": self.cfg.precision, "seed": self.cfg.seed},
             "validation": val[-1] if val else None,

@@ -37,6 +37,7 @@ import numpy as np
 
 from ..planner.costmap import MODES, CostmapBuilder, CostmapConfig
 from ..planner.dwa import DWAConfig, DWAPlanner
+from .common import StartupError, declare_read_only, float_range, int_range, stamp_seconds
 
 NODE_NAME = "sogmp_planner"
 
@@ -74,12 +75,6 @@ _DESCRIPTIONS = {
 }
 
 
-class StartupError(RuntimeError):
-    """A parameter problem found at start-up (one line)."""
-
-
-def stamp_seconds(stamp) -> float:
-    return int(stamp.sec) + 1e-9 * int(stamp.nanosec)
 
 
 try:  # the node class needs rclpy at class definition time
@@ -141,20 +136,14 @@ class PlannerNode(_Node):
 
     # ------------------------------------------------------------------ parameters
     def _declare_parameters(self) -> dict:
-        from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-        from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-
-        def frange(lo, hi):
-            return {"floating_point_range": [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]}
-
         spec = [
             ("mode", "dwa_pu", "dwa (observed obstacles) | dwa_p (+ prediction) | dwa_pu (+ prediction and "
                                "uncertainty)", {"additional_constraints": "dwa, dwa_p, dwa_pu"}),
-            ("control_frequency", 10.0, "control loop rate (Hz)", frange(0.5, 100.0)),
+            ("control_frequency", 10.0, "control loop rate (Hz)", float_range(0.5, 100.0)),
             ("input_timeout", 0.5, "stop when odometry or the scan is older than this (s, receipt time)",
-             frange(0.01, 10.0)),
+             float_range(0.01, 10.0)),
             ("prediction_timeout", 1.0, "ignore prediction grids older than this relative to the latest scan (s)",
-             frange(0.0, 10.0)),
+             float_range(0.0, 10.0)),
             ("publish_costmap", True, "publish the combined costmap on `costmap` every cycle", {}),
         ]
         for cls in (DWAConfig, CostmapConfig):
@@ -163,21 +152,13 @@ class PlannerNode(_Node):
                 if isinstance(default, str):
                     extra = {"additional_constraints": "mean, max"}
                 elif isinstance(default, int) and not isinstance(default, bool):
-                    extra = {"integer_range": [IntegerRange(from_value=1, to_value=1000, step=1)]}
+                    extra = int_range(1, 1000)
                 else:
                     default = float(default)
                     lo = -10.0 if f.name in ("min_vel_x",) else 0.0
-                    extra = frange(lo, 1000.0)
+                    extra = float_range(lo, 1000.0)
                 spec.append((f.name, default, _DESCRIPTIONS.get(f.name, f.name), extra))
-        out = {}
-        for name, default, text, extra in spec:
-            desc = ParameterDescriptor(description=text, read_only=True, **extra)
-            try:
-                value = self.declare_parameter(name, default, desc).value
-            except (InvalidParameterTypeException, InvalidParameterValueException) as e:
-                raise StartupError(f"parameter {name}: {' '.join(str(e).split())}") from None
-            out[name] = value
-        return out
+        return declare_read_only(self, spec)
 
     # ------------------------------------------------------------------ input
     def _warn(self, code: str, message: str, period: float = 5.0) -> None:

@@ -22,7 +22,8 @@ Thin ROS glue around two ROS-free pieces (see ``docs`` / INTERFACES.md for the t
 Parameters (all read-only, declared with descriptions and ranges; defaults in config/predictor.yaml):
 ``model_type`` (sogmp | sogmp++), ``model_path`` (empty: packaged model), ``num_samples`` 8 (1..256),
 ``horizon`` 6 (1..50), ``history`` 10 (1..100), ``dt`` 0.1 (0.01..2.0 s), ``device`` (auto | cpu | cuda),
-``precision`` (fp32 | bf16 | fp16), ``seed`` -1 (>= 0: seeded by (seed, newest scan stamp)),
+``precision`` (fp32 | bf16 | fp16), ``compile`` false (torch.compile the gate arithmetic at start-up),
+``seed`` -1 (>= 0: seeded by (seed, newest scan stamp)),
 ``publish_debug`` false; and for odd odometry sources ``max_odom_gap`` 0.5 s and
 ``twist_in_odom_frame`` false (see core/stream.py). ``device: auto`` runs CUDA with fp16 autocast when
 torch sees a GPU (bf16 if asked), else the CPU in ``precision`` (see :func:`choose_device`).
@@ -30,7 +31,6 @@ torch sees a GPU (bf16 if asked), else the CPU in ``precision`` (see :func:`choo
 from __future__ import annotations
 
 import array
-import math
 import statistics
 import sys
 import threading
@@ -41,14 +41,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .common import StartupError, Throttle, declare_read_only, float_range, int_range, stamp_to_ns
+
 MODEL_TYPES = ("sogmp", "sogmp++", "sogmp_nemc")
 DEVICES = ("auto", "cpu", "cuda")
 PRECISIONS = ("fp32", "bf16", "fp16")
 NODE_NAME = "sogmp_predictor"
 
-
-class StartupError(RuntimeError):
-    """A parameter or device problem found at start-up (one line)."""
 
 
 def choose_device(device: str, precision: str, cuda_available: bool) -> tuple[str, str, str]:
@@ -106,33 +105,11 @@ class LatestSlot:
         return 0 if self._item is None else 1
 
 
-class Throttle:
-    """At most one log line per key and ``period`` seconds; counts the lines it held back."""
-
-    def __init__(self, period: float = 5.0):
-        self.period = period
-        self._last: dict[str, float] = {}
-        self._held: Counter = Counter()
-
-    def __call__(self, key: str) -> tuple[bool, int]:
-        now = time.monotonic()
-        if now - self._last.get(key, -math.inf) >= self.period:
-            self._last[key] = now
-            held, self._held[key] = self._held[key], 0
-            return True, held
-        self._held[key] += 1
-        return False, 0
-
-
 @dataclass
 class Job:
     window: object          # core.stream.Window
     frame_id: str
     created: float          # time.perf_counter() when the window was complete
-
-
-def stamp_to_ns(stamp) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 try:  # the node class needs rclpy at class definition time
@@ -180,11 +157,14 @@ class PredictorNode(_Node):
             self.model_path = path
             self.grid = DEFAULT_GRID
             self.predictor = Predictor(model, self.grid, history=c["history"], dt=c["dt"], device=dev,
-                                       precision=prec)
+                                       precision=prec, compile=c["compile"])
+            if c["compile"] and not self.predictor.compiled:
+                self.get_logger().warning(f"parameter compile=true but torch.compile failed, running eager: "
+                                          f"{self.predictor.compile_error}")
         except Exception:
             self.destroy_node()
             raise
-        self.device_note = f"{dev} {prec} ({note})"
+        self.device_note = f"{dev} {prec}{' compiled' if self.predictor.compiled else ''} ({note})"
         self.buffer = FrameBuffer(history=c["history"], dt=c["dt"], max_odom_gap=c["max_odom_gap"],
                                   twist_in_odom_frame=c["twist_in_odom_frame"])
         self.counts: Counter = Counter()       # warnings and events by code (buffer codes + node codes)
@@ -222,37 +202,22 @@ class PredictorNode(_Node):
 
     # ------------------------------------------------------------------ parameters
     def _declare_parameters(self) -> dict:
-        from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-        from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-
-        def irange(lo, hi):
-            return [IntegerRange(from_value=lo, to_value=hi, step=1)]
-
-        def frange(lo, hi):
-            return [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-
         spec = [  # name, default, description, extra descriptor fields
             ("model_type", "sogmp++", "model architecture: sogmp | sogmp++", {"additional_constraints": "sogmp, sogmp++"}),
             ("model_path", "", "model file (.pt); empty: the packaged model for model_type", {}),
-            ("num_samples", 8, "future grids sampled per prediction (mean and std over them)", {"integer_range": irange(1, 256)}),
-            ("horizon", 6, "prediction horizon in steps of dt (6 x 0.1 s = 0.6 s ahead)", {"integer_range": irange(1, 50)}),
-            ("history", 10, "observed frames per window (tau)", {"integer_range": irange(1, 100)}),
-            ("dt", 0.1, "frame interval in seconds; faster lidars are decimated by stamp", {"floating_point_range": frange(0.01, 2.0)}),
+            ("num_samples", 8, "future grids sampled per prediction (mean and std over them)", int_range(1, 256)),
+            ("horizon", 6, "prediction horizon in steps of dt (6 x 0.1 s = 0.6 s ahead)", int_range(1, 50)),
+            ("history", 10, "observed frames per window (tau)", int_range(1, 100)),
+            ("dt", 0.1, "frame interval in seconds; faster lidars are decimated by stamp", float_range(0.01, 2.0)),
             ("device", "auto", "auto (CUDA with fp16 if available, else CPU) | cpu | cuda", {"additional_constraints": "auto, cpu, cuda"}),
             ("precision", "fp32", "fp32 | bf16 (CPU with AMX, or CUDA) | fp16 (CUDA)", {"additional_constraints": "fp32, bf16, fp16"}),
-            ("seed", -1, ">= 0: sampling seeded by (seed, newest scan stamp), so replay and node agree; -1: unseeded", {"integer_range": irange(-1, 2**62)}),
+            ("compile", False, "fuse the ConvLSTM gate arithmetic with torch.compile at start-up (compiles once, tens of seconds on a small CPU; faster inference, mostly with bf16)", {}),
+            ("seed", -1, ">= 0: sampling seeded by (seed, newest scan stamp), so replay and node agree; -1: unseeded", int_range(-1, 2**62)),
             ("publish_debug", False, "also publish prediction/input and prediction/local_map", {}),
-            ("max_odom_gap", 0.5, "skip a scan when the odometry it is paired with is further than this (s)", {"floating_point_range": frange(0.01, 10.0)}),
+            ("max_odom_gap", 0.5, "skip a scan when the odometry it is paired with is further than this (s)", float_range(0.01, 10.0)),
             ("twist_in_odom_frame", False, "the odometry twist is in the odometry frame (e.g. Spot), not the robot frame", {}),
         ]
-        out = {}
-        for name, default, text, extra in spec:
-            desc = ParameterDescriptor(description=text, read_only=True, **extra)
-            try:
-                out[name] = self.declare_parameter(name, default, desc).value
-            except (InvalidParameterTypeException, InvalidParameterValueException) as e:
-                raise StartupError(f"parameter {name}: {' '.join(str(e).split())}") from None
-        return out
+        return declare_read_only(self, spec)
 
     # ------------------------------------------------------------------ input
     def _warn(self, code: str, message: str) -> None:

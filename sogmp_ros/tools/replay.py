@@ -28,6 +28,7 @@ import torch
 from ..core import metrics as M
 from ..core.occgrid import to_grid_message
 from ..core.pipeline import Predictor, seeded_generator
+from ..core.scan import ScanLayout
 from ..core.stream import FrameBuffer, Window
 from ..core.transforms import yaw_to_quaternion
 from ..data.bags import BagError, iter_scan_odom, odom_pose_velocity, scan_ranges
@@ -199,7 +200,6 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
                 if len(msg.intensities) not in (0, len(ranges)):
                     warnings["intensities_mismatch"] = warnings.get("intensities_mismatch", 0) + 1
                     continue
-                from ..core.scan import ScanLayout
                 try:
                     layout = ScanLayout.from_fields(msg.angle_min, msg.angle_increment, len(ranges),
                                                     msg.range_min, msg.range_max)

@@ -98,24 +98,52 @@ class ModelConfig:
         return cfg
 
 
-class ConvLSTMCell(nn.Module):
-    """ConvLSTM cell (Shi et al. 2015), one conv over cat([x, h]) giving the 4 gates.
+def lstm_pointwise(gates, c, hidden: int):
+    """The ConvLSTM gate arithmetic: gates [B,4*hid,H,W] (order i, f, o, g), c [B,hid,H,W] -> (h', c').
 
     i, f, o = sigmoid(.), g = tanh(.);  c' = f * c + i * g;  h' = o * tanh(c')
+    A free function so that ``ConvLSTMCell.compile_pointwise`` can hand it to ``torch.compile``,
+    which fuses these ~8 element-wise passes into one loop (in eager mode they cost more than the
+    convolution on CPU, measured: docs/performance.md).
     """
+    low = gates.dtype                                            # bf16/fp16 under autocast
+    gates = gates.float()                                        # the arithmetic and c in fp32
+    ifo = torch.sigmoid(gates[:, :3 * hidden])                   # [B,3*hid,H,W] one op for i, f, o
+    g = torch.tanh(gates[:, 3 * hidden:])                        # [B,hid,H,W]
+    i, f, o = ifo[:, :hidden], ifo[:, hidden:2 * hidden], ifo[:, 2 * hidden:]
+    c = torch.addcmul(f * c.float(), i, g)                       # f * c + i * g
+    # h' leaves in the conv's precision: the next conv (and the encoder) would cast it to that
+    # under autocast anyway, so values are the same and a cast pass is saved
+    return (o * torch.tanh(c)).to(low), c
+
+
+class ConvLSTMCell(nn.Module):
+    """ConvLSTM cell (Shi et al. 2015), one conv over cat([x, h]) giving the 4 gates."""
 
     def __init__(self, in_channels: int, hidden: int, kernel_size: int = 3):
         super().__init__()
         self.hidden = hidden
         self.conv = nn.Conv2d(in_channels + hidden, 4 * hidden, kernel_size, padding=kernel_size // 2)
+        self._pointwise = lstm_pointwise
+
+    def compile_pointwise(self) -> None:
+        """Fuse the gate arithmetic with ``torch.compile`` (inference speed-up; same math, fp32
+        rounding may differ in the last bits). Compilation happens on the first call of each new
+        shape (tens of seconds on a small CPU; cached on disk for later processes) and may raise
+        there if the backend is unusable: ``Predictor.compile_gates`` warms up and falls back."""
+        self._pointwise = torch.compile(lstm_pointwise, dynamic=True)
+
+    def eager_pointwise(self) -> None:
+        self._pointwise = lstm_pointwise
 
     def forward(self, x, state):
         h, c = state                                              # [B,hid,H,W] each
-        gates = self.conv(torch.cat([x, h], dim=1))               # [B,4*hid,H,W]
-        i, f, o, g = torch.split(gates, self.hidden, dim=1)
-        c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
-        h = torch.sigmoid(o) * torch.tanh(c)
-        return h, c
+        # Under bf16/fp16 autocast the conv runs in low precision and h is kept in that precision;
+        # the gate arithmetic and the cell memory c stay in fp32 (elementwise bf16 ops are slower
+        # than fp32 on CPU, measured, and c accumulates over the sequence). Plain fp32 otherwise.
+        gates = self.conv(torch.cat([x.to(h.dtype), h], dim=1))   # [B,4*hid,H,W]
+        fmt = torch.channels_last if gates.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
+        return self._pointwise(gates, c.contiguous(memory_format=fmt), self.hidden)   # one layout throughout
 
 
 class Residual(nn.Module):
@@ -207,8 +235,11 @@ class SOGMP(nn.Module):
         dtype = w.dtype if dtype is None else dtype
         n = self.cfg.grid_size
         shape = (batch, self.cfg.hidden, n, n)
-        return (torch.zeros(shape, device=device, dtype=dtype),
-                torch.zeros(shape, device=device, dtype=dtype))
+        # same memory layout as the cell's conv (channels-last on CPU), so the gate arithmetic
+        # never mixes layouts
+        fmt = torch.channels_last if w.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
+        return (torch.zeros(shape, device=device, dtype=dtype).contiguous(memory_format=fmt),
+                torch.zeros(shape, device=device, dtype=dtype).contiguous(memory_format=fmt))
 
     def convlstm_step(self, x, state):
         """x [B,1,H,W] (or [B,H,W]) -> new state (h, c)."""

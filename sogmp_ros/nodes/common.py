@@ -1,0 +1,66 @@
+"""Helpers both ROS nodes share: start-up errors, read-only parameters with descriptors, stamps,
+log throttling. rclpy is imported only inside the functions that need it."""
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+
+
+class StartupError(RuntimeError):
+    """A parameter, model or device problem found at start-up (reported as one FATAL line)."""
+
+
+def stamp_to_ns(stamp) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def stamp_seconds(stamp) -> float:
+    return int(stamp.sec) + 1e-9 * int(stamp.nanosec)
+
+
+def int_range(lo: int, hi: int) -> dict:
+    """ParameterDescriptor fields for an integer range [lo, hi]."""
+    from rcl_interfaces.msg import IntegerRange
+    return {"integer_range": [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]}
+
+
+def float_range(lo: float, hi: float) -> dict:
+    """ParameterDescriptor fields for a floating-point range [lo, hi]."""
+    from rcl_interfaces.msg import FloatingPointRange
+    return {"floating_point_range": [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]}
+
+
+def declare_read_only(node, spec) -> dict:
+    """Declare ``spec`` = [(name, default, description, descriptor fields)] as read-only parameters
+    of ``node``; -> {name: value}. A value of the wrong type or outside its range raises
+    StartupError naming the parameter (one line)."""
+    from rcl_interfaces.msg import ParameterDescriptor
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+    out = {}
+    for name, default, text, extra in spec:
+        desc = ParameterDescriptor(description=text, read_only=True, **extra)
+        try:
+            out[name] = node.declare_parameter(name, default, desc).value
+        except (InvalidParameterTypeException, InvalidParameterValueException) as e:
+            raise StartupError(f"parameter {name}: {' '.join(str(e).split())}") from None
+    return out
+
+
+class Throttle:
+    """At most one log line per key and ``period`` seconds; counts the lines it held back."""
+
+    def __init__(self, period: float = 5.0):
+        self.period = period
+        self._last: dict[str, float] = {}
+        self._held: Counter = Counter()
+
+    def __call__(self, key: str) -> tuple[bool, int]:
+        now = time.monotonic()
+        if now - self._last.get(key, -math.inf) >= self.period:
+            self._last[key] = now
+            held, self._held[key] = self._held[key], 0
+            return True, held
+        self._held[key] += 1
+        return False, 0
