@@ -53,3 +53,22 @@ def test_bad_model_and_data_are_one_line_errors(tmp_path, capsys):
     assert "nope.pt" in capsys.readouterr().err
     assert sogmp(["eval", "--data", str(tmp_path / "missing"), "--model", "last-frame", "--out", str(tmp_path / "o")]) == 2
     assert "missing" in capsys.readouterr().err
+
+
+def test_target_checks_count_horizons_by_hand(tmp_path):
+    from sogmp_ros.learn.report import eval_table, target_checks
+
+    def entry(wmse, ssim, ospa):
+        return {m: {"mean": v, "ci95": [0.0] * 3} for m, v in (("wmse", wmse), ("ssim", ssim), ("ospa", ospa))}
+    res = {"horizons": 3, "models": {
+        "sogmp:a": entry([0.1, 0.2, 0.3], [0.9, 0.8, 0.7], [1.0, 2.0, 3.0]),
+        "sogmp_nemc:b": entry([0.1, 0.3, 0.2], [0.8, 0.8, 0.8], [2.0, 1.0, 4.0]),
+        "last-frame": entry([0.2, 0.1, 0.4], [0.9, 0.9, 0.9], [1.0, 3.0, 2.0])}}
+    p = tmp_path / "metrics.json"
+    p.write_text(json.dumps(res))
+    lines = target_checks(p)
+    # sogmp:a below last-frame on WMSE at h1, h3; OSPA (h3 only here) 3.0 > 2.0: none
+    assert lines[0] == "sogmp:a: WMSE below last-frame at 2/3 horizons [1, 3]; OSPA below at 0/1 of h3..h3 []"
+    # vs NEMC: WMSE lower at h2 only (h1 ties), SSIM higher at h1 only (h2 ties), OSPA lower at h1, h3
+    assert lines[-1] == "SOGMP better than SOGMP_NEMC: WMSE at 1/3 horizons; SSIM at 1/3 horizons; OSPA at 2/3 horizons"
+    assert "| sogmp_nemc:b |" in eval_table(p, horizons=(1, 3))

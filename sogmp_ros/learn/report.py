@@ -42,10 +42,6 @@ def replay_table(paths: dict, metrics=("wmse", "ssim", "ospa")) -> str:
     return "\n".join(lines)
 
 
-if __name__ == "__main__":
-    for a in sys.argv[1:]:
-        print(eval_table(a))
-
 
 def target_checks(path) -> list[str]:
     """The issue's targets on one eval: models vs the compensated last frame, SOGMP++ vs SOGMP."""
@@ -64,4 +60,15 @@ def target_checks(path) -> list[str]:
     if pp and s:
         hs = [h + 1 for h in range(5, H) if ms[pp]["ssim"]["mean"][h] >= ms[s]["ssim"]["mean"][h]]
         out.append(f"SOGMP++ SSIM >= SOGMP at {len(hs)}/{H - 5} of h6..h{H} {hs}")
+    ne = next((n for n in names if n.startswith("sogmp_nemc")), None)
+    if ne and s:                       # the ablation: ego-motion compensation helps
+        better = {m: [h + 1 for h in range(H) if (ms[s][m]["mean"][h] > ms[ne][m]["mean"][h]) == (m == "ssim")
+                      and ms[s][m]["mean"][h] != ms[ne][m]["mean"][h]] for m in ("wmse", "ssim", "ospa")}
+        out.append("SOGMP better than SOGMP_NEMC: " + "; ".join(
+            f"{m.upper()} at {len(v)}/{H} horizons" for m, v in better.items()))
     return out
+
+
+if __name__ == "__main__":
+    for a in sys.argv[1:]:
+        print(eval_table(a))
