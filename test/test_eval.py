@@ -72,3 +72,21 @@ def test_target_checks_count_horizons_by_hand(tmp_path):
     # vs NEMC: WMSE lower at h2 only (h1 ties), SSIM higher at h1 only (h2 ties), OSPA lower at h1, h3
     assert lines[-1] == "SOGMP better than SOGMP_NEMC: WMSE at 1/3 horizons; SSIM at 1/3 horizons; OSPA at 2/3 horizons"
     assert "| sogmp_nemc:b |" in eval_table(p, horizons=(1, 3))
+
+
+def test_merge_joins_models_of_one_protocol_and_refuses_others(tmp_path, capsys):
+    def one(name, samples=32):
+        d = tmp_path / f"{name}_{samples}"
+        d.mkdir()
+        r = {"data": "/d", "split": "test", "windows": 4, "horizons": 1, "samples": samples, "seed": 0,
+             "frames": "shared", "models": {name: {m: {"mean": [0.5], "ci95": [0.1]}
+                                                   for m in ("wmse", "ssim", "ospa", "entropy")}}}
+        (d / "metrics.json").write_text(json.dumps(r))
+        return str(d)
+    a, b, c = one("sogmp:a"), one("sogmp_nemc:b"), one("sogmp:c", samples=8)
+    assert sogmp(["eval", "--merge", a, b, "--out", str(tmp_path / "m")]) == 0
+    merged = json.loads((tmp_path / "m" / "metrics.json").read_text())
+    assert list(merged["models"]) == ["sogmp:a", "sogmp_nemc:b"] and merged["samples"] == 32
+    assert (tmp_path / "m" / "metrics.csv").exists()
+    assert sogmp(["eval", "--merge", a, c, "--out", str(tmp_path / "x")]) == 2
+    assert "different samples (32 vs 8)" in capsys.readouterr().err

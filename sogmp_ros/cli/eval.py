@@ -5,8 +5,8 @@ import sys
 
 
 def add_arguments(p):
-    p.add_argument("--data", required=True, help="dataset directory (native or OGM-datasets layout)")
-    p.add_argument("--model", nargs="+", required=True,
+    p.add_argument("--data", help="dataset directory (native or OGM-datasets layout)")
+    p.add_argument("--model", nargs="+",
                    help="model files or names: sogmp, sogmp++ (packaged), last-frame, last-frame-nemc")
     p.add_argument("--horizons", type=int, default=10)
     p.add_argument("--samples", type=int, default=32)
@@ -20,12 +20,27 @@ def add_arguments(p):
                    help="shared: one rollout to the last horizon (default); per-horizon: one rollout per horizon")
     p.add_argument("--out", required=True, help="directory for metrics.csv, metrics.json, metrics.png")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--merge", nargs="+", default=None, metavar="DIR",
+                   help="instead of evaluating: merge the metrics.json of DIRs (same protocol) into --out")
 
 
 def run(args) -> int:
     from ..core.models import ModelLoadError
     from ..data.dataset import DatasetError
-    from ..learn.evaluate import evaluate, write_outputs
+    from ..learn.evaluate import evaluate, merge_results, write_outputs
+    if args.merge:
+        import json
+        from pathlib import Path
+        try:
+            res = merge_results([json.loads((Path(d) / "metrics.json").read_text()) for d in args.merge])
+        except (OSError, ValueError, KeyError) as e:
+            print(f"sogmp eval --merge: {e}", file=sys.stderr)
+            return 2
+        print("wrote " + ", ".join(map(str, write_outputs(res, args.out))))
+        return 0
+    if not args.data or not args.model:
+        print("sogmp eval: --data and --model are required (or --merge DIR ...)", file=sys.stderr)
+        return 2
     try:
         res = evaluate(args.data, args.model, args.horizons, args.samples, args.split, args.max_windows,
                        args.batch, args.seed, args.device, args.precision, progress=not args.no_progress,

@@ -126,6 +126,28 @@ def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32,
     return out
 
 
+PROTOCOL_KEYS = ("data", "split", "windows", "horizons", "samples", "seed", "frames")
+
+
+def merge_results(results: list[dict]) -> dict:
+    """One table from evaluations run separately (e.g. one process per model) under the same
+    protocol: the same dataset, split, windows, horizons, samples, seed and frames, else ValueError."""
+    if not results:
+        raise ValueError("nothing to merge")
+    out = {k: results[0].get(k) for k in PROTOCOL_KEYS}
+    out["models"] = {}
+    for r in results:
+        diff = [k for k in PROTOCOL_KEYS if r.get(k) != out[k]]
+        if diff:
+            raise ValueError("cannot merge evaluations with different " + ", ".join(
+                f"{k} ({out[k]!r} vs {r.get(k)!r})" for k in diff))
+        for name, ms in r["models"].items():
+            if name in out["models"] and ms != out["models"][name]:
+                raise ValueError(f"model {name!r} appears twice with different results")
+            out["models"][name] = ms
+    return out
+
+
 def write_outputs(result: dict, out_dir) -> list[Path]:
     """metrics.json, metrics.csv (model, metric, horizon, mean, ci95) and a Fig. 3-like PNG."""
     out = Path(out_dir)
