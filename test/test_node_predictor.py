@@ -9,7 +9,6 @@ import pytest
 import rclpy
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import LaserScan
@@ -23,6 +22,8 @@ from sogmp_ros.core.scan import ScanLayout
 from sogmp_ros.core.transforms import quaternion_to_yaw, yaw_to_quaternion
 from sogmp_ros.nodes.predictor import LatestSlot, PredictorNode, StartupError, choose_device
 from sogmp_ros.paths import config_file, packaged_model
+
+from ros_harness import NodeHarness, wait_for
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -102,15 +103,6 @@ def stamp_s(msg):
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
-def wait_for(pred, timeout=20.0, step=0.02):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(step)
-    return pred()
-
-
 def rss_mb():
     with open("/proc/self/statm") as f:
         return int(f.read().split()[1]) * 4096 / 2**20
@@ -133,19 +125,11 @@ def model_files(tmp_path_factory):
     return paths
 
 
-class Harness:
+class Harness(NodeHarness):
     """Predictor node + a test node on one context, spun by a SingleThreadedExecutor in a thread."""
 
     def __init__(self, args=None, **params):
-        self.ctx = Context()
-        rclpy.init(context=self.ctx, args=args)
-        over = [Parameter(k, value=v) for k, v in params.items()]
-        try:
-            self.node = PredictorNode(context=self.ctx, parameter_overrides=over)
-        except Exception:
-            rclpy.shutdown(context=self.ctx)
-            raise
-        self.io = rclpy.create_node("sogmp_test_io", context=self.ctx)
+        super().__init__(PredictorNode, "sogmp_test_io", args, **params)
         self.scan_pub = self.io.create_publisher(LaserScan, "scan", 10)
         self.odom_pub = self.io.create_publisher(Odometry, "odom", 50)
         qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
@@ -156,11 +140,7 @@ class Harness:
         self.diag = []
         from diagnostic_msgs.msg import DiagnosticArray
         self.io.create_subscription(DiagnosticArray, "/diagnostics", lambda m: self.diag.append(m), 10)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self.ex.add_node(self.io)
-        self.thread = threading.Thread(target=self.ex.spin, daemon=True)
-        self.thread.start()
+        self.start()
         assert wait_for(lambda: self.scan_pub.get_subscription_count() >= 1
                         and self.node.pub_mean.get_subscription_count() >= 1, 10)
 
@@ -206,14 +186,6 @@ class Harness:
         self.send_odom(t)
         self.send_scan(t, layout, **kw)
         time.sleep(pace)
-
-    def close(self):
-        self.node.close()
-        self.ex.shutdown()
-        self.node.destroy_node()
-        self.io.destroy_node()
-        rclpy.shutdown(context=self.ctx)
-        self.thread.join(5)
 
 
 @pytest.fixture

@@ -9,7 +9,6 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import LaserScan
@@ -19,31 +18,17 @@ from sogmp_ros.core.transforms import yaw_to_quaternion
 from sogmp_ros.nodes.planner import PlannerNode, StartupError
 from sogmp_ros.paths import config_file
 
+from ros_harness import NodeHarness, wait_for
+
 GRID_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 N_BEAMS = 360
 
 
-def wait_for(pred, timeout=10.0, step=0.02):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(step)
-    return bool(pred())
-
-
-class Harness:
+class Harness(NodeHarness):
     """Planner node + a test node feeding odometry and scans at 20 Hz (what to send is switchable)."""
 
     def __init__(self, args=None, **params):
-        self.ctx = Context()
-        rclpy.init(context=self.ctx, args=args)
-        try:
-            self.node = PlannerNode(context=self.ctx, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
-        except Exception:
-            rclpy.shutdown(context=self.ctx)
-            raise
-        self.io = rclpy.create_node("sogmp_planner_test_io", context=self.ctx)
+        super().__init__(PlannerNode, "sogmp_planner_test_io", args, **params)
         self.pub_odom = self.io.create_publisher(Odometry, "odom", 10)
         self.pub_scan = self.io.create_publisher(LaserScan, "scan", 10)
         self.pub_goal = self.io.create_publisher(PoseStamped, "goal_pose", 10)
@@ -55,11 +40,7 @@ class Harness:
         self.pose = np.zeros(3)
         self.send = {"odom": True, "scan": True}
         self.io.create_timer(0.05, self._tick)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self.ex.add_node(self.io)
-        self.thread = threading.Thread(target=self.ex.spin, daemon=True)
-        self.thread.start()
+        self.start()
         assert wait_for(lambda: self.pub_goal.get_subscription_count() >= 1 and self.pub_scan.get_subscription_count() >= 1
                         and self.node.pub_cmd.get_subscription_count() >= 1)
 
@@ -95,13 +76,6 @@ class Harness:
     def cmds_since(self, t):
         with self.lock:
             return [m for (tt, m) in self.cmds if tt >= t]
-
-    def close(self):
-        self.ex.shutdown()
-        self.node.destroy_node()
-        self.io.destroy_node()
-        rclpy.shutdown(context=self.ctx)
-        self.thread.join(5)
 
 
 @pytest.fixture

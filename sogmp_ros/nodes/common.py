@@ -64,3 +64,44 @@ class Throttle:
             return True, held
         self._held[key] += 1
         return False, 0
+
+
+def run_node(make_node, node_name: str, args=None, fatal=(StartupError,), on_stop=None) -> int:
+    """``main()`` of a node executable: init, build the node (an exception in ``fatal`` -> one FATAL
+    line, exit code 1), spin a SingleThreadedExecutor until SIGINT / external shutdown (exit 0),
+    then ``on_stop(node)`` (e.g. leave the robot stopped; its errors are ignored) and a clean
+    shutdown. A SIGINT during start-up exits 0; any other start-up exception is a bug and keeps its
+    traceback."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    rclpy.init(args=args)
+    try:
+        node = make_node()
+    except fatal as e:
+        rclpy.logging.get_logger(node_name).fatal(f"cannot start: {e}")
+        rclpy.try_shutdown()
+        return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        rclpy.try_shutdown()
+        return 0
+    except Exception:
+        if not rclpy.ok():          # SIGINT during start-up shut the context down under us
+            return 0
+        raise
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if on_stop is not None:
+            try:
+                on_stop(node)
+            except Exception:  # noqa: BLE001 - shutting down: best effort
+                pass
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

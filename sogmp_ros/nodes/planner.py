@@ -37,7 +37,7 @@ import numpy as np
 
 from ..planner.costmap import MODES, CostmapBuilder, CostmapConfig
 from ..planner.dwa import DWAConfig, DWAPlanner
-from .common import StartupError, declare_read_only, float_range, int_range, stamp_seconds
+from .common import StartupError, declare_read_only, float_range, int_range, run_node, stamp_seconds
 
 NODE_NAME = "sogmp_planner"
 
@@ -300,35 +300,11 @@ class PlannerNode(_Node):
 
 
 def main(args=None) -> int:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-
-    rclpy.init(args=args)
-    try:
-        node = PlannerNode()
-    except StartupError as e:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f"cannot start: {e}")
-        rclpy.try_shutdown()
-        return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        rclpy.try_shutdown()
-        return 0
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        try:
-            if rclpy.ok():
-                node._publish(0.0, 0.0)   # leave the robot stopped
-        except Exception:
-            pass
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    def leave_stopped(node):
+        import rclpy
+        if rclpy.ok():
+            node._publish(0.0, 0.0)   # leave the robot stopped
+    return run_node(PlannerNode, NODE_NAME, args, on_stop=leave_stopped)
 
 
 if __name__ == "__main__":

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .common import StartupError, Throttle, declare_read_only, float_range, int_range, stamp_to_ns
+from .common import StartupError, Throttle, declare_read_only, float_range, int_range, run_node, stamp_to_ns
 
 MODEL_TYPES = ("sogmp", "sogmp++", "sogmp_nemc")
 DEVICES = ("auto", "cpu", "cuda")
@@ -386,37 +386,9 @@ class PredictorNode(_Node):
 
 
 def main(args=None) -> int:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-
     from ..core.models import ModelLoadError
-
-    rclpy.init(args=args)
-    try:
-        node = PredictorNode()
-    except (ModelLoadError, StartupError) as e:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f"cannot start: {e}")
-        rclpy.try_shutdown()
-        return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        rclpy.try_shutdown()
-        return 0
-    except Exception:
-        if not rclpy.ok():          # SIGINT during start-up shut the context down under us
-            return 0
-        raise                       # a bug: keep its traceback
-    executor = SingleThreadedExecutor()   # callbacks are cheap; inference has its own thread
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.close()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(PredictorNode, NODE_NAME, args, fatal=(ModelLoadError, StartupError),
+                    on_stop=lambda node: node.close())     # stop the inference thread first
 
 
 if __name__ == "__main__":
