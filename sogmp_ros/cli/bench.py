@@ -5,6 +5,8 @@
 - ``prediction``: the node's job (8 samples, horizon 6, mapping included) for SOGMP and SOGMP++,
   fast rollout (eager, and with the gate arithmetic fused by torch.compile) vs the naive
   re-run-the-window algorithm of the authors' demo, fp32 and bf16, alternating in rounds.
+- ``training``: windows/s of a full training step (input pipeline, forward, loss, backward, Adam),
+  fp32 vs bf16 autocast, batch 16, SOGMP and SOGMP++.
 - ``node``: the live predictor node over DDS fed a bag at its recorded timing (the shipped demo
   bag by default): latency, compute time and publish rate for SOGMP / SOGMP++ in fp32, bf16 and
   bf16 with compiled gates (``sogmp_ros/tools/node_bench.py``).
@@ -26,7 +28,7 @@ from ..core.scan import HOKUYO_UTM30LX
 
 
 def add_arguments(p):
-    p.add_argument("--what", default="mapping,prediction", help="comma list: mapping, prediction, node")
+    p.add_argument("--what", default="mapping,prediction", help="comma list: mapping, prediction, training, node")
     p.add_argument("--bag", default=None, help="node: bag to play into the node (default: the shipped demo bag)")
     p.add_argument("--scan-topic", default="/velodyne_2dscan", help="node: scan topic in --bag")
     p.add_argument("--odom-topic", default="/jackal_velocity_controller/odom", help="node: odometry topic in --bag")
@@ -74,6 +76,48 @@ def synthetic_window(batch: int, seed: int = 0):
     r = torch.where(r < L.range_max, r + 0.01 * torch.randn(r.shape, generator=g), torch.full_like(r, float("inf")))
     vel = torch.tensor([0.6, 0.2]).expand(batch, T, 2).clone()
     return r, poses, vel
+
+
+def bench_training(repeats: int, batch: int = 16) -> dict:
+    """Windows/s of one full training step as ``Trainer.train_step`` does it (the shared input
+    pipeline, forward, BCE + KL, backward, Adam) for SOGMP and SOGMP++, fp32 vs bf16 autocast,
+    channels-last, alternating in rounds; synthetic windows instead of a dataset (same shapes)."""
+    from ..core.models import SOGMP, ModelConfig, loss_fn
+    from ..core.pipeline import Predictor, autocast_context
+    L = HOKUYO_UTM30LX
+    r, p, v = synthetic_window(batch)
+    out = {}
+    for mtype in ("sogmp", "sogmp++"):
+        steps = {}
+        for precision in ("fp32", "bf16"):
+            torch.manual_seed(0)
+            model = SOGMP(ModelConfig(model_type=mtype)).to(memory_format=torch.channels_last)
+            pred = Predictor(model, precision="fp32")                   # data path in fp32, as the trainer
+            opt = torch.optim.Adam(model.parameters(), lr=1e-4, weight_decay=1e-3)
+
+            def step(model=model, pred=pred, opt=opt, precision=precision):
+                obs = pred.observe(r, L, p, v, horizon=1)
+                target = obs.grids[:, -1]                               # any binary grid of the right shape
+                model.train()
+                with autocast_context(torch.device("cpu"), precision):
+                    logits, mu, logvar = model(obs.grids, obs.local_map, return_logits=True)
+                loss, _, _ = loss_fn(logits, target, mu, logvar, 0.01, from_logits=True)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+            steps[precision] = step
+        for fn in steps.values():
+            fn()
+        times = {k: [] for k in steps}
+        for _ in range(repeats):
+            for k, fn in steps.items():
+                t0 = time.perf_counter()
+                fn()
+                times[k].append(time.perf_counter() - t0)
+        out[mtype] = {k: {"windows_per_s": round(batch / statistics.median(ts), 2)} for k, ts in times.items()}
+        out[mtype]["bf16_speedup"] = round(statistics.median(a / b for a, b in zip(times["fp32"], times["bf16"])), 2)
+    out["batch"], out["rounds"] = batch, repeats
+    return out
 
 
 def bench_mapping(repeats: int) -> dict:
@@ -155,6 +199,8 @@ def run(args) -> int:
         report["mapping"] = bench_mapping(args.repeats)
     if "prediction" in what:
         report["prediction"] = bench_prediction(max(3, args.repeats // 2))
+    if "training" in what:
+        report["training"] = bench_training(max(3, args.repeats // 2))
     if "node" in what:
         from ..paths import demo_bag
         from ..tools.node_bench import bench_node
