@@ -108,6 +108,18 @@ scan k frames later:
     return "\n".join(out)
 
 
+def fill_card_fields(text: str) -> str:
+    """``@VAL:<stem>@`` -> the validation loss in ``models/<stem>.json`` (so the hand-written head
+    never disagrees with the shipped cards); ``@STEPS:<stem>@`` -> its training steps."""
+    import re
+
+    def card(stem):
+        return json.loads((ROOT / "models" / f"{stem}.json").read_text())
+
+    text = re.sub(r"@VAL:(\w+)@", lambda m: f"{card(m.group(1))['validation']['loss']:.2f}", text)
+    return re.sub(r"@STEPS:(\w+)@", lambda m: f"{card(m.group(1))['training']['steps']:,}", text)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--evals", required=True, type=Path, help="directory holding the per-model eval runs")
@@ -118,7 +130,7 @@ def main() -> None:
     a = ap.parse_args()
     done = build(a.evals)
     update_cards(done, a.evals)
-    text = a.head.read_text() + "\n" + sections(done, a.evals) + "\n" + a.tail.read_text()
+    text = fill_card_fields(a.head.read_text()) + "\n" + sections(done, a.evals) + "\n" + a.tail.read_text()
     (ROOT / "docs" / "results.md").write_text(text)
     print("wrote docs/results.md;", ", ".join(done))
 

@@ -45,8 +45,8 @@ class NodeHarness:
             self.node.close()                      # the predictor's inference thread
         if self.ex is not None:
             self.ex.shutdown()
+        if self.thread is not None:               # no callback may run while the nodes are destroyed
+            self.thread.join(10)
         self.node.destroy_node()
         self.io.destroy_node()
         rclpy.shutdown(context=self.ctx)
-        if self.thread is not None:
-            self.thread.join(5)

@@ -110,3 +110,24 @@ def test_lr_schedule_constant_then_cosine_and_applied_on_resume(tiny_dataset, tm
     assert out["lr"] == pytest.approx(1e-3) and again.opt.param_groups[0]["lr"] == pytest.approx(1e-3)
     again.step = 7
     assert again.train_step(again.permutation(0)[:2])["lr"] == pytest.approx(2e-4 + 0.5 * 8e-4 * (1 + math.cos(math.pi / 2)))
+
+
+def test_init_warm_starts_from_a_shipped_model_and_rejects_another_type(tiny_dataset, tmp_path):
+    from sogmp_ros.core.models import ModelLoadError, load_model
+    first = Trainer(cfg(tiny_dataset, tmp_path / "f.ckpt", max_steps=3), progress=False)
+    first.fit()
+    first.export(tmp_path / "f.pt")
+    shipped, _ = load_model(tmp_path / "f.pt")                       # fp16 round trip of first's weights
+    warm = Trainer(cfg(tiny_dataset, tmp_path / "w.ckpt", init=str(tmp_path / "f.pt"), seed=1), progress=False)
+    assert warm.step == 0 and not warm.opt.state                      # weights only: fresh optimizer
+    for (k, a), (_, b) in zip(warm.model.state_dict().items(), shipped.state_dict().items()):
+        assert torch.equal(a, b), k
+    cold = Trainer(cfg(tiny_dataset, tmp_path / "c.ckpt", seed=1), progress=False)   # same seed, no init
+    assert not torch.equal(next(cold.model.parameters()), next(warm.model.parameters()))
+    warm.cfg.max_steps = 1
+    warm.fit()
+    card = load_model(warm.export(tmp_path / "w.pt"))[1]
+    assert card["init"]["path"] == str(tmp_path / "f.pt") and card["init"]["training"]["steps"] == 3
+    with pytest.raises(ModelLoadError, match="model type is 'sogmp'"):
+        Trainer(cfg(tiny_dataset, tmp_path / "pp.ckpt", model_type="sogmp++", init=str(tmp_path / "f.pt")),
+                progress=False)

@@ -12,6 +12,9 @@ def add_arguments(p):
     p.add_argument("--out", required=True, help="training checkpoint path (CKPT); CKPT_best.ckpt keeps the best")
     p.add_argument("--resume", action="store_true", help="continue exactly from --out if it exists")
     p.add_argument("--export", default=None, help="after training write the shipped fp16 model (+ .json card)")
+    p.add_argument("--init", default=None, metavar="MODEL.pt",
+                   help="warm start from a shipped model's weights (fresh optimizer, step 0); "
+                        "use another --seed to draw a new data order")
     p.add_argument("--epochs", type=int, default=1)
     p.add_argument("--steps", type=int, default=0, help="stop after this many steps in total (0: epochs decide)")
     p.add_argument("--batch-size", type=int, default=32)
@@ -36,6 +39,7 @@ def add_arguments(p):
 def run(args) -> int:
     import torch
 
+    from ..core.models import ModelLoadError
     from ..learn.train import Trainer, TrainConfig
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -44,10 +48,11 @@ def run(args) -> int:
                       decay_start=args.decay_start, weight_decay=args.weight_decay, epochs=args.epochs,
                       max_steps=args.steps, precision=args.precision, device=args.device, seed=args.seed,
                       val_every=args.val_every, val_windows=args.val_windows, ckpt_every=args.ckpt_every,
-                      train_split=args.train_split, stride=args.stride, log_dir=args.log_dir)
+                      train_split=args.train_split, stride=args.stride, log_dir=args.log_dir,
+                      init=args.init)
     try:
         trainer = Trainer(cfg, progress=not args.no_progress)
-    except (ValueError, OSError) as e:
+    except (ValueError, OSError, ModelLoadError) as e:
         print(f"sogmp train: {e}", file=sys.stderr)
         return 2
     if args.resume and Path(args.out).exists():

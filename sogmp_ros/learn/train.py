@@ -56,6 +56,7 @@ class TrainConfig:
     stride: int = 1                              # window stride within an episode
     grad_clip: float = 100.0
     log_dir: str | None = None                   # TensorBoard + CSV logs (default: next to out)
+    init: str | None = None                      # warm start: weights of a shipped model (fresh optimizer)
 
 
 class Windows:
@@ -124,6 +125,9 @@ class Trainer:
         if self.device.type == "cpu":   # oneDNN convolutions are ~1.4x faster in NHWC (measured, bf16)
             self.model = self.model.to(memory_format=torch.channels_last)
         self.pred = Predictor(self.model, device=self.device, precision="fp32")  # data path in fp32
+        self.init_card = None
+        if cfg.init:
+            self.init_card = self.init_from(cfg.init)
         self.net = self.model
         if self.world > 1:
             from torch.nn.parallel import DistributedDataParallel as DDP
@@ -194,6 +198,16 @@ class Trainer:
         self.step, self.epoch, self.pos = ck["step"], ck["epoch"], ck["pos"]
         self.best_val, self.history = ck["best_val"], ck["history"]
         torch.set_rng_state(ck["rng_torch"])
+
+    def init_from(self, path: str | Path) -> dict:
+        """Warm start from a shipped model (``save_model`` file): its weights, nothing else; the
+        optimizer, step, data order and lr schedule start afresh. Returns the model's card."""
+        from ..core.models import load_model
+        src, card = load_model(path, expected_type=self.cfg.model_type)
+        if src.cfg != self.model.cfg:
+            raise ValueError(f"{path}: model config {src.cfg} differs from the one trained here {self.model.cfg}")
+        self.model.load_state_dict(src.state_dict())
+        return card
 
     def _log(self, kind: str, values: dict) -> None:
         if self.rank != 0:
@@ -321,6 +335,9 @@ class Trainer:
                          "lr_final": self.cfg.lr_final, "decay_start": self.cfg.decay_start,
                          "weight_decay": self.cfg.weight_decay, "beta": self.cfg.beta,
                          "precision": self.cfg.precision, "seed": self.cfg.seed},
+            **({"init": {"path": str(self.cfg.init), "training": self.init_card.get("training"),
+                         "best_validation_loss": self.init_card.get("best_validation_loss")}}
+               if self.init_card is not None else {}),
             "validation": val[-1] if val else None,
             "best_validation_loss": None if math.isinf(self.best_val) else self.best_val,
             **(extra_card or {}),
