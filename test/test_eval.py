@@ -72,6 +72,10 @@ def test_target_checks_count_horizons_by_hand(tmp_path):
     # vs NEMC: WMSE lower at h2 only (h1 ties), SSIM higher at h1 only (h2 ties), OSPA lower at h1, h3
     assert lines[-1] == "SOGMP better than SOGMP_NEMC: WMSE at 1/3 horizons; SSIM at 1/3 horizons; OSPA at 2/3 horizons"
     assert "| sogmp_nemc:b |" in eval_table(p, horizons=(1, 3))
+    # an ablation table without the trivial predictors: only the SOGMP vs SOGMP_NEMC line
+    del res["models"]["last-frame"]
+    p.write_text(json.dumps(res))
+    assert target_checks(p) == [lines[-1]]
 
 
 def test_merge_joins_models_of_one_protocol_and_refuses_others(tmp_path, capsys):
