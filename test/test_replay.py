@@ -245,8 +245,8 @@ def test_play_into_predictor_subprocess(tmp_path, model):
             proc.kill()
             out, _ = proc.communicate()
         ex.shutdown()
+        th.join(10)
         node.destroy_node()
         rclpy.shutdown(context=ctx)
-        th.join(5)
     assert proc.returncode == 0, out[-2000:]
     assert "Traceback" not in out

@@ -95,6 +95,12 @@ def run_node(make_node, node_name: str, args=None, fatal=(StartupError,), on_sto
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # SIGINT shuts the context down from the signal handler; a take() or publish() that was in
+        # flight then fails inside rclpy with an unrelated-looking error (seen: pybind11 "Unable to
+        # convert call argument"). That is a clean stop; with the context still up it is a bug.
+        if rclpy.ok(context=node.context):
+            raise
     finally:
         if on_stop is not None:
             try:

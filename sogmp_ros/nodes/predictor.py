@@ -279,6 +279,8 @@ class PredictorNode(_Node):
             try:
                 self._predict_and_publish(job)
             except Exception as e:  # a failed prediction is logged and the next window tried
+                if not self.context.ok():   # SIGINT shut the context down mid-publish: not a failure
+                    return
                 self._warn("inference_error", f"prediction failed ({type(e).__name__}: {' '.join(str(e).split())})")
                 continue
             t1 = time.perf_counter()

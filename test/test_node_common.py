@@ -1,0 +1,30 @@
+"""nodes/common.run_node: how a node executable ends."""
+import pytest
+import rclpy
+
+from sogmp_ros.nodes.common import run_node
+
+
+def _node_whose_timer(action):
+    def make():
+        node = rclpy.create_node("sogmp_test_run_node")
+
+        def tick():
+            action()
+            raise RuntimeError("Unable to convert call argument '0' to Python object")
+        node.create_timer(0.01, tick)
+        return node
+    return make
+
+
+def test_an_rclpy_error_after_sigint_shut_the_context_down_is_a_clean_exit():
+    # what SIGINT does: rclpy's handler shuts the context down while a take()/publish() is in flight,
+    # which then fails with an unrelated-looking RuntimeError out of executor.spin()
+    assert run_node(_node_whose_timer(lambda: rclpy.shutdown()), "sogmp_test_run_node") == 0
+    assert not rclpy.ok()
+
+
+def test_the_same_error_with_the_context_up_is_a_bug_and_propagates():
+    with pytest.raises(RuntimeError, match="Unable to convert"):
+        run_node(_node_whose_timer(lambda: None), "sogmp_test_run_node")
+    assert not rclpy.ok()                    # and the context is still shut down cleanly
