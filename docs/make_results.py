@@ -17,13 +17,15 @@ from sogmp_ros.learn.report import eval_table, replay_table, target_checks
 
 ROOT = Path(__file__).resolve().parents[1]
 M = "--horizons 10"
+LOBBY_W = 144          # windows of the lobby test split in the main table (the ablation: 48)
 SETS = {  # docs/eval/<key>: (title, [(eval dir, command)])
-    "lobby_test": ("Simulated lobby, test split (10 held-out episodes), 48 windows, 32 samples", [
-        ("lobby_sogmp", f"sogmp eval --data /work/data/lobby --split test --model models/sogmp.pt last-frame last-frame-nemc {M} --samples 32 --max-windows 48 --out EVALS/lobby_sogmp"),
-        ("lobby_pp", f"sogmp eval --data /work/data/lobby --split test --model models/sogmp_pp.pt {M} --samples 32 --max-windows 48 --out EVALS/lobby_pp")]),
+    "lobby_test": (f"Simulated lobby, test split (10 held-out episodes), {LOBBY_W} windows, 32 samples", [
+        ("lobby_sogmp", f"sogmp eval --data /work/data/lobby --split test --model models/sogmp.pt last-frame last-frame-nemc {M} --samples 32 --max-windows {LOBBY_W} --out EVALS/lobby_sogmp"),
+        ("lobby_pp", f"sogmp eval --data /work/data/lobby --split test --model models/sogmp_pp.pt {M} --samples 32 --max-windows {LOBBY_W} --out EVALS/lobby_pp")]),
     "ablation_nemc": ("Ablation on the lobby test split: SOGMP vs SOGMP_NEMC, both after the same 1,500 steps, 48 windows, 32 samples", [
         ("abl_sogmp", f"sogmp eval --data /work/data/lobby --split test --model sogmp_1500.pt {M} --samples 32 --max-windows 48 --out EVALS/abl_sogmp"),
-        ("abl_nemc", f"sogmp eval --data /work/data/lobby --split test --model models/sogmp_nemc.pt {M} --samples 32 --max-windows 48 --out EVALS/abl_nemc")]),
+        ("abl_nemc", f"sogmp eval --data /work/data/lobby --split test --model models/sogmp_nemc.pt {M} --samples 32 --max-windows 48 --out EVALS/abl_nemc"),
+        ("abl_trivial", f"sogmp eval --data /work/data/lobby --split test --model last-frame last-frame-nemc {M} --samples 32 --max-windows 48 --out EVALS/abl_trivial")]),
     "outdoor": ("Simulated outdoor plaza (Jackal profile, up to 2 m/s; never trained on), 24 windows, 16 samples", [
         ("outdoor_sogmp", f"sogmp eval --data /work/data/outdoor --split test --model models/sogmp.pt last-frame last-frame-nemc {M} --samples 16 --max-windows 24 --out EVALS/outdoor_sogmp"),
         ("outdoor_pp", f"sogmp eval --data /work/data/outdoor --split test --model models/sogmp_pp.pt {M} --samples 16 --max-windows 24 --out EVALS/outdoor_pp")]),
