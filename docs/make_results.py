@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 from pathlib import Path
 
 from sogmp_ros.learn.evaluate import merge_results, write_outputs
@@ -111,15 +112,12 @@ scan k frames later:
 
 
 def fill_card_fields(text: str) -> str:
-    """``@VAL:<stem>@`` -> the validation loss in ``models/<stem>.json`` (so the hand-written head
-    never disagrees with the shipped cards); ``@STEPS:<stem>@`` -> its training steps."""
-    import re
-
-    def card(stem):
-        return json.loads((ROOT / "models" / f"{stem}.json").read_text())
-
-    text = re.sub(r"@VAL:(\w+)@", lambda m: f"{card(m.group(1))['validation']['loss']:.2f}", text)
-    return re.sub(r"@STEPS:(\w+)@", lambda m: f"{card(m.group(1))['training']['steps']:,}", text)
+    """``@VAL:<stem>@`` -> the validation loss in ``models/<stem>.json``, so that the hand-written
+    head never disagrees with the shipped cards."""
+    def val(m):
+        card = json.loads((ROOT / "models" / f"{m.group(1)}.json").read_text())
+        return f"{card['validation']['loss']:.2f}"
+    return re.sub(r"@VAL:(\w+)@", val, text)
 
 
 def main() -> None:

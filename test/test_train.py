@@ -128,6 +128,11 @@ def test_init_warm_starts_from_a_shipped_model_and_rejects_another_type(tiny_dat
     warm.fit()
     card = load_model(warm.export(tmp_path / "w.pt"))[1]
     assert card["init"]["path"] == str(tmp_path / "f.pt") and card["init"]["training"]["steps"] == 3
+    assert card["training"]["steps"] == 1 and card["total_steps"] == 4       # 3 before the warm start + 1
+    # the card names where the data came from: sim seed 3; the writer splits the fixture's 3 episodes of
+    # 60 frames by the paper's fractions, one episode to each split, so train = 1 episode, 60 frames
+    src = card["training"]["data"][0]
+    assert (src["scenario"], src["seed"], src["split"], src["episodes"], src["split_frames"]) == ("lobby", 3, "train", 1, 60)
     with pytest.raises(ModelLoadError, match="model type is 'sogmp'"):
         Trainer(cfg(tiny_dataset, tmp_path / "pp.ckpt", model_type="sogmp++", init=str(tmp_path / "f.pt")),
                 progress=False)

@@ -50,7 +50,7 @@ def target_checks(path) -> list[str]:
     names = [n for n in ms if n not in ("last-frame", "last-frame-nemc")]
     out = []
     H = res["horizons"]
-    for n in names if base is not None else ():
+    for n in names if base is not None else ():     # a table without the trivial predictors: skip
         w = [h + 1 for h in range(H) if ms[n]["wmse"]["mean"][h] < base["wmse"]["mean"][h]]
         o = [h + 1 for h in range(2, H) if ms[n]["ospa"]["mean"][h] < base["ospa"]["mean"][h]]
         out.append(f"{n}: WMSE below last-frame at {len(w)}/{H} horizons {w}; OSPA below at {len(o)}/{H - 2} of h3..h{H} {o}")

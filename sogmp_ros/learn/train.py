@@ -59,16 +59,27 @@ class TrainConfig:
     init: str | None = None                      # warm start: weights of a shipped model (fresh optimizer)
 
 
+def describe_source(path, d, split: str | None) -> dict:
+    """What a model card says of one training dataset: where it came from, not just its path."""
+    scen = d.meta.get("scenario")
+    eps = d.split_episodes(split) if split else sorted(set(np.unique(d.episodes).tolist()))
+    return {"path": str(path), "source": d.meta.get("source"),
+            "scenario": scen.get("name") if isinstance(scen, dict) else scen, "seed": d.meta.get("seed"),
+            "frames": int(len(d.episodes)), "split": split or "all", "episodes": len(eps),
+            "split_frames": int(np.isin(d.episodes, eps).sum())}
+
+
 class Windows:
     """Windows of several dataset directories behind one index; grids are layout-free, so the
     datasets may have different beam layouts."""
 
     def __init__(self, paths, split: str | None, stride: int = 1):
-        self.parts, self.layouts = [], []
+        self.parts, self.layouts, self.sources = [], [], []
         for p in paths:
             d = load_dataset(p)
             self.parts.append(WindowIndex(d, split=split, length=2 * OBSERVED, stride=stride))
             self.layouts.append(ScanLayout.from_meta(d.meta))
+            self.sources.append(describe_source(p, d, split))
         self.sizes = np.array([len(w) for w in self.parts], dtype=np.int64)
         self.offsets = np.concatenate([[0], np.cumsum(self.sizes)])
         if self.offsets[-1] == 0:
@@ -209,6 +220,11 @@ class Trainer:
         self.model.load_state_dict(src.state_dict())
         return card
 
+    def _init_steps(self) -> int:
+        """Steps behind the warm start's weights (its own total when it was warm-started too)."""
+        card = self.init_card or {}
+        return int(card.get("total_steps") or (card.get("training") or {}).get("steps", 0))
+
     def _log(self, kind: str, values: dict) -> None:
         if self.rank != 0:
             return
@@ -329,7 +345,7 @@ class Trainer:
         card = {
             "model_type": self.cfg.model_type,
             "parameters": num_parameters(self.model),
-            "training": {"data": [str(p) for p in self.cfg.data], "val": self.cfg.val, "steps": self.step,
+            "training": {"data": self.train.sources, "val": self.cfg.val, "steps": self.step,
                          "epochs_completed": self.epoch, "windows_seen": self.step * self.cfg.batch_size,
                          "batch_size": self.cfg.batch_size, "lr": self.cfg.lr,
                          "lr_final": self.cfg.lr_final, "decay_start": self.cfg.decay_start,
@@ -338,6 +354,7 @@ class Trainer:
             **({"init": {"path": str(self.cfg.init), "training": self.init_card.get("training"),
                          "best_validation_loss": self.init_card.get("best_validation_loss")}}
                if self.init_card is not None else {}),
+            "total_steps": self.step + self._init_steps(),     # including the warm start's history
             "validation": val[-1] if val else None,
             "best_validation_loss": None if math.isinf(self.best_val) else self.best_val,
             **(extra_card or {}),
