@@ -31,19 +31,21 @@ def test_trivial_predictors_are_exact_on_a_static_scene(tmp_path, frames):
     torch.manual_seed(0)
     model = save_model(tmp_path / "m.pt", SOGMP(ModelConfig(model_type="sogmp")), {})
     out = tmp_path / "eval"
-    assert sogmp(["eval", "--data", str(data), "--model", "last-frame", "last-frame-nemc", str(model),
+    assert sogmp(["eval", "--data", str(data), "--model", "last-frame", "last-frame-nemc", "--model", "local-map",
+                  "last-or-map", "--model", str(model),
                   "--horizons", "3", "--samples", "2", "--max-windows", "4", "--out", str(out),
                   "--frames", frames, "--no-progress"]) == 0
     res = json.loads((out / "metrics.json").read_text())
     assert res["windows"] == 4 and res["frames"] == frames
-    for name in ("last-frame", "last-frame-nemc"):
+    assert list(res["models"]) == ["last-frame", "last-frame-nemc", "local-map", "last-or-map", "sogmp:m"]
+    for name in ("last-frame", "last-frame-nemc", "local-map", "last-or-map"):   # the wall is all there is
         m = res["models"][name]
         assert m["wmse"]["mean"] == [0.0] * 3 and m["ospa"]["mean"] == [0.0] * 3
         assert m["ssim"]["mean"] == pytest.approx([1.0] * 3) and m["entropy"]["mean"] == [0.0] * 3
     untrained = res["models"]["sogmp:m"]
     assert all(w > 0.1 for w in untrained["wmse"]["mean"])          # a random model is far from the truth
     rows = (out / "metrics.csv").read_text().strip().splitlines()
-    assert rows[0] == "model,metric,horizon,mean,ci95" and len(rows) == 1 + 3 * 4 * 3
+    assert rows[0] == "model,metric,horizon,mean,ci95" and len(rows) == 1 + 5 * 4 * 3
     assert (out / "metrics.png").stat().st_size > 10_000
 
 

@@ -21,7 +21,7 @@ from sogmp_ros.sim.lidar import LidarConfig
 from sogmp_ros.sim.runner import Simulation, stack_frames
 
 pytestmark = pytest.mark.timeout(240)
-REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+REAL = Path(__file__).resolve().parents[1] / "data" / "real"
 FAST = ["--samples", "1", "--horizon", "2", "--no-progress"]
 
 
@@ -92,7 +92,7 @@ def test_replay_every_format_writes_one_grid_per_full_buffer(fmt, tmp_path, mode
     ns = g.header.stamp.sec * 10**9 + g.header.stamp.nanosec
     assert ns == pytest.approx(a["stamps"][-1] * 1e9, abs=2)
     assert (out / "preview.gif").stat().st_size > 1000
-    assert set(m["per_horizon"]) == {"model", "last-frame"} and len(m["per_horizon"]["model"]["wmse"]["mean"]) == 2
+    assert set(m["per_horizon"]) == {"model", "last-frame", "local-map", "last-or-map"} and len(m["per_horizon"]["model"]["wmse"]["mean"]) == 2
 
 
 def test_scand_jackal_preset_360_degree_scans(tmp_path, model):
@@ -170,7 +170,6 @@ def test_bad_bags_give_one_line_errors(tmp_path, model, capsys):
     assert "not found" in capsys.readouterr().err
 
 
-@pytest.mark.skipif(not (REAL / "mines_exp2.bag").exists(), reason="shared real data not present")
 def test_real_bag_replays_and_extracts(tmp_path, model):
     out = tmp_path / "o"
     assert sogmp(["replay", str(REAL / "mines_exp2.bag"), "--scan-topic", "/scan", "--odom-topic", "/odom",
@@ -180,10 +179,11 @@ def test_real_bag_replays_and_extracts(tmp_path, model):
     ds = tmp_path / "ds"
     assert sogmp(["extract", str(REAL / "mines_exp2.bag"), "--out", str(ds), "--no-progress"]) == 0
     d = load_dataset(ds)
-    assert d.num_beams == 682 and len(d) > 400 and d.meta["source"]["bags"] == [str(REAL / "mines_exp2.bag")]
+    # 641 scans with jittery stamps (56-144 ms): the adaptive resampling keeps >= 97 % of them
+    assert d.num_beams == 682 and len(d) >= 0.97 * 641 and d.meta["source"]["bags"] == [str(REAL / "mines_exp2.bag")]
     assert np.isinf(d.scans).any() and (d.scans[np.isfinite(d.scans)] >= 0.02).all()   # invalid -> inf
     gaps = np.diff(d.stamps)
-    assert abs(np.median(gaps) - 0.1) < 0.01 and (gaps > 0.079).all() and (gaps < 0.35).all()
+    assert abs(np.median(gaps) - 0.1) < 0.01 and (gaps >= 0.05).all() and (gaps < 0.35).all()
     assert len(WindowIndex(d)) == len(d) - 19
 
 

@@ -60,6 +60,52 @@ def test_20hz_and_irregular_10hz_stamps():
     np.testing.assert_allclose(got, scans)
 
 
+def test_30hz_lidar_keeps_every_third_scan():
+    buf = FrameBuffer(dt=0.1)
+    rng = np.random.default_rng(3)
+    scans = 2.0 + np.arange(90) / 30.0 + rng.uniform(-0.003, 0.003, 90)
+    got = accepted_stamps(feed(buf, scans, np.arange(1.95, 5.1, 0.01)))
+    np.testing.assert_allclose(got, scans[::3])
+
+
+@pytest.mark.parametrize("hz", [9.0, 10.0, 11.0])
+def test_jittery_9_to_11hz_lidar_keeps_at_least_97_percent(hz):
+    """A logged lidar whose stamps jitter by +-25 ms around its period (the shipped real bags:
+    56-144 ms intervals around 98 ms) and that has the odd pair of scans 5 ms apart."""
+    rng = np.random.default_rng(int(hz))
+    n = 400
+    scans = np.sort(10.0 + np.arange(n) / hz + rng.uniform(-0.025, 0.025, n))
+    scans = np.sort(np.concatenate([scans, scans[[50, 200]] + 0.005]))        # two near-duplicates
+    buf = FrameBuffer(dt=0.1)
+    notices = feed(buf, scans, np.arange(9.9, scans[-1] + 0.2, 0.02))
+    got = np.array(accepted_stamps(notices))
+    assert len(got) >= 0.97 * len(scans)
+    assert np.diff(got).min() >= 0.05 - 1e-9                                   # never closer than dt / 2
+    assert not any(n.warning for n in notices)
+    # the old fixed rule (tolerance 0.2 dt) dropped every interval under 80 ms
+    old = np.array(accepted_stamps(feed(FrameBuffer(dt=0.1, tolerance=0.02), scans,
+                                        np.arange(9.9, scans[-1] + 0.2, 0.02))))
+    assert len(old) < len(got)
+
+
+def test_scan_period_is_measured_and_reset_by_a_time_jump():
+    buf = FrameBuffer(dt=0.1)
+    assert buf.scan_period is None and buf.tolerance == pytest.approx(0.05)
+    for t in 3.0 + np.arange(8) * 0.025:
+        buf.add_scan(t, ranges(), L)
+    assert buf.scan_period == pytest.approx(0.025) and buf.tolerance == pytest.approx(0.0125)
+    up = buf.add_scan(1.0, ranges(), L)                                        # bag loop
+    assert "time_backwards" in up.codes() and buf.scan_period is None
+
+
+def test_a_real_gap_still_restarts_the_window():
+    buf = FrameBuffer(history=4, dt=0.1)
+    scans = np.concatenate([np.arange(6) * 0.1, 1.5 + np.arange(3) * 0.1])     # 0.9 s without scans
+    notices = feed(buf, scans, np.arange(-0.05, 1.8, 0.02))
+    assert [n.code for n in notices].count("frame_gap") == 1
+    assert len(buf) == 3 and not buf.ready
+
+
 def test_interpolation_linear_xy_shortest_arc_yaw_and_twist():
     buf = FrameBuffer(history=2, dt=0.1)
     buf.add_odom(0.0, [0.0, 0.0, 3.0], [1.0, 0.0])

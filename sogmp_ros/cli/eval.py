@@ -6,8 +6,9 @@ import sys
 
 def add_arguments(p):
     p.add_argument("--data", help="dataset directory (native or OGM-datasets layout)")
-    p.add_argument("--model", nargs="+",
-                   help="model files or names: sogmp, sogmp++ (packaged), last-frame, last-frame-nemc")
+    p.add_argument("--model", nargs="+", action="extend",
+                   help="model files or names: sogmp, sogmp++ (packaged), and the trivial predictors last-frame, "
+                        "last-frame-nemc, local-map, last-or-map; repeat the flag to add more")
     p.add_argument("--horizons", type=int, default=10)
     p.add_argument("--samples", type=int, default=32)
     p.add_argument("--split", default="test", help="split of the dataset (falls back to all windows)")
@@ -20,7 +21,7 @@ def add_arguments(p):
                    help="shared: one rollout to the last horizon (default); per-horizon: one rollout per horizon")
     p.add_argument("--out", required=True, help="directory for metrics.csv, metrics.json, metrics.png")
     p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--merge", nargs="+", default=None, metavar="DIR",
+    p.add_argument("--merge", nargs="+", action="extend", default=None, metavar="DIR",
                    help="instead of evaluating: merge the metrics.json of DIRs (same protocol) into --out")
 
 

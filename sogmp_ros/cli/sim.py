@@ -5,10 +5,17 @@ Examples::
     sogmp sim --scenario lobby --frames 94891 --seed 0 --out data/lobby --workers 2
     sogmp sim --scenario lobby --frames 300 --seed 1 --bag demo.bag --bag-format ros1 --topics scand-jackal
     sogmp sim --frames 200 --preview lobby.gif
+    sogmp sim --scenario office --profile hokuyo-urg-04lx --robot turtlebot2 --frames 5000 --out data/office_urg
+    sogmp sim --scenario office --profile random --robot random --frames 40000 --out data/office_mix --workers 2
 
     sogmp sim --navigate --mode dwa_pu --peds 35 --trials 10 --seed 0 --json nav.json
 
 ``--navigate`` runs closed-loop planner trials instead (see sogmp_ros/planner/navigate.py).
+
+``--profile`` / ``--robot`` name sensor / robot profiles of real devices (sogmp_ros/sim/profiles.py).
+With a list or ``random`` a profile pair is drawn per episode (seeded) and ``--out DIR`` becomes a
+dataset collection: one dataset directory per sensor profile (a dataset has one beam layout) under
+DIR, listed in ``DIR/collection.json``; ``sogmp train --data DIR`` takes all of them.
 """
 from __future__ import annotations
 
@@ -41,8 +48,17 @@ def _positive_int(text: str) -> int:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("world")
-    g.add_argument("--scenario", choices=("lobby", "outdoor", "indoor"), default="lobby",
-                   help="world and robot: lobby (Turtlebot2), outdoor (Jackal), indoor (Spot); default lobby")
+    g.add_argument("--scenario", choices=("lobby", "outdoor", "indoor", "office"), default="lobby",
+                   help="world and robot: lobby (Turtlebot2), outdoor (Jackal), indoor (Spot), office (Turtlebot2; "
+                        "rooms, doorways, furniture, glass, standing people); default lobby")
+    g.add_argument("--profile", default=None, metavar="SENSOR|LIST|random",
+                   help="sensor profile: hokuyo-urg-04lx, hokuyo-utm-30lx, velodyne-vlp16-2d, rplidar-a2; a "
+                        "comma-separated list or 'random' draws one per episode (default: the scenario's lidar)")
+    g.add_argument("--robot", default=None, metavar="ROBOT|LIST|random",
+                   help="robot profile with odometry noise and bias drift: turtlebot2, jackal, spot; a list or "
+                        "'random' draws one per episode (default: the scenario's robot, perfect odometry)")
+    g.add_argument("--standing", type=float, default=None, metavar="FRACTION",
+                   help="fraction of pedestrians standing still (default: the scenario's: office 0.25, else 0)")
     g.add_argument("--frames", type=_positive_int, default=1000, help="frames to simulate at 10 Hz (default 1000)")
     g.add_argument("--seed", type=int, default=0, help="random seed; the same seed gives the same output (default 0)")
     g.add_argument("--peds", type=int, default=None, help="number of pedestrians (default: the scenario's: 34/40/20)")
@@ -83,15 +99,17 @@ def _error(msg: str, code: int = 1) -> int:
 
 
 def _lidar_config(args, default):
-    from sogmp_ros.sim.lidar import LidarConfig
+    from dataclasses import replace
 
-    return LidarConfig(
+    if all(v is None for v in (args.beams, args.fov, args.range_max, args.range_noise)):
+        return default
+    return replace(
+        default,
         num_beams=args.beams if args.beams is not None else default.num_beams,
         fov_deg=args.fov if args.fov is not None else default.fov_deg,
-        range_min=default.range_min,
         range_max=args.range_max if args.range_max is not None else default.range_max,
         noise_std=args.range_noise if args.range_noise is not None else default.noise_std,
-        rate_hz=default.rate_hz,
+        name="",
     )
 
 
@@ -201,17 +219,31 @@ def run(args) -> int:
     from tqdm import tqdm
 
     from sogmp_ros.data.dataset import DatasetError, DatasetWriter
+    from sogmp_ros.sim import profiles as P
     from sogmp_ros.sim.runner import Simulation, generate
     from sogmp_ros.sim.world import make_scenario
 
     scenario = make_scenario(args.scenario)
     try:
-        lidar = _lidar_config(args, scenario.robot.lidar)
+        sensors = P.resolve_profiles(args.profile, "sensor") if args.profile else None
+        robots = P.resolve_profiles(args.robot, "robot") if args.robot else None
+    except P.ProfileError as e:
+        return _error(str(e), 2)
+    if args.standing is not None and not 0 <= args.standing <= 1:
+        return _error(f"--standing must be a fraction in [0, 1], got {args.standing}", 2)
+    if (sensors and len(sensors) > 1) or (robots and len(robots) > 1):
+        return _run_collection(args, scenario, sensors, robots)
+    try:
+        lidar = _lidar_config(args, P.SENSORS[sensors[0]] if sensors else scenario.robot.lidar)
     except ValueError as e:
         return _error(str(e), 2)
     sim_kwargs = dict(scenario=args.scenario, seed=args.seed, num_peds=args.peds, lidar=lidar,
                       episode_frames=args.episode_frames, ped_shape=args.ped_shape,
                       odom_noise=tuple(args.odom_noise))
+    if robots:
+        sim_kwargs["robot"] = P.ROBOTS[robots[0]]
+    if args.standing is not None:
+        sim_kwargs["standing"] = args.standing
     sim = Simulation(**sim_kwargs)
     meta = dataset_meta(sim)
 
@@ -257,4 +289,77 @@ def run(args) -> int:
     if preview is not None:
         preview.render()
         print(f"preview: {args.preview}")
+    return 0
+
+
+def _run_collection(args, scenario, sensors, robots) -> int:
+    """A profile pair drawn per episode: one dataset directory per sensor profile under --out."""
+    import json
+
+    from tqdm import tqdm
+
+    from sogmp_ros.data.dataset import DatasetError, DatasetWriter
+    from sogmp_ros.sim import profiles as P
+    from sogmp_ros.sim.runner import Simulation, draw_profiles, generate_jobs
+
+    if args.out is None or args.bag is not None or args.preview is not None:
+        return _error("a profile drawn per episode (a list or 'random') writes a dataset collection: give --out DIR "
+                      "and no --bag / --preview (those take one profile)", 2)
+    if any(v is not None for v in (args.beams, args.fov, args.range_max, args.range_noise)):
+        return _error("--beams / --fov / --range-max / --range-noise change one lidar; they do not combine with "
+                      "a list of sensor profiles", 2)
+    sensors = sensors or [None]
+    robots = robots or [None]
+    base = dict(scenario=args.scenario, seed=args.seed, num_peds=args.peds, episode_frames=args.episode_frames,
+                ped_shape=args.ped_shape, odom_noise=tuple(args.odom_noise))
+    if args.standing is not None:
+        base["standing"] = args.standing
+    plan = Simulation(**base).episode_plan(args.frames)
+    draws = draw_profiles(args.seed, [ep for ep, _, _ in plan], sensors, robots)
+
+    def kwargs_for(sensor, robot):
+        kw = dict(base)
+        kw["lidar"] = P.SENSORS[sensor] if sensor else scenario.robot.lidar
+        if robot:
+            kw["robot"] = P.ROBOTS[robot]
+        return kw
+
+    out = Path(args.out)
+    if out.exists() and any(out.iterdir()) and not args.overwrite:
+        return _error(f"{out}: output directory exists and is not empty (use --overwrite)")
+    parts = []
+    try:
+        for sensor in sensors:
+            eps = [(ep, n, t0) for ep, n, t0 in plan if draws[ep][0] == sensor]
+            if not eps:
+                continue
+            name = sensor or "default"
+            frames = sum(n for _, n, _ in eps)
+            first = Simulation(**kwargs_for(sensor, draws[eps[0][0]][1]))
+            meta = dataset_meta(first)
+            meta["robots_by_episode"] = {str(ep): draws[ep][1] or first.profile.name for ep, _, _ in eps}
+            meta["collection"] = {"path": str(out), "part": name}
+            fractions = {} if args.split_fractions is None else {"split_fractions": tuple(args.split_fractions)}
+            writer = DatasetWriter(out / name, frames, first.lidar.num_beams, meta,
+                                   num_peds=first.num_peds if first.num_peds > 0 else None, overwrite=args.overwrite,
+                                   **fractions)
+            jobs = [(kwargs_for(sensor, draws[ep][1]), ep, n, t0) for ep, n, t0 in eps]
+            with tqdm(total=frames, desc=f"sim {args.scenario} {name}", unit="frame", dynamic_ncols=True) as bar:
+                for block in generate_jobs(jobs, workers=args.workers):
+                    w = {k: block[k] for k in ("scans", "poses", "velocities", "stamps", "episodes")}
+                    if "pedestrians" in writer.arrays:
+                        w["pedestrians"] = block["pedestrians"]
+                    writer.write(**w)
+                    bar.update(len(block["scans"]))
+            writer.close()
+            parts.append({"name": name, "frames": frames, "episodes": len(eps)})
+            print(f"dataset: {out / name} ({frames} frames, {len(eps)} episodes, {first.lidar.num_beams} beams)")
+    except DatasetError as e:
+        return _error(str(e))
+    info = {"format": "sogmp_ros/collection1", "scenario": args.scenario, "seed": args.seed, "frames": args.frames,
+            "sensors": [s for s in sensors if s], "robots": [r for r in robots if r], "parts": parts,
+            "episodes": {str(ep): {"sensor": s or "default", "robot": r or scenario.robot.name}
+                         for ep, (s, r) in draws.items()}}
+    (out / "collection.json").write_text(json.dumps(info, indent=2) + "\n")
+    print(f"collection: {out / 'collection.json'} ({len(parts)} datasets)")
     return 0

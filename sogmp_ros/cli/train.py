@@ -6,7 +6,11 @@ from pathlib import Path
 
 
 def add_arguments(p):
-    p.add_argument("--data", nargs="+", required=True, help="dataset directories (their train split)")
+    p.add_argument("--data", nargs="+", action="extend", required=True,
+                   help="dataset directories or collections (their train split); repeat to add more")
+    p.add_argument("--weight", type=float, nargs="+", action="extend", default=None,
+                   help="sampling weight of each --data entry, in order (default: by size); e.g. "
+                        "--data sim --weight 3 --data mine --weight 1 draws 1 window in 4 from mine")
     p.add_argument("--val", default=None, help="dataset directory whose val split validates (default: first --data)")
     p.add_argument("--model", default="sogmp", choices=["sogmp", "sogmp++", "sogmp_nemc"])
     p.add_argument("--out", required=True, help="training checkpoint path (CKPT); CKPT_best.ckpt keeps the best")
@@ -43,7 +47,7 @@ def run(args) -> int:
     from ..learn.train import Trainer, TrainConfig
     if args.threads:
         torch.set_num_threads(args.threads)
-    cfg = TrainConfig(model_type=args.model, data=list(args.data), val=args.val, out=args.out,
+    cfg = TrainConfig(model_type=args.model, data=list(args.data), weights=args.weight, val=args.val, out=args.out,
                       batch_size=args.batch_size, lr=args.lr, lr_final=args.lr_final,
                       decay_start=args.decay_start, weight_decay=args.weight_decay, epochs=args.epochs,
                       max_steps=args.steps, precision=args.precision, device=args.device, seed=args.seed,
@@ -53,7 +57,7 @@ def run(args) -> int:
     try:
         trainer = Trainer(cfg, progress=not args.no_progress)
     except (ValueError, OSError, ModelLoadError) as e:
-        print(f"sogmp train: {e}", file=sys.stderr)
+        print(f"sogmp train: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
     if args.resume and Path(args.out).exists():
         trainer.load(args.out)

@@ -126,15 +126,17 @@ class Predictor:
 
     # ---------------------------------------------------------------- inputs
     def observe(self, ranges: torch.Tensor, layout: ScanLayout, poses: torch.Tensor, velocities: torch.Tensor,
-                horizon: int) -> Observation:
-        """k() + c() + g(): ranges [B, T, N], poses [B, T, 3], velocities [B, T, 2] -> model inputs."""
+                horizon: int, with_map: bool | None = None) -> Observation:
+        """k() + c() + g(): ranges [B, T, N], poses [B, T, 3], velocities [B, T, 2] -> model inputs.
+        ``with_map``: compute the local map m even for a model without one (the trivial predictors
+        ``local-map`` / ``last-or-map`` of eval and replay); default: when the model uses it."""
         if ranges.dim() != 3 or poses.shape[:2] != ranges.shape[:2] or velocities.shape[:2] != ranges.shape[:2]:
             raise ValueError(f"expected ranges [B,T,N], poses [B,T,3], velocities [B,T,2]; got "
                              f"{tuple(ranges.shape)}, {tuple(poses.shape)}, {tuple(velocities.shape)}")
         ranges, poses, velocities = (t.to(self.device, torch.float32) for t in (ranges, poses, velocities))
         comp = compensate(ranges, layout, poses, velocities, horizon=horizon, dt=self.dt, compensate=self.compensate)
         grids = points_to_grid(comp.x, comp.y, comp.valid, self.grid)
-        m = local_map(comp, layout, self.grid, self.mapper) if self.use_map else None
+        m = local_map(comp, layout, self.grid, self.mapper) if (self.use_map if with_map is None else with_map) else None
         return Observation(grids=grids, local_map=m, reference=comp.reference)
 
     def targets(self, ranges: torch.Tensor, layout: ScanLayout, poses: torch.Tensor,

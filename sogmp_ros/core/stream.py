@@ -13,11 +13,16 @@ A frame is one scan paired with the robot's odometry pose [x, y, theta] and velo
   skipped (``scan_out_of_order`` / ``odom_out_of_order``).
 * **Layout change.** A scan whose beam layout differs from the buffered frames' restarts the frame
   buffer with it (``layout_changed``); any beam count or field of view is accepted.
-* **Decimation by stamp.** A scan is taken when ``stamp >= last_taken + dt - tolerance``; others
-  are ``decimated`` (not a warning). ``tolerance`` defaults to ``0.2 * dt``: large enough that a
-  jittery 10 Hz lidar (stamps 98 ms apart, or ±15 ms) keeps every scan, small enough that a 20, 30
-  or 40 Hz lidar (25 ms period) is thinned to exactly every 100 ms (dt / 4 would accept a 40 Hz
-  scan at 75 ms, right on the boundary).
+* **Resampling to dt by stamp.** A scan is taken when ``stamp >= last_taken + dt - tolerance``;
+  others are ``decimated`` (not a warning). The tolerance adapts to the lidar's measured scan
+  period (the median of the last ``period_window`` intervals between consecutive scans, taken or
+  not; ``dt`` until two scans were seen): ``dt / 2`` for a lidar slower than ``1 / (0.75 dt)``
+  (13.3 Hz at dt = 0.1 s), else half the period. So a 9-11 Hz lidar whose stamps jitter (a real
+  log: 56-144 ms around 98 ms) keeps every scan at least ``dt / 2`` after the last frame (>= 99 %
+  of the scans of the shipped real bags), while a 20, 30 or 40 Hz lidar is thinned to the one scan
+  per ``dt`` slot nearest to ``dt`` after the last frame (threshold 75 / 83 / 87.5 ms: exactly every
+  2nd / 3rd / 4th scan). A fixed ``tolerance`` (seconds) can be passed instead. A 13-20 Hz lidar
+  cannot be put on a 10 Hz grid exactly: its frames alternate between one and two periods apart.
 * **Odometry pairing.** Odometry may arrive after the scan it brackets (separate drivers, DDS).
   A taken scan therefore waits until odometry at or after its stamp exists and is then paired by
   interpolation between the two samples around it: linear in x, y, v, w and along the shortest arc
@@ -150,7 +155,7 @@ class FrameBuffer:
     def __init__(self, history: int = 10, dt: float = 0.1, max_odom_gap: float = 0.5, odom_buffer: float = 2.0,
                  tolerance: float | None = None, max_wait: float = 0.2, max_extrapolation: float = 0.1,
                  max_frame_gap: float | None = None, time_jump: float = 0.5, twist_in_odom_frame: bool = False,
-                 max_pending: int = 32, max_odom_samples: int = 4096):
+                 max_pending: int = 32, max_odom_samples: int = 4096, period_window: int = 15):
         if history < 1:
             raise ValueError(f"history must be >= 1, got {history}")
         if not (dt > 0 and math.isfinite(dt)):
@@ -158,7 +163,7 @@ class FrameBuffer:
         self.history, self.dt = int(history), float(dt)
         self.max_odom_gap = float(max_odom_gap)
         self.odom_buffer = float(odom_buffer)          # seconds of odometry kept behind the newest sample
-        self.tolerance = 0.2 * self.dt if tolerance is None else float(tolerance)
+        self.fixed_tolerance = None if tolerance is None else float(tolerance)   # None: adaptive
         self.max_wait = float(max_wait)
         self.max_extrapolation = float(max_extrapolation)
         self.max_frame_gap = 3.5 * self.dt if max_frame_gap is None else float(max_frame_gap)
@@ -176,6 +181,7 @@ class FrameBuffer:
         self._layout: ScanLayout | None = None
         self._last_scan: float | None = None           # newest scan stamp seen (any scan)
         self._last_taken: float | None = None          # newest scan taken (waiting or in the buffer)
+        self._intervals: deque[float] = deque(maxlen=max(int(period_window), 1))   # scan-to-scan (s)
 
     # ------------------------------------------------------------------ state
     def __len__(self) -> int:
@@ -196,6 +202,19 @@ class FrameBuffer:
         return len(self._pending)
 
     @property
+    def scan_period(self) -> float | None:
+        """Median interval of the last scans (s), None before two scans."""
+        return float(np.median(self._intervals)) if self._intervals else None
+
+    @property
+    def tolerance(self) -> float:
+        """How much earlier than ``last_taken + dt`` a scan may come and still be taken (s)."""
+        if self.fixed_tolerance is not None:
+            return self.fixed_tolerance
+        period = self.scan_period
+        return 0.5 * self.dt if period is None or period > 0.75 * self.dt else 0.5 * period
+
+    @property
     def odom_samples(self) -> int:
         return len(self._odom_t)
 
@@ -208,6 +227,7 @@ class FrameBuffer:
         self._odom_twist.clear()
         self._layout = None
         self._last_scan = self._last_taken = None
+        self._intervals.clear()
 
     def window(self) -> Window | None:
         """The newest ``history`` frames, or None while the buffer is not full."""
@@ -293,6 +313,8 @@ class FrameBuffer:
                               f"{layout.num_beams} beams: scan skipped")
         if self._out_of_order(up, "scan", stamp, self._last_scan):
             return up
+        if self._last_scan is not None:
+            self._intervals.append(stamp - self._last_scan)
         self._last_scan = stamp
         if self._layout is not None and layout != self._layout:
             self._note(up, "layout_changed", "scan", stamp,
@@ -301,6 +323,7 @@ class FrameBuffer:
                        f"{layout.angle_min:.3f} rad): buffer restarted")
             self._frames.clear()
             self._pending.clear()
+            self._intervals.clear()
             self._last_taken = None
         self._layout = layout
         # scans that waited longer than max_wait (in scan time) are paired now or given up
@@ -310,7 +333,7 @@ class FrameBuffer:
         if self._last_taken is not None and stamp < self._last_taken + self.dt - self.tolerance:
             return self._note(up, "decimated", "scan", stamp,
                               f"scan at t={stamp:.3f} s is {stamp - self._last_taken:.3f} s after the last "
-                              f"frame (< dt - tolerance): decimated")
+                              f"frame (< dt - tolerance {self.tolerance:.3f} s): decimated")
         ns = int(round(stamp * 1e9)) if stamp_ns is None else int(stamp_ns)
         self._pending.append(_Scan(stamp, ns, ranges))
         self._last_taken = stamp

@@ -406,6 +406,26 @@ def read_ogm_layout(path: str | os.PathLike, progress: bool = False) -> FrameDat
                      meta=meta, path=root)
 
 
+def expand_collections(paths) -> list[tuple[Path, int]]:
+    """Dataset directories, with each collection (``collection.json``, written by ``sogmp sim``
+    with a profile drawn per episode) replaced by its parts: [(dataset dir, index of the given path)]."""
+    out = []
+    for k, p in enumerate(paths):
+        p = Path(p)
+        info = p / "collection.json"
+        if info.exists():
+            try:
+                parts = [part["name"] for part in json.loads(info.read_text())["parts"]]
+            except (ValueError, KeyError, TypeError) as e:
+                raise DatasetError(f"{info}: not a dataset collection ({e})") from None
+            if not parts:
+                raise DatasetError(f"{info}: the collection lists no datasets")
+            out += [(p / name, k) for name in parts]
+        else:
+            out.append((p, k))
+    return out
+
+
 def load_dataset(path: str | os.PathLike, mmap: bool = True, progress: bool = False) -> FrameData:
     """Open a dataset directory: native (meta.json + .npy, memory-mapped) or OGM-datasets layout."""
     p = Path(path)

@@ -15,7 +15,9 @@ frame.
 Conventions: metrics are computed on the sample-mean grid (the product the node publishes);
 values are averaged over test windows with a 95 % Student-t confidence interval over windows
 (``metrics.mean_ci95``). Trivial predictors: ``last-frame`` (the newest observed grid compensated
-into the future frame) and ``last-frame-nemc`` (the newest grid left in its own frame).
+into the future frame), ``last-frame-nemc`` (the newest grid left in its own frame), ``local-map``
+(the SOGMP++ local static map m, binarised as the model sees it: is the static structure alone
+enough?) and ``last-or-map`` (the cell-wise max of the last frame and m).
 """
 from __future__ import annotations
 
@@ -35,8 +37,17 @@ from ..core.scan import ScanLayout
 from ..paths import resolve_model_path
 
 OBSERVED = 10
-TRIVIAL = {"last-frame": "sogmp", "last-frame-nemc": "sogmp_nemc"}
+TRIVIAL = {"last-frame": "sogmp", "last-frame-nemc": "sogmp_nemc", "local-map": "sogmp++", "last-or-map": "sogmp++"}
 METRICS = ("wmse", "ssim", "ospa", "entropy")
+
+
+def trivial_prediction(name: str, obs) -> torch.Tensor:
+    """The grid [B, X, Y] a trivial predictor ``name`` (TRIVIAL) predicts for every horizon."""
+    if name == "local-map":
+        return obs.local_map
+    if name == "last-or-map":
+        return torch.maximum(obs.grids[:, -1], obs.local_map)
+    return obs.grids[:, -1]
 
 
 @dataclass
@@ -90,7 +101,7 @@ def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32,
                 truth = c.predictor.targets(b["scans"][:, OBSERVED:], layout, b["poses"][:, OBSERVED:],
                                             obs.reference).float().cpu()                    # [B, H, X, Y]
                 if c.trivial:
-                    means = obs.grids[:, -1:].expand(-1, horizons, -1, -1)
+                    means = trivial_prediction(c.name, obs)[:, None].expand(-1, horizons, -1, -1)
                 else:
                     g = seeded_generator(seed, s)
                     means = c.predictor.rollout(obs, horizons, samples, generator=g, return_steps=True).mean(2)
@@ -102,7 +113,7 @@ def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32,
                     truth = c.predictor.targets(b["scans"][:, OBSERVED + h - 1:OBSERVED + h], layout,
                                                 b["poses"][:, OBSERVED + h - 1:OBSERVED + h], obs.reference)[:, 0]
                     if c.trivial:
-                        mean = obs.grids[:, -1]
+                        mean = trivial_prediction(c.name, obs)
                     else:
                         g = seeded_generator(seed, s * 1000 + h)       # same draws for every model
                         mean = c.predictor.rollout(obs, h, samples, generator=g).mean(1)

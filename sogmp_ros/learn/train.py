@@ -27,7 +27,7 @@ import torch
 from ..core.models import SOGMP, ModelConfig, loss_fn, num_parameters, save_model
 from ..core.pipeline import Predictor, autocast_context
 from ..core.scan import ScanLayout
-from ..data.dataset import WindowIndex, load_dataset
+from ..data.dataset import DatasetError, WindowIndex, load_dataset
 
 OBSERVED = 10
 
@@ -35,7 +35,8 @@ OBSERVED = 10
 @dataclass
 class TrainConfig:
     model_type: str = "sogmp"
-    data: list = field(default_factory=list)     # dataset directories (train split of each)
+    data: list = field(default_factory=list)     # dataset directories or collections (train split of each)
+    weights: list | None = None                  # sampling weight of each ``data`` entry (None: by size)
     val: str | None = None                       # dataset directory whose val split validates
     out: str = "checkpoints/sogmp.ckpt"
     batch_size: int = 32                         # global batch (split across ranks)
@@ -70,20 +71,49 @@ def describe_source(path, d, split: str | None) -> dict:
 
 
 class Windows:
-    """Windows of several dataset directories behind one index; grids are layout-free, so the
-    datasets may have different beam layouts."""
+    """Windows of several dataset directories (collections expanded into their parts) behind one
+    index; grids are layout-free, so the datasets may have different beam layouts, but they must
+    share the frame interval dt. ``weights`` (one per entry of ``paths``) set how often each entry
+    is drawn (see ``Trainer.permutation``); a collection's weight is shared by its parts by size."""
 
-    def __init__(self, paths, split: str | None, stride: int = 1):
-        self.parts, self.layouts, self.sources = [], [], []
-        for p in paths:
+    def __init__(self, paths, split: str | None, stride: int = 1, weights=None, dt: float | None = None):
+        from ..data.dataset import DatasetError, expand_collections
+        self.parts, self.layouts, self.sources, owner = [], [], [], []
+        if weights is not None and len(weights) != len(paths):
+            raise ValueError(f"{len(weights)} weights for {len(paths)} --data entries: give one --weight per --data")
+        if weights is not None and (min(weights) < 0 or sum(weights) <= 0):
+            raise ValueError(f"weights must be >= 0 with a positive sum, got {list(weights)}")
+        for p, k in expand_collections(paths):
             d = load_dataset(p)
+            d_dt = float(d.meta.get("dt", 0.1))
+            if dt is None:
+                dt = d_dt
+            elif abs(d_dt - dt) > 1e-6:
+                raise DatasetError(f"{p}: frames are {d_dt} s apart, the other training data {dt} s; "
+                                   "datasets of different frame intervals cannot be mixed (extract with --dt)")
             self.parts.append(WindowIndex(d, split=split, length=2 * OBSERVED, stride=stride))
             self.layouts.append(ScanLayout.from_meta(d.meta))
             self.sources.append(describe_source(p, d, split))
+            owner.append(k)
+        self.dt = dt
         self.sizes = np.array([len(w) for w in self.parts], dtype=np.int64)
         self.offsets = np.concatenate([[0], np.cumsum(self.sizes)])
         if self.offsets[-1] == 0:
             raise ValueError(f"no {split or ''} windows of {2 * OBSERVED} frames in {', '.join(map(str, paths))}")
+        self.part_weights = None                     # probability of drawing from each part
+        if weights is not None:
+            owner = np.asarray(owner)
+            w = np.zeros(len(self.parts))
+            for k, wk in enumerate(weights):
+                mine = owner == k
+                tot = self.sizes[mine].sum()
+                if wk > 0 and tot == 0:
+                    raise ValueError(f"{paths[k]}: weight {wk} but no {split or ''} windows")
+                if tot:
+                    w[mine] = wk * self.sizes[mine] / tot
+            self.part_weights = w / w.sum()
+            for src, pw in zip(self.sources, self.part_weights):
+                src["sampling_weight"] = round(float(pw), 6)
 
     def __len__(self):
         return int(self.offsets[-1])
@@ -144,10 +174,12 @@ class Trainer:
             from torch.nn.parallel import DistributedDataParallel as DDP
             self.net = DDP(self.model, device_ids=[self.device.index] if self.device.type == "cuda" else None)
         self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-        self.train = Windows(cfg.data, None if cfg.train_split == "all" else "train", cfg.stride)
+        self.train = Windows(cfg.data, None if cfg.train_split == "all" else "train", cfg.stride, cfg.weights)
         val_src = cfg.val or cfg.data[0]
         try:
-            self.val = Windows([val_src], "val")
+            self.val = Windows([val_src], "val", dt=self.train.dt)
+        except DatasetError:
+            raise
         except ValueError:
             self.val = None
         self.step, self.epoch, self.pos = 0, 0, 0
@@ -180,7 +212,15 @@ class Trainer:
         return cfg.lr_final + 0.5 * (cfg.lr - cfg.lr_final) * (1.0 + math.cos(math.pi * t))
 
     def permutation(self, epoch: int) -> np.ndarray:
-        return np.random.default_rng([self.cfg.seed, epoch]).permutation(len(self.train))
+        """The window order of ``epoch``, a function of (seed, epoch): a permutation of all windows,
+        or with weights as many draws (with replacement) of a part by its weight and a window of it
+        uniformly, so that a small dataset (a robot's own bags) is seen as often as its weight says."""
+        rng = np.random.default_rng([self.cfg.seed, epoch])
+        t = self.train
+        if t.part_weights is None:
+            return rng.permutation(len(t))
+        part = rng.choice(len(t.parts), size=len(t), p=t.part_weights)
+        return t.offsets[part] + (rng.random(len(t)) * t.sizes[part]).astype(np.int64)
 
     def state(self) -> dict:
         return {"format": "sogmp_ros/ckpt1", "config": asdict(self.cfg), "model": self.model.state_dict(),
@@ -345,7 +385,8 @@ class Trainer:
         card = {
             "model_type": self.cfg.model_type,
             "parameters": num_parameters(self.model),
-            "training": {"data": self.train.sources, "val": self.cfg.val, "steps": self.step,
+            "training": {"data": self.train.sources, "weights": self.cfg.weights, "val": self.cfg.val,
+                         "steps": self.step,
                          "epochs_completed": self.epoch, "windows_seen": self.step * self.cfg.batch_size,
                          "batch_size": self.cfg.batch_size, "lr": self.cfg.lr,
                          "lr_final": self.cfg.lr_final, "decay_start": self.cfg.decay_start,

@@ -152,6 +152,7 @@ class Crowd:
         self.heading = np.arctan2(self.vel[:, 1], self.vel[:, 0])
         self.phase = rng.uniform(0, 2 * np.pi, n)
         self.wait_until = np.full(n, -np.inf)
+        self.standing = np.zeros(n, dtype=bool)     # set by the simulation: never walk
         self.best_dist = dist
         self.best_time = np.zeros(n)
 
@@ -253,6 +254,7 @@ class Crowd:
         v = self.vel + f * h
         speed = np.sqrt(np.sum(v * v, axis=1))
         v *= np.minimum(1.0, self.speed0 / np.maximum(speed, 1e-9))[:, None]
+        v[self.standing] = 0.0                      # people standing still (moved only by contacts)
         self.vel = v
         self.pos = self.pos + v * h
         self._resolve_contacts(robot_pos, robot_radius)

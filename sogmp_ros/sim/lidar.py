@@ -7,7 +7,11 @@ convention, ``np.linspace(-135deg, 135deg, 1080)``), 0.1-30 m, 1 cm Gaussian ran
 360 degree field of view uses ``angle_increment = 2 pi / n`` instead (no duplicated beam).
 
 Returns: the range of the nearest hit plus N(0, noise_std^2); beams with no hit, or whose noisy
-range falls outside [range_min, range_max], are ``inf`` (REP 117 "no return").
+range falls outside [range_min, range_max], are ``inf`` (REP 117 "no return"): a short-range lidar
+does not see what is beyond ``range_max``. ``invalid_rate`` drops that fraction of the returns at
+random (dark or shiny surfaces, the sensor's error codes); ``stamp_jitter`` (s, std) is the noise of
+the scan's header stamp (used by the simulator's recorded stamps, not by the ray casting). Named
+devices: :mod:`.profiles`.
 
 Ray p + t d (|d| = 1) against segment a + u e, e = b - a (q = a - p, x = 2D cross product):
 
@@ -34,6 +38,9 @@ class LidarConfig:
     range_max: float = 30.0
     noise_std: float = 0.01  # m, Gaussian range noise
     rate_hz: float = 10.0
+    invalid_rate: float = 0.0  # fraction of returns dropped at random
+    stamp_jitter: float = 0.0  # s, std of the recorded scan stamp
+    name: str = ""  # the device profile it came from, if any
 
     def __post_init__(self):
         if self.num_beams < 2:
@@ -42,6 +49,10 @@ class LidarConfig:
             raise ValueError(f"lidar field of view must be in (0, 360] degrees, got {self.fov_deg}")
         if not 0 <= self.range_min < self.range_max:
             raise ValueError(f"lidar needs 0 <= range_min < range_max, got {self.range_min}, {self.range_max}")
+        if not 0 <= self.invalid_rate < 1:
+            raise ValueError(f"lidar invalid_rate must be in [0, 1), got {self.invalid_rate}")
+        if not 0 <= self.stamp_jitter < 0.5 / self.rate_hz:
+            raise ValueError(f"lidar stamp_jitter must be in [0, half the scan period), got {self.stamp_jitter}")
 
     @property
     def full_circle(self) -> bool:
@@ -71,7 +82,8 @@ class LidarConfig:
         return {"num_beams": self.num_beams, "angle_min": float(self.angle_min),
                 "angle_max": float(self.angle_max), "angle_increment": float(self.angle_increment),
                 "range_min": self.range_min, "range_max": self.range_max, "noise_std": self.noise_std,
-                "fov_deg": self.fov_deg, "rate_hz": self.rate_hz}
+                "fov_deg": self.fov_deg, "rate_hz": self.rate_hz, "invalid_rate": self.invalid_rate,
+                "stamp_jitter": self.stamp_jitter, **({"profile": self.name} if self.name else {})}
 
 
 def _uniform_step(angles: np.ndarray) -> float | None:
@@ -199,6 +211,8 @@ def apply_noise(ranges: np.ndarray, config: LidarConfig, rng: np.random.Generato
     out = np.array(ranges, dtype=np.float32, copy=True)
     if rng is not None and config.noise_std > 0:
         out += (config.noise_std * rng.standard_normal(out.shape)).astype(np.float32)
+    if rng is not None and config.invalid_rate > 0:
+        out[rng.random(out.shape) < config.invalid_rate] = np.inf
     out[~((out >= config.range_min) & (out <= config.range_max))] = np.inf
     return out
 

@@ -10,7 +10,11 @@ One :meth:`Simulation.step` call
 
 ``velocity`` in a frame is the robot's current (measured) velocity, i.e. the command applied over
 the previous interval, as odometry reports it. ``pose`` is the odometry pose: identical to the true
-pose unless ``odom_noise`` is set, then integrated from noisy velocities (drift).
+pose unless the odometry has errors (``odom_noise``, or the robot profile's ``odom_noise`` and
+``odom_bias_drift``), then it is integrated from the measured velocities: v (1 + b_s) + n_v and
+w + b_w + n_w, with white noise n and biases b doing a random walk (drift). With the lidar's
+``stamp_jitter`` the recorded stamps carry N(0, jitter^2) noise (clipped to +-0.4 dt), as a logged
+lidar's do; ``standing`` pedestrians never leave their spot (people standing still).
 
 Episodes: each has its own length (``episode_frames``: int, (lo, hi) range, or None for
 U{400..2500} frames), a fresh random robot start/goals and a fresh crowd warmed up for
@@ -28,7 +32,7 @@ import numpy as np
 from .crowd import Crowd, SocialForceParams
 from .lidar import LidarConfig, apply_noise, cast_rays
 from .robot import Controller, ReactiveController, RouteFollower, UnicycleRobot, unicycle_step, wrap_angle
-from .world import Scenario, make_scenario
+from .world import RobotProfile, Scenario, make_scenario
 
 DEFAULT_EPISODE_FRAMES = (400, 2500)
 
@@ -53,16 +57,22 @@ class Simulation:
 
     Parameters: ``scenario`` name or :class:`Scenario`; ``num_peds`` (default: the scenario's);
     ``lidar`` (default: the robot profile's); ``controller`` (default :class:`ReactiveController`);
-    ``ped_shape`` 'legs' (two swinging legs per pedestrian) or 'circle' (one 0.25 m disc).
+    ``ped_shape`` 'legs' (two swinging legs per pedestrian) or 'circle' (one 0.25 m disc);
+    ``robot`` (default: the scenario's robot profile, e.g. one of :data:`.profiles.ROBOTS`);
+    ``standing``: this fraction of the pedestrians stands still for the whole episode.
     """
 
     def __init__(self, scenario: str | Scenario = "lobby", *, seed: int = 0, num_peds: int | None = None,
                  lidar: LidarConfig | None = None, dt: float = 0.1, substeps: int = 4,
                  episode_frames: int | tuple[int, int] | None = None, controller: Controller | None = None,
                  ped_shape: str = "legs", odom_noise: tuple[float, float] = (0.0, 0.0), warmup: float = 3.0,
-                 social: SocialForceParams | None = None):
+                 social: SocialForceParams | None = None, robot: RobotProfile | None = None,
+                 standing: float | None = None):
         self.scenario = make_scenario(scenario) if isinstance(scenario, str) else scenario
-        self.profile = self.scenario.robot
+        self.profile = robot or self.scenario.robot
+        if standing is not None and not 0.0 <= standing <= 1.0:
+            raise ValueError(f"standing must be a fraction in [0, 1], got {standing}")
+        self.standing = float(standing if standing is not None else self.scenario.standing)
         self.lidar = lidar or self.profile.lidar
         self.num_peds = self.scenario.num_peds if num_peds is None else int(num_peds)
         if self.num_peds < 0:
@@ -79,6 +89,9 @@ class Simulation:
         self.episode_frames = episode_frames
         self.controller = controller or ReactiveController(self.profile)
         self.odom_noise = tuple(float(x) for x in odom_noise)
+        if not any(self.odom_noise):
+            self.odom_noise = tuple(float(x) for x in self.profile.odom_noise)
+        self.odom_bias_drift = tuple(float(x) for x in self.profile.odom_bias_drift)
         self.warmup = float(warmup)
         self.social = social or SocialForceParams()
         self.angles = self.lidar.angles
@@ -140,6 +153,11 @@ class Simulation:
         self.robot = UnicycleRobot(self.profile, np.array([xy[0], xy[1], float(wrap_angle(th))]))
         self.odom_pose = self.robot.pose.copy()
         self.crowd = Crowd(self.scenario, self.num_peds, self.rng, self.social, avoid=xy[None], avoid_radius=r + 1.0)
+        k_stand = int(round(self.standing * self.num_peds))                            # people standing still
+        self.crowd.wait_until[:k_stand] = np.inf
+        self.crowd.standing[:k_stand] = True
+        self.crowd.vel[:k_stand] = 0.0
+        self.odom_bias = np.zeros(2)
         h = self.dt / self.substeps
         for _ in range(int(round(self.warmup / h))):
             self.crowd.step(h, self.robot.pose, np.zeros(2), r)
@@ -153,7 +171,7 @@ class Simulation:
         """The scan at the current state (float32 [B])."""
         circles, radius = self._ped_circles()
         pose = self.robot.pose
-        ranges = cast_rays(pose[None, :2], pose[None, 2], self.angles, self.scenario.segments,
+        ranges = cast_rays(pose[None, :2], pose[None, 2], self.angles, self.scenario.lidar_segments,
                            circles[None], radius, one_sided=True)[0]
         return apply_noise(ranges, self.lidar, self.rng)
 
@@ -166,8 +184,11 @@ class Simulation:
             self.reset()
         scan = self.observe()
         target, _ = self.route.target(self.robot.pose, self.time)
+        stamp = float(self.time)
+        if self.lidar.stamp_jitter > 0:
+            stamp += float(np.clip(self.rng.normal(0.0, self.lidar.stamp_jitter), -0.4 * self.dt, 0.4 * self.dt))
         frame = Frame(scan=scan, pose=self.odom_pose.copy(), velocity=self.robot.vel.copy(),
-                      stamp=float(self.time), episode=self.episode, step=self.k,
+                      stamp=stamp, episode=self.episode, step=self.k,
                       pedestrians=self.crowd.pos.copy(), ped_velocities=self.crowd.vel.copy(),
                       true_pose=self.robot.pose.copy(), target=np.asarray(target, dtype=np.float64).copy(),
                       collided=self.collided)
@@ -206,8 +227,11 @@ class Simulation:
         robot.vel = vel
         self.collided = collided
         self.collisions += int(collided)
-        if self.odom_noise[0] > 0 or self.odom_noise[1] > 0:
-            meas = vel + self.rng.normal(0.0, 1.0, 2) * np.array(self.odom_noise)
+        if any(self.odom_bias_drift):
+            self.odom_bias = self.odom_bias + self.rng.normal(0.0, 1.0, 2) * np.array(self.odom_bias_drift) * np.sqrt(dt)
+        if self.odom_noise[0] > 0 or self.odom_noise[1] > 0 or any(self.odom_bias_drift):
+            meas = np.array([vel[0] * (1.0 + self.odom_bias[0]), vel[1] + self.odom_bias[1]])
+            meas = meas + self.rng.normal(0.0, 1.0, 2) * np.array(self.odom_noise)
             self.odom_pose = unicycle_step(self.odom_pose, meas[0], meas[1], dt)
             robot.vel = meas  # odometry reports the measured velocity
         else:
@@ -242,6 +266,8 @@ class Simulation:
             "social_force": {k: getattr(s, k) for k in s.__dataclass_fields__},
             "controller": type(self.controller).__name__,
             "odom_noise": list(self.odom_noise),
+            "odom_bias_drift": list(self.odom_bias_drift),
+            "standing": self.standing,
             "episode_frames": (list(self.episode_frames) if isinstance(self.episode_frames, (tuple, list))
                                else self.episode_frames if self.episode_frames is not None
                                else list(DEFAULT_EPISODE_FRAMES)),
@@ -295,7 +321,12 @@ def generate(sim_kwargs: dict, num_frames: int, workers: int = 1) -> Iterator[di
     ``workers`` > 1 simulates episodes in a process pool; the output is identical for any count.
     """
     plan = Simulation(**sim_kwargs).episode_plan(num_frames)
-    jobs = [(sim_kwargs, ep, length, t0) for ep, length, t0 in plan]
+    yield from generate_jobs([(sim_kwargs, ep, length, t0) for ep, length, t0 in plan], workers)
+
+
+def generate_jobs(jobs: list[tuple[dict, int, int, float]], workers: int = 1) -> Iterator[dict[str, np.ndarray]]:
+    """Yield :func:`simulate_episode` of each job ``(sim_kwargs, episode, length, start_time)`` in
+    order; jobs may differ in their ``sim_kwargs`` (a sensor / robot profile drawn per episode)."""
     if workers <= 1 or len(jobs) <= 1:
         for job in jobs:
             yield _simulate_star(job)
@@ -305,3 +336,13 @@ def generate(sim_kwargs: dict, num_frames: int, workers: int = 1) -> Iterator[di
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
     with ctx.Pool(min(workers, len(jobs))) as pool:
         yield from pool.imap(_simulate_star, jobs)
+
+
+def draw_profiles(seed: int, episodes: list[int], sensors: list[str], robots: list[str]) -> dict[int, tuple[str, str]]:
+    """The (sensor, robot) profile names of each episode: drawn uniformly from the lists by
+    ``Generator(SeedSequence([seed, episode, 1]))``, so any episode's draw is reproducible alone."""
+    out = {}
+    for ep in episodes:
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(ep), 1]))
+        out[int(ep)] = (sensors[int(rng.integers(len(sensors)))], robots[int(rng.integers(len(robots)))])
+    return out

@@ -136,7 +136,10 @@ def points_in_polygons(points: np.ndarray, polygons: list[np.ndarray]) -> np.nda
 
 @dataclass(frozen=True)
 class RobotProfile:
-    """A robot model: disc of ``radius``, unicycle limits, and its default lidar."""
+    """A robot model: disc of ``radius``, unicycle limits, its default lidar, and its odometry errors:
+    ``odom_noise`` (std of the measured v in m/s and w in rad/s per frame) and ``odom_bias_drift``
+    (std per sqrt(s) of a random walk of a relative speed-scale error and of a yaw-rate bias in
+    rad/s: wheel radius and gyro biases that drift slowly). Zero: perfect odometry."""
 
     name: str
     radius: float  # m
@@ -145,10 +148,13 @@ class RobotProfile:
     max_acc_v: float  # m/s^2
     max_acc_w: float  # rad/s^2
     lidar: LidarConfig = field(default_factory=LidarConfig)
+    odom_noise: tuple[float, float] = (0.0, 0.0)
+    odom_bias_drift: tuple[float, float] = (0.0, 0.0)
 
     def to_dict(self) -> dict:
         return {"name": self.name, "radius": self.radius, "max_v": self.max_v, "max_w": self.max_w,
-                "max_acc_v": self.max_acc_v, "max_acc_w": self.max_acc_w}
+                "max_acc_v": self.max_acc_v, "max_acc_w": self.max_acc_w,
+                "odom_noise": list(self.odom_noise), "odom_bias_drift": list(self.odom_bias_drift)}
 
 
 #: Turtlebot2 (Kobuki base, 0.354 m diameter) with a Hokuyo UTM-30LX, max 0.8 m/s (paper B.1).
@@ -212,6 +218,8 @@ class Scenario:
     edge_clearance: float = 0.5  # min distance of a roadmap edge to any wall (m)
     max_edge: float = 6.0  # longest roadmap edge (m)
     extra_nodes: np.ndarray | None = None  # points of interest added to the lattice [K, 2]
+    glass: list[np.ndarray] = field(default_factory=list)  # polygons that stop bodies but return no lidar echo
+    standing: float = 0.0  # default fraction of pedestrians standing still
 
     @cached_property
     def segments(self) -> np.ndarray:
@@ -223,7 +231,14 @@ class Scenario:
             return poly if (signed_area(poly) > 0) == ccw else poly[::-1]
 
         return np.concatenate([polygon_edges(oriented(self.boundary, True))]
-                              + [polygon_edges(oriented(p, False)) for p in self.obstacles])
+                              + [polygon_edges(oriented(p, False)) for p in self.obstacles + self.glass])
+
+    @cached_property
+    def lidar_segments(self) -> np.ndarray:
+        """The walls the lidar sees [S', 4]: ``segments`` without the glass (no echo from glass)."""
+        if not self.glass:
+            return self.segments
+        return self.segments[: len(self.segments) - sum(len(p) for p in self.glass)]
 
     @property
     def bounds(self) -> tuple[float, float, float, float]:
@@ -235,9 +250,10 @@ class Scenario:
         """Inside the boundary and outside every obstacle polygon: bool [N]."""
         points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         inb = points_in_polygons(points, [self.boundary])[:, 0]
-        if not self.obstacles:
+        solid = self.obstacles + self.glass
+        if not solid:
             return inb
-        return inb & ~points_in_polygons(points, self.obstacles).any(axis=1)
+        return inb & ~points_in_polygons(points, solid).any(axis=1)
 
     @cached_property
     def _seg_terms(self):
@@ -320,7 +336,8 @@ class Scenario:
 
     def to_dict(self) -> dict:
         return {"name": self.name, "description": self.description, "num_segments": int(len(self.segments)),
-                "bounds": list(self.bounds), "default_peds": self.num_peds}
+                "bounds": list(self.bounds), "default_peds": self.num_peds,
+                **({"glass_segments": int(sum(len(p) for p in self.glass))} if self.glass else {})}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -380,7 +397,57 @@ def _indoor() -> Scenario:
                     edge_clearance=0.55, max_edge=6.0, extra_nodes=pois)
 
 
-SCENARIOS = {"lobby": _lobby, "outdoor": _outdoor, "indoor": _indoor}
+def _wall(x0, y0, x1, y1, doors=(), t=0.15):
+    """A straight interior wall of thickness ``t`` from (x0, y0) to (x1, y1) (axis-aligned), with
+    door gaps ``doors`` = [(start, end)] along it: a list of rectangle polygons."""
+    horizontal = y0 == y1
+    a0, a1 = (x0, x1) if horizontal else (y0, y1)
+    cuts = [a0] + [v for d in sorted(doors) for v in d] + [a1]
+    out = []
+    for lo, hi in zip(cuts[::2], cuts[1::2]):
+        if hi - lo > 1e-9:
+            out.append(rectangle(lo, y0, hi, y0 + t) if horizontal else rectangle(x0, lo, x0 + t, hi))
+    return out
+
+
+def _office() -> Scenario:
+    # 24 x 16 m office floor: a 2.1 m corridor (y 7.15..9.25) between six rooms, 1.4 m doorways, an
+    # irregular outer wall (a recess in the north wall, a jog in the east wall), a glass wall between
+    # the corridor and the north-east meeting room, and the clutter of a real building: desks,
+    # chairs, a meeting table, shelves, cabinets, pillars, a sofa, round tables, plants. A quarter of
+    # the pedestrians stand still (chatting, queuing at the kiosk).
+    boundary = np.array([[0, 0], [24, 0], [24, 6.0], [23.6, 6.0], [23.6, 10.5], [24, 10.5], [24, 16], [14, 16],
+                         [14, 15.4], [10, 15.4], [10, 16], [0, 16]], dtype=np.float64)
+    walls = (_wall(0, 7.0, 24, 7.0, doors=[(3.0, 4.4), (10.0, 11.4), (18.0, 19.4)])
+             + _wall(0, 9.25, 14.2, 9.25, doors=[(5.0, 6.4), (12.0, 13.4)])
+             + _wall(20.5, 9.25, 24, 9.25, doors=[(21.0, 22.4)])
+             + _wall(8.0, 0, 8.0, 7.0, doors=[(2.0, 3.4)]) + _wall(16.0, 0, 16.0, 7.0)
+             + _wall(9.0, 9.4, 9.0, 15.4) + _wall(17.0, 9.4, 17.0, 16.0, doors=[(13.0, 14.4)]))
+    glass = [rectangle(14.2, 9.25, 20.5, 9.33)]                      # glass wall of the meeting room
+    furniture = [
+        rectangle(1.0, 1.0, 2.4, 1.7), rectangle(1.0, 3.8, 2.4, 4.5), rectangle(5.0, 1.0, 6.4, 1.7),  # desks (SW)
+        square(1.7, 2.2, 0.45), square(5.7, 2.2, 0.45), rectangle(7.3, 4.0, 7.85, 5.4), square(4.3, 4.6, 0.4),
+        rectangle(10.5, 2.5, 13.5, 4.0),                                          # meeting table (S)
+        square(11.0, 1.9, 0.4), square(13.0, 1.9, 0.4), square(11.0, 4.6, 0.4), square(13.0, 4.6, 0.4),
+        rectangle(18.0, 1.0, 18.4, 5.0), rectangle(20.6, 1.0, 21.0, 5.0), rectangle(22.9, 1.0, 23.4, 5.0),  # shelves
+        rectangle(1.0, 14.6, 3.5, 15.4), regular_polygon(4.5, 12.5, 0.5), square(7.0, 13.0, 0.4),   # sofa, table
+        regular_polygon(0.6, 10.0, 0.25, 6),                                       # plant
+        rectangle(10.5, 11.0, 12.0, 11.7), rectangle(13.5, 11.0, 15.0, 11.7),      # open-plan desks (N)
+        rectangle(10.5, 13.3, 12.0, 14.0), rectangle(13.5, 13.3, 15.0, 14.0),
+        square(11.2, 12.2, 0.45), square(14.2, 12.2, 0.45),                        # chairs
+        regular_polygon(19.5, 12.0, 0.6), regular_polygon(22.0, 14.2, 0.6), square(22.0, 11.2, 0.8),  # NE
+        square(6.0, 8.4, 0.3), square(16.5, 8.0, 0.3),                             # corridor pillars / bins
+    ]
+    pois = np.array([[3.7, 8.2], [10.7, 8.2], [18.7, 8.2], [5.7, 8.2], [12.7, 8.2], [21.7, 8.2],
+                     [3.5, 5.5], [12.0, 5.6], [19.5, 6.0], [4.0, 11.0], [12.8, 12.6], [20.0, 14.5],
+                     [8.5, 2.7], [17.7, 13.7]])
+    return Scenario("office", "office floor 24x16 m: corridor, six rooms, doorways, furniture, glass wall, "
+                    "standing people (Turtlebot2, 16 pedestrians)", boundary, walls + furniture, TURTLEBOT2,
+                    num_peds=16, node_spacing=0.7, node_clearance=0.45, edge_clearance=0.4, max_edge=4.0,
+                    extra_nodes=pois, glass=glass, standing=0.25)
+
+
+SCENARIOS = {"lobby": _lobby, "outdoor": _outdoor, "indoor": _indoor, "office": _office}
 
 
 def make_scenario(name: str) -> Scenario:

@@ -12,8 +12,9 @@ prediction is written: a ROS 2 bag (mcap) with ``prediction/mean`` and ``predict
 Metrics: the rollout at horizon n passes through the predictions of steps k = 1 .. n, all in the
 frame predicted for t + n. Step k's sample mean is compared with the bag's own scan k frames later,
 put into that frame with its odometry pose (``Predictor.targets``), when that frame exists in the
-same uninterrupted stretch. The last observed grid (the compensated last-frame predictor) is scored
-against the same targets.
+same uninterrupted stretch. Three trivial predictors are scored against the same targets: the last
+observed grid (``last-frame``, compensated), the local static map m (``local-map``, binarised as
+SOGMP++ sees it) and their cell-wise max (``last-or-map``).
 """
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ import torch
 
 from ..core import metrics as M
 from ..core.occgrid import to_grid_message
-from ..core.pipeline import Predictor, seeded_generator
+from ..core.pipeline import Observation, Predictor, seeded_generator
 from ..core.scan import ScanLayout
 from ..core.stream import FrameBuffer, Window
 from ..core.transforms import yaw_to_quaternion
@@ -161,7 +162,10 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
     def predict(w):
         gen = seeded_generator(seed, int(w.stamps_ns[-1]))
         obs = predictor.observe(torch.from_numpy(w.ranges)[None], w.layout, torch.from_numpy(w.poses)[None],
-                                torch.from_numpy(w.velocities)[None], horizon)
+                                torch.from_numpy(w.velocities)[None], horizon, with_map=True)
+        m_all = obs.local_map                          # scored as a trivial predictor for every model
+        if not predictor.use_map:
+            obs = Observation(grids=obs.grids, local_map=None, reference=obs.reference)
         steps = predictor.rollout(obs, horizon, samples, generator=gen, return_steps=True)   # [1, n, S, X, Y]
         mean_n, std_n = steps[0, -1].mean(0), steps[0, -1].std(0, unbiased=False)
         ref = obs.reference[0].double().cpu().numpy()
@@ -170,11 +174,11 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
         writer.write("prediction/std", std_n, ref, "std", odom_frame, stamp_ns, grid)
         if debug_topics:
             writer.write("prediction/input", obs.grids[0, -1], ref, "probability", odom_frame, stamp_ns, grid)
-            if obs.local_map is not None:
+            if predictor.use_map:
                 writer.write("prediction/local_map", obs.local_map[0], ref, "probability", odom_frame, stamp_ns, grid)
         records.append(Record(len(frames) - 1, stamp_ns, ref, steps[0].mean(1).half().cpu().numpy(),
                               std_n.half().cpu().numpy(), obs.grids[0, -1].half().cpu().numpy(),
-                              None if obs.local_map is None else obs.local_map[0].half().cpu().numpy()))
+                              m_all[0].half().cpu().numpy()))
 
     try:
         messages = iter_scan_odom(bag, scan_topic, odom_topic)
@@ -247,11 +251,13 @@ def targets_for(predictor: Predictor, frames: list[Frame], rec: Record, horizon:
 
 def score(predictor: Predictor, frames, records, horizon: int) -> dict:
     per = {name: {k: {"wmse": [], "ssim": [], "ospa": []} for k in range(1, horizon + 1)}
-           for name in ("model", "last-frame")}
+           for name in ("model", "last-frame", "local-map", "last-or-map")}
     for rec in records:
+        last = torch.from_numpy(rec.last).float()
+        m = torch.from_numpy(rec.local_map).float()
         for k, truth in targets_for(predictor, frames, rec, horizon).items():
-            for name, pred in (("model", torch.from_numpy(rec.steps[k - 1]).float()),
-                               ("last-frame", torch.from_numpy(rec.last).float())):
+            for name, pred in (("model", torch.from_numpy(rec.steps[k - 1]).float()), ("last-frame", last),
+                               ("local-map", m), ("last-or-map", torch.maximum(last, m))):
                 d = per[name][k]
                 d["wmse"].append(float(M.wmse(pred, truth)))
                 d["ssim"].append(float(M.ssim(pred, truth)))

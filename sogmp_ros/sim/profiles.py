@@ -1,0 +1,78 @@
+"""Sensor and robot profiles named after real devices, for training data as varied as real robots.
+
+A **sensor profile** is a :class:`~.lidar.LidarConfig`: beams, field of view, range limits, range
+noise, the rate of invalid returns and the jitter of the scan stamps. Figures are the makers'
+data-sheet values where they exist; noise, invalid rate and jitter are typical of logged data
+(e.g. the shipped URG-04LX recordings: ~2 % no-returns inside 5.6 m, stamps 56-144 ms apart).
+
+| profile | beams | FOV | range | noise | invalid | jitter |
+|---|---|---|---|---|---|---|
+| ``hokuyo-urg-04lx`` | 682 | 240 deg | 0.02-5.6 m | 15 mm | 2 % | 20 ms |
+| ``hokuyo-utm-30lx`` | 1081 | 270 deg | 0.1-30 m | 15 mm | 0.3 % | 3 ms |
+| ``velodyne-vlp16-2d`` | 1800 | 360 deg | 0.4-100 m | 20 mm | 1 % | 2 ms |
+| ``rplidar-a2`` | 800 | 360 deg | 0.15-12 m | 25 mm | 3 % | 10 ms |
+
+``velodyne-vlp16-2d`` is the horizontal ring of a VLP-16 published as a LaserScan (SCAND Jackal's
+``/velodyne_2dscan``: 0.2 deg steps at 10 Hz); ``rplidar-a2`` stands for the RPLidar class of
+low-cost 360 degree scanners.
+
+A **robot profile** is a :class:`~.world.RobotProfile`: disc radius, speed / acceleration limits and
+odometry errors (white noise on the measured v, w and a slowly drifting scale / yaw-rate bias).
+
+| profile | radius | max v | max w | odometry noise (v, w) | bias drift (scale, w) |
+|---|---|---|---|---|---|
+| ``turtlebot2`` | 0.18 m | 0.8 m/s | 1.5 rad/s | 0.01 m/s, 0.02 rad/s | 0.002, 0.002 rad/s per sqrt(s) |
+| ``jackal`` | 0.30 m | 2.0 m/s | 2.0 rad/s | 0.03 m/s, 0.03 rad/s | 0.003, 0.003 |
+| ``spot`` | 0.45 m | 1.6 m/s | 1.5 rad/s | 0.04 m/s, 0.04 rad/s | 0.004, 0.004 (legged: slips) |
+
+``resolve_profiles("random")`` is every profile of its kind; ``"a,b"`` a list to draw from.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+from .lidar import LidarConfig
+from .world import JACKAL, SPOT, TURTLEBOT2, RobotProfile
+
+SENSORS: dict[str, LidarConfig] = {
+    "hokuyo-urg-04lx": LidarConfig(num_beams=682, fov_deg=239.77, range_min=0.02, range_max=5.6, noise_std=0.015,
+                                   invalid_rate=0.02, stamp_jitter=0.02, name="hokuyo-urg-04lx"),
+    "hokuyo-utm-30lx": LidarConfig(num_beams=1081, fov_deg=270.0, range_min=0.1, range_max=30.0, noise_std=0.015,
+                                   invalid_rate=0.003, stamp_jitter=0.003, name="hokuyo-utm-30lx"),
+    "velodyne-vlp16-2d": LidarConfig(num_beams=1800, fov_deg=360.0, range_min=0.4, range_max=100.0, noise_std=0.02,
+                                     invalid_rate=0.01, stamp_jitter=0.002, name="velodyne-vlp16-2d"),
+    "rplidar-a2": LidarConfig(num_beams=800, fov_deg=360.0, range_min=0.15, range_max=12.0, noise_std=0.025,
+                              invalid_rate=0.03, stamp_jitter=0.01, name="rplidar-a2"),
+}
+
+ROBOTS: dict[str, RobotProfile] = {
+    "turtlebot2": replace(TURTLEBOT2, odom_noise=(0.01, 0.02), odom_bias_drift=(0.002, 0.002)),
+    "jackal": replace(JACKAL, odom_noise=(0.03, 0.03), odom_bias_drift=(0.003, 0.003)),
+    "spot": replace(SPOT, odom_noise=(0.04, 0.04), odom_bias_drift=(0.004, 0.004)),
+}
+
+
+class ProfileError(ValueError):
+    """An unknown profile name (the message lists the known ones)."""
+
+
+def resolve_profiles(spec: str, kind: str) -> list[str]:
+    """``spec``: a name, a comma-separated list of names, or ``random`` (all of ``kind``) -> names.
+    ``kind``: "sensor" or "robot"."""
+    table = SENSORS if kind == "sensor" else ROBOTS
+    if spec == "random":
+        return list(table)
+    names = [n.strip() for n in spec.split(",") if n.strip()]
+    bad = [n for n in names if n not in table]
+    if bad or not names:
+        raise ProfileError(f"unknown {kind} profile {', '.join(bad) or repr(spec)} "
+                           f"(choose from {', '.join(table)}, a comma-separated list, or random)")
+    return names
+
+
+def sensor(name: str) -> LidarConfig:
+    return SENSORS[resolve_profiles(name, "sensor")[0]]
+
+
+def robot(name: str) -> RobotProfile:
+    return ROBOTS[resolve_profiles(name, "robot")[0]]
