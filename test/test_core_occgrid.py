@@ -1,4 +1,4 @@
-"""OccupancyGrid conversion: transpose, origin with yaw, value encoding (INTERFACES.md)."""
+"""OccupancyGrid conversion: transpose, origin with yaw, value encoding (docs/interfaces.md)."""
 import math
 
 import numpy as np

@@ -45,7 +45,10 @@ def test_trivial_predictors_are_exact_on_a_static_scene(tmp_path, frames):
     untrained = res["models"]["sogmp:m"]
     assert all(w > 0.1 for w in untrained["wmse"]["mean"])          # a random model is far from the truth
     rows = (out / "metrics.csv").read_text().strip().splitlines()
-    assert rows[0] == "model,metric,horizon,mean,ci95" and len(rows) == 1 + 5 * 4 * 3
+    assert rows[0] == "model,metric,horizon,mean,ci95" and len(rows) == 1 + 5 * 6 * 3
+    # OSPA's objects: the wall seen at x = 3.05 m is one cluster in the truth and in every trivial prediction
+    assert res["models"]["last-frame"]["targets"]["mean"] == res["models"]["last-frame"]["targets_true"]["mean"]
+    assert res["models"]["last-frame"]["targets_true"]["mean"] == [1.0] * 3
     assert (out / "metrics.png").stat().st_size > 10_000
 
 

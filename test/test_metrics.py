@@ -151,3 +151,15 @@ def test_mean_ci95_by_hand():
     assert np.allclose(m2, [3.0, 2.0]) and np.allclose(h2, [half, 0.0])
     m1, h1 = mean_ci95([4.0])
     assert m1 == 4.0 and np.isnan(h1)
+
+
+def test_ospa_counts_the_objects_it_matches():
+    from sogmp_ros.core.metrics import ospa
+    truth = torch.zeros(2, 64, 64)
+    truth[:, 10, 10] = 1.0                                   # one object
+    pred = torch.zeros(2, 64, 64)
+    pred[0, 10, 10] = 1.0                                    # exact
+    pred[1, 10, 10] = pred[1, 40, 40] = pred[1, 50, 20] = 0.31   # the object plus two specks over 0.3
+    d, n_pred, n_true = ospa(pred, truth, return_counts=True)
+    assert n_true.tolist() == [1, 1] and n_pred.tolist() == [1, 3]
+    assert d[0] == 0.0 and d[1] == pytest.approx(2 * 10.0 / 3)   # two unmatched specks cost c each

@@ -26,7 +26,7 @@ def wall(x0, y0, x1, y1):
 
 def blob_grids(center, radius, ring=None, pose=(0.0, 0.0, 0.0), p=0.9, sigma=0.3):
     """Mean grid with p inside a disc (world frame) and a std grid with sigma on a ring around it,
-    both for the robot at ``pose`` (INTERFACES.md geometry)."""
+    both for the robot at ``pose`` (docs/interfaces.md geometry)."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
     gx, gy = np.meshgrid((np.arange(64) + 0.5) * 0.1, -3.2 + (np.arange(64) + 0.5) * 0.1, indexing="ij")
     wx, wy = pose[0] + c * gx - s * gy, pose[1] + s * gx + c * gy

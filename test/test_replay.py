@@ -187,6 +187,16 @@ def test_real_bag_replays_and_extracts(tmp_path, model):
     assert len(WindowIndex(d)) == len(d) - 19
 
 
+def test_extract_refuses_a_bag_without_usable_scans(tmp_path, capsys):
+    a, lidar = sim_frames(25)
+    a = dict(a, scans=np.full_like(a["scans"], np.nan))                  # a lidar that returns nothing
+    bag = write(tmp_path / "dead.bag", "ros1", a, lidar)
+    assert sogmp(["extract", str(bag), "--out", str(tmp_path / "ds"), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "no usable scans" in err and str(bag) in err
+    assert not (tmp_path / "ds").exists()                                 # nothing half-written
+
+
 def test_extract_splits_episodes_and_trains(tmp_path):
     a, lidar = sim_frames(25)
     b1 = write(tmp_path / "a.bag", "ros1", a, lidar)

@@ -74,7 +74,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--range-max", type=float, default=None, metavar="R", help="max range in m (default 30)")
     g.add_argument("--range-noise", type=float, default=None, metavar="STD", help="range noise std in m (default 0.01)")
     g = parser.add_argument_group("outputs")
-    g.add_argument("--out", type=Path, default=None, help="dataset directory to write (INTERFACES.md layout)")
+    g.add_argument("--out", type=Path, default=None, help="dataset directory to write (docs/interfaces.md layout)")
     g.add_argument("--bag", type=Path, default=None, help="rosbag to write (.bag file for ros1, a directory for ROS 2)")
     g.add_argument("--bag-format", choices=("ros1", "sqlite3", "mcap"), default=None,
                    help="bag storage (default: ros1 if --bag ends in .bag, else mcap)")
@@ -114,7 +114,7 @@ def _lidar_config(args, default):
 
 
 def dataset_meta(sim) -> dict:
-    """meta.json content for a simulator run (INTERFACES.md keys at the top level)."""
+    """meta.json content for a simulator run (docs/interfaces.md keys at the top level)."""
     from sogmp_ros import __version__
 
     lid = sim.lidar

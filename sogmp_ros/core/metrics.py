@@ -193,16 +193,23 @@ def ospa_sets(X, Y, c: float = 10.0, p: float = 1.0) -> float:
 
 
 def ospa(pred, target, *, threshold: float = 0.3, c: float = 10.0, p: float = 1.0,
-         eps: float = 1.5, min_samples: int = 1) -> np.ndarray:
-    """OSPA between the targets of predicted and ground-truth maps [..., H, W] -> float64 [...]."""
+         eps: float = 1.5, min_samples: int = 1, return_counts: bool = False):
+    """OSPA between the targets of predicted and ground-truth maps [..., H, W] -> float64 [...].
+    ``return_counts``: also the number of targets (clusters) in each predicted and true map,
+    (ospa, n_pred, n_true), to tell speckle (too many) from lost objects (too few)."""
     pred, target = _check_pair(pred, target)
     lead = pred.shape[:-2]
     P = pred.reshape(-1, *pred.shape[-2:]).detach().cpu().double().numpy()
     T = target.reshape(-1, *target.shape[-2:]).detach().cpu().double().numpy()
     out = np.empty(len(P))
+    n_pred, n_true = np.empty(len(P)), np.empty(len(P))
     for k in range(len(P)):  # DBSCAN + Hungarian per map: inherently per-map (evaluation only)
-        out[k] = ospa_sets(extract_targets(P[k], threshold, eps, min_samples),
-                           extract_targets(T[k], threshold, eps, min_samples), c, p)
+        X = extract_targets(P[k], threshold, eps, min_samples)
+        Y = extract_targets(T[k], threshold, eps, min_samples)
+        out[k] = ospa_sets(X, Y, c, p)
+        n_pred[k], n_true[k] = len(X), len(Y)
+    if return_counts:
+        return out.reshape(tuple(lead)), n_pred.reshape(tuple(lead)), n_true.reshape(tuple(lead))
     return out.reshape(tuple(lead))
 
 

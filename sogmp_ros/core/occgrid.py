@@ -1,4 +1,4 @@
-"""nav_msgs/OccupancyGrid fields without ROS, with the rules of INTERFACES.md.
+"""nav_msgs/OccupancyGrid fields without ROS, with the rules of docs/interfaces.md.
 
 A core grid is indexed ``[i, j]`` (i along the grid frame's x, j along its y). OccupancyGrid data is
 row-major with columns along x and rows along y: ``data[row * width + col]``, so

@@ -39,7 +39,7 @@ class ScanLayout:
 
     @classmethod
     def from_meta(cls, meta: dict):
-        """From a dataset directory's meta.json (INTERFACES.md)."""
+        """From a dataset directory's meta.json (docs/interfaces.md)."""
         return cls(float(meta["angle_min"]), float(meta["angle_increment"]), int(meta["num_beams"]),
                    float(meta.get("range_min", 0.0)), float(meta.get("range_max", float("inf"))))
 

@@ -1,6 +1,6 @@
 """Datasets and bags (issue 3).
 
-- :mod:`.dataset`: the dataset directory of INTERFACES.md (write/read, memory-mapped), the public
+- :mod:`.dataset`: the dataset directory of docs/interfaces.md (write/read, memory-mapped), the public
   OGM-datasets layout, episode-safe windows and splits, and the torch ``WindowDataset``
   (torch is imported only when ``WindowDataset`` is first used).
 - :mod:`.bags`: write a simulator run as a ROS 1 / ROS 2 (sqlite3, mcap) bag with rosbags, and

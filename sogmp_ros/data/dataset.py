@@ -1,4 +1,4 @@
-"""Dataset directories (INTERFACES.md), the public OGM-datasets layout, windows and splits.
+"""Dataset directories (docs/interfaces.md), the public OGM-datasets layout, windows and splits.
 
 Native layout (written by ``sogmp sim`` / ``sogmp extract``)::
 

@@ -38,7 +38,8 @@ from ..paths import resolve_model_path
 
 OBSERVED = 10
 TRIVIAL = {"last-frame": "sogmp", "last-frame-nemc": "sogmp_nemc", "local-map": "sogmp++", "last-or-map": "sogmp++"}
-METRICS = ("wmse", "ssim", "ospa", "entropy")
+METRICS = ("wmse", "ssim", "ospa", "entropy", "targets", "targets_true")
+# targets / targets_true: clusters (OSPA's objects) in the predicted mean / the true map, per window
 
 
 def trivial_prediction(name: str, obs) -> torch.Tensor:
@@ -122,7 +123,10 @@ def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32,
                 v = values[c.name]
                 v["wmse"][s:s + len(chunk), h - 1] = M.wmse(mean, truth).numpy()
                 v["ssim"][s:s + len(chunk), h - 1] = M.ssim(mean, truth).numpy()
-                v["ospa"][s:s + len(chunk), h - 1] = M.ospa(mean, truth)
+                o, n_p, n_t = M.ospa(mean, truth, return_counts=True)
+                v["ospa"][s:s + len(chunk), h - 1] = o
+                v["targets"][s:s + len(chunk), h - 1] = n_p
+                v["targets_true"][s:s + len(chunk), h - 1] = n_t
                 v["entropy"][s:s + len(chunk), h - 1] = M.entropy(mean).numpy()
             bar.update(len(chunk))
     bar.close()

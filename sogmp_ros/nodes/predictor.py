@@ -1,6 +1,6 @@
 """The `predictor` executable (`ros2 run sogmp_ros predictor`): node ``sogmp_predictor``.
 
-Thin ROS glue around two ROS-free pieces (see ``docs`` / INTERFACES.md for the topics):
+Thin ROS glue around two ROS-free pieces (see ``docs`` / docs/interfaces.md for the topics):
 
     scan (LaserScan) ─┐                     ┌─ prediction/mean, prediction/std (OccupancyGrid)
                       ├─ core.stream.FrameBuffer ─ depth-1 slot ─ worker: core.pipeline.Predictor ─┤
@@ -12,7 +12,7 @@ Thin ROS glue around two ROS-free pieces (see ``docs`` / INTERFACES.md for the t
   newest window, runs compensation + mapping + SOGMP(++) inference and publishes. A window that is
   replaced before the worker takes it is dropped (counted), so the node always predicts from the
   newest data and never queues without bound.
-* Grids follow INTERFACES.md: frame = the Odometry header's frame, ``header.stamp`` = the newest
+* Grids follow docs/interfaces.md: frame = the Odometry header's frame, ``header.stamp`` = the newest
   scan's stamp, ``info.origin`` = the grid corner at the predicted pose (``Observation.reference``).
 * Bad input never stops the node: rejected messages and skipped scans give throttled warnings
   (one line each, naming the topic and the reason) and are counted (``counts``, /diagnostics).

@@ -27,7 +27,7 @@ Observed layer (costmap_2d obstacle + inflation layers)
     observed obstacle (dwa.py rejects those).
 
 Prediction / uncertainty layers (Gaussian, below lethal)
-    A prediction grid (INTERFACES.md: 64 x 64 at 0.1 m, ``origin`` = pose of its corner incl. yaw) is
+    A prediction grid (docs/interfaces.md: 64 x 64 at 0.1 m, ``origin`` = pose of its corner incl. yaw) is
     resampled into the window by looking up, for every costmap cell centre, the grid cell that
     contains it (nearest neighbour through the rotated origin). Cells with p > ``prediction_threshold``
     (mean layer) or sigma > ``uncertainty_threshold`` (std layer) are "occupied" (unknown, -1 cells
@@ -210,7 +210,7 @@ class CostmapBuilder:
 
         ranges/angles [N]: the latest scan in the robot frame (invalid returns -- non-finite, outside
         [range_min, range_max] or <= 0 -- are skipped; None: no observed obstacles); ``mean`` /
-        ``std``: prediction grids (INTERFACES.md encoding) or None; the mode decides which are used.
+        ``std``: prediction grids (docs/interfaces.md encoding) or None; the mode decides which are used.
         """
         cfg = self.cfg
         x, y, th = (float(v) for v in pose)

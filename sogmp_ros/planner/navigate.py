@@ -8,7 +8,7 @@ DWA cycle. Everything runs on the simulator's clock; nothing waits for wall time
 Predictor in the loop: the last ``history`` frames (scan, odometry pose, velocity) go through the
 shared :class:`~sogmp_ros.core.pipeline.Predictor` (``horizon`` 6 = 0.6 s ahead, ``samples`` maps)
 every ``predict_every`` frames, seeded by ``seeded_generator(seed, stamp)``. Mean and std are encoded
-exactly as the predictor node publishes them (INTERFACES.md: ``GridMessage`` with the rotated
+exactly as the predictor node publishes them (docs/interfaces.md: ``GridMessage`` with the rotated
 origin at the predicted pose, mean round(100 p), std round(200 sigma)), so the costmap reads the
 same bytes as on the ROS topics. Grids older than ``prediction_timeout`` are ignored. CPU inference
 takes ~1-3 s per call on a busy 2-core machine, so ``predict_every`` (default 5 = 2 Hz) and

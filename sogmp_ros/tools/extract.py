@@ -2,7 +2,7 @@
 
 One episode per bag, and a new episode wherever the stream breaks (the buffer restarts: time jumping
 back, a gap, a layout change), so that no training window spans a hole. Invalid returns are stored as
-inf (INTERFACES.md). All bags must share one beam layout.
+inf (docs/interfaces.md). All bags must share one beam layout.
 """
 from __future__ import annotations
 
@@ -64,6 +64,9 @@ def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_fra
                     episodes.append(episode)
     if not scans:
         raise ExtractError(f"no frames could be extracted from {', '.join(map(str, bags))} ({warnings or 'no warnings'})")
+    if not any(np.isfinite(r).any() for r in scans):
+        raise ExtractError(f"no usable scans in {', '.join(map(str, bags))}: all {len(scans)} frames have no valid "
+                           f"return (every range NaN/inf or outside [{layout0.range_min}, {layout0.range_max}] m)")
     ep = np.asarray(episodes, dtype=np.int32)
     _, ep = np.unique(ep, return_inverse=True)            # episode ids 0..E-1 in order
     meta = {"angle_min": layout0.angle_min, "angle_increment": layout0.angle_increment,
