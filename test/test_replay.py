@@ -176,6 +176,7 @@ def test_real_bag_replays_and_extracts(tmp_path, model):
                   "--out", str(out), "--model", model, "--duration", "2.5", *FAST]) == 0
     m = metrics(out)
     assert m["predictions"] == m["full_buffers"] >= 5
+    assert m["scans"] >= 24 and m["kept_fraction"] >= 0.97 and m["frames"] <= m["scans"]
     ds = tmp_path / "ds"
     assert sogmp(["extract", str(REAL / "mines_exp2.bag"), "--out", str(ds), "--no-progress"]) == 0
     d = load_dataset(ds)

@@ -23,13 +23,16 @@ def eval_table(path, metrics=("wmse", "ssim", "ospa"), horizons=(1, 3, 6, 10)) -
 
 
 def replay_table(paths: dict, metrics=("wmse", "ssim", "ospa")) -> str:
-    """paths: {label: metrics.json of a replay}; rows: each model plus the last-frame predictor once."""
+    """paths: {label: metrics.json of a replay}; rows: each model plus the trivial predictors once."""
     rows, first = [], None
     for label, p in paths.items():
         res = json.loads(Path(p).read_text())
         first = first or res
         rows.append((label, res["per_horizon"]["model"]))
-    rows.append(("last-frame (compensated)", first["per_horizon"]["last-frame"]))
+    for name, label in (("last-frame", "last-frame (compensated)"), ("local-map", "local map m (binarised)"),
+                        ("last-or-map", "max(last frame, m)")):
+        if name in first["per_horizon"]:
+            rows.append((label, first["per_horizon"][name]))
     H = first["horizon"]
     head = "| predictor | " + " | ".join(f"{m.upper()} h{h}" for m in metrics for h in range(1, H + 1)) + " |"
     lines = [head, "|" + "---|" * (1 + len(metrics) * H)]
@@ -47,7 +50,7 @@ def target_checks(path) -> list[str]:
     res = json.loads(Path(path).read_text())
     ms = res["models"]
     base = ms.get("last-frame")
-    names = [n for n in ms if n not in ("last-frame", "last-frame-nemc")]
+    names = [n for n in ms if n not in ("last-frame", "last-frame-nemc", "local-map", "last-or-map")]
     out = []
     H = res["horizons"]
     for n in names if base is not None else ():     # a table without the trivial predictors: skip

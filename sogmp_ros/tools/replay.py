@@ -127,7 +127,7 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
     frames: list[Frame] = []
     records: list[Record] = []
     warnings: dict[str, int] = {}
-    epoch, full, odom_frame, t0 = 0, 0, "odom", None
+    epoch, full, odom_frame, t0, scans_in = 0, 0, "odom", None, 0
     topics = ["prediction/mean", "prediction/std"] + (["prediction/input", "prediction/local_map"]
                                                       if debug_topics else [])
     writer = PredictionBagWriter(out / "predictions", topics)
@@ -211,6 +211,7 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
                     warnings["bad_layout"] = warnings.get("bad_layout", 0) + 1
                     continue
                 ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+                scans_in += 1
                 handle(buf.add_scan(ns * 1e-9, ranges, layout, stamp_ns=ns))
         handle(buf.flush())
         bar.close()
@@ -222,7 +223,8 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
     result = ReplayResult(frames=len(frames), full_buffers=full, predictions=len(records), warnings=warnings)
     result.metrics = score(predictor, frames, records, horizon)
     result.metrics.update({"bag": str(bag), "scan_topic": scan_topic, "odom_topic": odom_topic, "samples": samples,
-                           "horizon": horizon, "seed": seed, "every": every, "frames": len(frames),
+                           "horizon": horizon, "seed": seed, "every": every, "scans": scans_in,
+                           "frames": len(frames), "kept_fraction": round(len(frames) / max(scans_in, 1), 4),
                            "full_buffers": full, "predictions": len(records), "warnings": warnings,
                            "written": writer.count})
     (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2) + "\n")
