@@ -21,6 +21,8 @@ setup(
     install_requires=["setuptools", "numpy", "scipy", "torch", "rosbags>=0.10", "tqdm", "matplotlib",
                       "pyyaml", "scikit-learn"],
     extras_require={
+        # optional inference engines and `sogmp export` (sogmp_ros/core/engines.py)
+        "engines": ["onnx", "onnxruntime", "openvino"],
         "ros": ["ros-jazzy-rclpy", "ros-jazzy-common-interfaces", "ros-jazzy-rmw-fastrtps-cpp"],
         "test": ["pytest", "pytest-timeout", "colcon-core", "colcon-ros", "colcon-python-setup-py",
                  "colcon-package-information"],

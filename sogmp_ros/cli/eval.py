@@ -17,6 +17,8 @@ def add_arguments(p):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu")
     p.add_argument("--precision", default="fp32", choices=["fp32", "bf16", "fp16"])
+    p.add_argument("--engine", default="torch", choices=["torch", "onnxruntime", "openvino"],
+                   help="what runs the network: torch (default), onnxruntime (fp32) or openvino (CPU, fp32 / bf16)")
     p.add_argument("--frames", default="shared", choices=["shared", "per-horizon"],
                    help="shared: one rollout to the last horizon (default); per-horizon: one rollout per horizon")
     p.add_argument("--out", required=True, help="directory for metrics.csv, metrics.json, metrics.png")
@@ -26,6 +28,7 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    from ..core.engines import EngineError
     from ..core.models import ModelLoadError
     from ..data.dataset import DatasetError
     from ..learn.evaluate import evaluate, merge_results, write_outputs
@@ -45,8 +48,8 @@ def run(args) -> int:
     try:
         res = evaluate(args.data, args.model, args.horizons, args.samples, args.split, args.max_windows,
                        args.batch, args.seed, args.device, args.precision, progress=not args.no_progress,
-                       frames=args.frames)
-    except (ModelLoadError, DatasetError, ValueError) as e:
+                       frames=args.frames, engine=args.engine)
+    except (ModelLoadError, EngineError, DatasetError, ValueError) as e:
         print(f"sogmp eval: {e}", file=sys.stderr)
         return 2
     files = write_outputs(res, args.out)

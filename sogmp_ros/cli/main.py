@@ -17,6 +17,7 @@ VERBS = {
     "extract": "turn bags into a dataset directory (resampled to 10 Hz)",
     "play": "publish a bag's scans and odometry over DDS with original timing",
     "bench": "speed figures (mapping, prediction, training)",
+    "export": "write a model's network as ONNX graphs (ConvLSTM step, encode, decode) for other runtimes",
     "demo": "the README's demo job (what `make demo` runs)",
 }
 

@@ -38,11 +38,14 @@ def add_arguments(p):
     p.add_argument("--device", default="cpu")
     p.add_argument("--precision", default="fp32", choices=["fp32", "bf16", "fp16"])
     p.add_argument("--compile", action="store_true", help="torch.compile the ConvLSTM gate arithmetic (as the node's compile)")
+    p.add_argument("--engine", default="torch", choices=["torch", "onnxruntime", "openvino"],
+                   help="what runs the network: torch (default), onnxruntime (fp32) or openvino (CPU, fp32 / bf16)")
     p.add_argument("--preview-frames", type=int, default=80, help="at most this many frames in preview.gif")
     p.add_argument("--no-progress", action="store_true")
 
 
 def run(args) -> int:
+    from ..core.engines import EngineError
     from ..core.models import ModelLoadError, load_model
     from ..core.pipeline import Predictor
     from ..paths import resolve_model_path
@@ -52,15 +55,16 @@ def run(args) -> int:
     odom_topic = args.odom_topic or preset.get("odom_topic", "/odom")
     try:
         model, _ = load_model(resolve_model_path(args.model), device=args.device)
-        pred = Predictor(model, device=args.device, precision=args.precision, compile=args.compile)
+        pred = Predictor(model, device=args.device, precision=args.precision, compile=args.compile,
+                         engine=args.engine)
         if args.compile and not pred.compiled:
-            print(f"sogmp replay: torch.compile failed, running eager: {pred.compile_error}", file=sys.stderr)
+            print(f"sogmp replay: no torch.compile, running eager: {pred.compile_error}", file=sys.stderr)
         res = replay(args.bag, args.out, pred, scan_topic=scan_topic, odom_topic=odom_topic,
                      twist_in_odom_frame=args.twist_in_odom_frame or preset.get("twist_in_odom_frame", False),
                      samples=args.samples, horizon=args.horizon, seed=args.seed, debug_topics=args.debug_topics,
                      start=args.start, duration=args.duration, every=args.every,
                      preview_frames=args.preview_frames, progress=not args.no_progress)
-    except (ModelLoadError, ReplayError, ValueError) as e:
+    except (ModelLoadError, EngineError, ReplayError, ValueError) as e:
         print(f"sogmp replay: {e}", file=sys.stderr)
         return 2
     for code, n in sorted(res.warnings.items()):

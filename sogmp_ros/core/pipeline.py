@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import torch
 
 from .conversion import points_to_grid
+from .engines import make_engine
 from .grid import DEFAULT_GRID, GridSpec
 from .mapping import MapperConfig, local_map
 from .motion import compensate
@@ -80,11 +81,14 @@ def autocast_context(device: torch.device, precision: str):
 
 
 class Predictor:
-    """SOGMP / SOGMP++ multi-sample prediction at horizon n from raw scans and odometry."""
+    """SOGMP / SOGMP++ multi-sample prediction at horizon n from raw scans and odometry.
+
+    ``engine``: what runs the network in the rollouts: "torch" (the model), "onnxruntime" or
+    "openvino" (its exported graphs, see core/engines.py; EngineError if unavailable)."""
 
     def __init__(self, model: torch.nn.Module, grid: GridSpec = DEFAULT_GRID, mapper: MapperConfig = MapperConfig(),
                  history: int = 10, dt: float = 0.1, device: str | torch.device = "cpu", precision: str = "fp32",
-                 compile: bool = False):
+                 compile: bool = False, engine: str = "torch"):
         self.device = device if isinstance(device, torch.device) else resolve_device(device)
         self.model = model.to(self.device).eval()
         if self.device.type == "cpu":   # oneDNN convolutions run faster in NHWC (same values)
@@ -95,6 +99,9 @@ class Predictor:
         self.grid, self.mapper, self.history, self.dt = grid, mapper, history, dt
         self.precision = precision
         autocast_context(self.device, precision)  # validate early
+        # what the rollouts run: the model itself ("torch") or its exported graphs (core/engines.py)
+        self.engine_name = engine
+        self.engine = make_engine(engine, self.model, precision, self.device)
         self.compiled = False
         self.compile_error: str | None = None
         if compile:
@@ -105,7 +112,10 @@ class Predictor:
         rollout that exercises the batch shapes a rollout uses (so the node pays the compile time at
         start-up, tens of seconds on a small CPU, cached on disk for later runs, not on its first
         scan). On any failure (no C++ compiler, unsupported backend) the eager cell stays,
-        ``compile_error`` says why and False is returned."""
+        ``compile_error`` says why and False is returned. Applies to the torch engine only."""
+        if self.engine is not self.model:
+            self.compile_error = f"torch.compile applies to engine 'torch' only, not {self.engine_name!r}"
+            return False
         cell = getattr(self.model, "cell", None)
         if cell is None or not hasattr(cell, "compile_pointwise"):
             self.compile_error = "model has no ConvLSTM cell to compile"
@@ -160,7 +170,7 @@ class Predictor:
                 generator: torch.Generator | None = None, return_steps: bool = False) -> torch.Tensor:
         """Fast exact rollout -> samples [B, S, X, Y] at step ``horizon``
         (``return_steps``: every step, [B, n, S, X, Y], all in the frame of t + horizon)."""
-        model, tau = self.model, obs.grids.shape[1]
+        model, tau = self.engine, obs.grids.shape[1]
         B, S, n = obs.grids.shape[0], num_samples, horizon
         X, Y = self.grid.shape
         eps = self.draw_noise(B, n, S, generator) if eps is None else eps
@@ -198,7 +208,7 @@ class Predictor:
     def rollout_naive(self, obs: Observation, horizon: int, num_samples: int, eps: torch.Tensor | None = None,
                       generator: torch.Generator | None = None) -> torch.Tensor:
         """The authors' demo algorithm: per sample, per step, re-run the ConvLSTM over the whole window."""
-        model = self.model
+        model = self.engine
         B, S, n = obs.grids.shape[0], num_samples, horizon
         tau = obs.grids.shape[1]
         eps = self.draw_noise(B, n, S, generator) if eps is None else eps

@@ -58,20 +58,21 @@ class Contender:
     trivial: bool
 
 
-def resolve(name_or_path: str, device="cpu", precision="fp32") -> Contender:
-    """A model file, a packaged model name (sogmp, sogmp++), or a trivial predictor name."""
+def resolve(name_or_path: str, device="cpu", precision="fp32", engine="torch") -> Contender:
+    """A model file, a packaged model name (sogmp, sogmp++), or a trivial predictor name.
+    ``engine`` runs a model's rollouts (core/engines.py); trivial predictors never roll out."""
     if name_or_path in TRIVIAL:
         model = SOGMP(ModelConfig(model_type=TRIVIAL[name_or_path]))  # only its pipeline flags are used
         return Contender(name_or_path, Predictor(model, device=device, precision=precision), True)
     path = resolve_model_path(name_or_path)
     model, card = load_model(path, device=device)
     label = name_or_path if name_or_path in ("sogmp", "sogmp++") else f"{model.cfg.model_type}:{path.stem}"
-    return Contender(label, Predictor(model, device=device, precision=precision), False)
+    return Contender(label, Predictor(model, device=device, precision=precision, engine=engine), False)
 
 
 def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32, split: str = "test",
              max_windows: int = 0, batch: int = 8, seed: int = 0, device: str = "cpu", precision: str = "fp32",
-             progress: bool = True, frames: str = "shared") -> dict:
+             progress: bool = True, frames: str = "shared", engine: str = "torch") -> dict:
     """-> {"windows": n, "models": {name: {metric: {"mean": [H], "ci95": [H]}}}, "per_window": ...}."""
     from tqdm import tqdm
     data = load_dataset(data_dir)
@@ -87,7 +88,7 @@ def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32,
     if max_windows and len(idx) > max_windows:   # evenly spread over the split, deterministic
         idx = np.linspace(0, len(win) - 1, max_windows).round().astype(np.int64)
     layout = ScanLayout.from_meta(data.meta)
-    contenders = [resolve(m, device, precision) for m in models]
+    contenders = [resolve(m, device, precision, engine) for m in models]
     values = {c.name: {k: np.zeros((len(idx), horizons)) for k in METRICS} for c in contenders}
     bar = tqdm(total=len(idx) * len(contenders), disable=not progress, desc="eval", unit="window")
     for s in range(0, len(idx), batch):

@@ -23,10 +23,13 @@ Parameters (all read-only, declared with descriptions and ranges; defaults in co
 ``model_type`` (sogmp | sogmp++), ``model_path`` (empty: packaged model), ``num_samples`` 8 (1..256),
 ``horizon`` 6 (1..50), ``history`` 10 (1..100), ``dt`` 0.1 (0.01..2.0 s), ``device`` (auto | cpu | cuda),
 ``precision`` (fp32 | bf16 | fp16), ``compile`` false (torch.compile the gate arithmetic at start-up),
+``engine`` (torch | onnxruntime | openvino: what runs the network, see core/engines.py; an engine that
+cannot run, e.g. its package is missing, stops the start-up with one line),
 ``seed`` -1 (>= 0: seeded by (seed, newest scan stamp)),
 ``publish_debug`` false; and for odd odometry sources ``max_odom_gap`` 0.5 s and
 ``twist_in_odom_frame`` false (see core/stream.py). ``device: auto`` runs CUDA with fp16 autocast when
-torch sees a GPU (bf16 if asked), else the CPU in ``precision`` (see :func:`choose_device`).
+torch sees a GPU (bf16 if asked), else the CPU in ``precision`` (see :func:`choose_device`); with an
+engine other than torch, ``auto`` is the CPU.
 """
 from __future__ import annotations
 
@@ -46,14 +49,17 @@ from .common import StartupError, Throttle, declare_read_only, float_range, int_
 MODEL_TYPES = ("sogmp", "sogmp++", "sogmp_nemc")
 DEVICES = ("auto", "cpu", "cuda")
 PRECISIONS = ("fp32", "bf16", "fp16")
+ENGINES = ("torch", "onnxruntime", "openvino")
 NODE_NAME = "sogmp_predictor"
 
 
 
-def choose_device(device: str, precision: str, cuda_available: bool) -> tuple[str, str, str]:
+def choose_device(device: str, precision: str, cuda_available: bool, engine: str = "torch") -> tuple[str, str, str]:
     """-> (device type, precision, note). ``auto`` runs CUDA with fp16 autocast when there is a GPU
     (``precision: bf16`` is kept; set ``device: cuda`` to run fp32 there), else the CPU with
-    ``precision`` (fp32, or bf16 when asked; fp16 falls back to fp32 on the CPU)."""
+    ``precision`` (fp32, or bf16 when asked; fp16 falls back to fp32 on the CPU). With an ``engine``
+    other than torch ``auto`` is the CPU (openvino runs there; onnxruntime's GPU providers are
+    asked for with ``device: cuda``)."""
     if device not in DEVICES:
         raise StartupError(f"parameter device={device!r}: expected one of {', '.join(DEVICES)}")
     if precision not in PRECISIONS:
@@ -63,11 +69,12 @@ def choose_device(device: str, precision: str, cuda_available: bool) -> tuple[st
     if device == "cpu" and precision == "fp16":
         raise StartupError("parameter precision='fp16' needs CUDA; use fp32 or bf16 with device: cpu")
     if device == "auto":
-        if cuda_available:
+        if cuda_available and engine == "torch":
             return "cuda", ("bf16" if precision == "bf16" else "fp16"), "auto: CUDA available"
+        why = f"auto: engine {engine} on the CPU" if cuda_available else "auto: no CUDA device"
         if precision == "fp16":
-            return "cpu", "fp32", "auto: no CUDA device, fp16 is a CUDA precision: running fp32 on the CPU"
-        return "cpu", precision, "auto: no CUDA device"
+            return "cpu", "fp32", f"{why}, fp16 is a CUDA precision: running fp32 on the CPU"
+        return "cpu", precision, why
     return device, precision, "as configured"
 
 
@@ -133,6 +140,7 @@ class PredictorNode(_Node):
                                qos_profile_sensor_data)
         from sensor_msgs.msg import LaserScan
 
+        from ..core.engines import EngineError
         from ..core.grid import DEFAULT_GRID
         from ..core.models import load_model
         from ..core.pipeline import Predictor
@@ -145,7 +153,9 @@ class PredictorNode(_Node):
             c = self.cfg
             if c["model_type"] not in MODEL_TYPES:
                 raise StartupError(f"parameter model_type={c['model_type']!r}: expected sogmp or sogmp++")
-            dev, prec, note = choose_device(c["device"], c["precision"], torch.cuda.is_available())
+            if c["engine"] not in ENGINES:
+                raise StartupError(f"parameter engine={c['engine']!r}: expected one of {', '.join(ENGINES)}")
+            dev, prec, note = choose_device(c["device"], c["precision"], torch.cuda.is_available(), c["engine"])
             path = c["model_path"] or str(packaged_model(c["model_type"]))
             with warnings.catch_warnings():   # torch's unpickler warns about some corrupt files: the error says it
                 warnings.simplefilter("ignore")
@@ -156,15 +166,19 @@ class PredictorNode(_Node):
                                           f"history={trained}")
             self.model_path = path
             self.grid = DEFAULT_GRID
-            self.predictor = Predictor(model, self.grid, history=c["history"], dt=c["dt"], device=dev,
-                                       precision=prec, compile=c["compile"])
+            try:
+                self.predictor = Predictor(model, self.grid, history=c["history"], dt=c["dt"], device=dev,
+                                           precision=prec, compile=c["compile"], engine=c["engine"])
+            except EngineError as e:   # unknown / unusable engine, missing package: one line
+                raise StartupError(f"parameter engine={c['engine']!r}: {e}") from None
             if c["compile"] and not self.predictor.compiled:
-                self.get_logger().warning(f"parameter compile=true but torch.compile failed, running eager: "
+                self.get_logger().warning(f"parameter compile=true but the gates are not compiled, running eager: "
                                           f"{self.predictor.compile_error}")
         except Exception:
             self.destroy_node()
             raise
-        self.device_note = f"{dev} {prec}{' compiled' if self.predictor.compiled else ''} ({note})"
+        engine = "" if c["engine"] == "torch" else f" {c['engine']}"
+        self.device_note = f"{dev} {prec}{engine}{' compiled' if self.predictor.compiled else ''} ({note})"
         self.buffer = FrameBuffer(history=c["history"], dt=c["dt"], max_odom_gap=c["max_odom_gap"],
                                   twist_in_odom_frame=c["twist_in_odom_frame"])
         self.counts: Counter = Counter()       # warnings and events by code (buffer codes + node codes)
@@ -212,6 +226,7 @@ class PredictorNode(_Node):
             ("device", "auto", "auto (CUDA with fp16 if available, else CPU) | cpu | cuda", {"additional_constraints": "auto, cpu, cuda"}),
             ("precision", "fp32", "fp32 | bf16 (CPU with AMX, or CUDA) | fp16 (CUDA)", {"additional_constraints": "fp32, bf16, fp16"}),
             ("compile", False, "fuse the ConvLSTM gate arithmetic with torch.compile at start-up (compiles once, tens of seconds on a small CPU; faster inference, mostly with bf16)", {}),
+            ("engine", "torch", "what runs the network: torch | onnxruntime (fp32) | openvino (CPU, fp32 or bf16); the graphs are exported from the model file at start-up", {"additional_constraints": "torch, onnxruntime, openvino"}),
             ("seed", -1, ">= 0: sampling seeded by (seed, newest scan stamp), so replay and node agree; -1: unseeded", int_range(-1, 2**62)),
             ("publish_debug", False, "also publish prediction/input and prediction/local_map", {}),
             ("max_odom_gap", 0.5, "skip a scan when the odometry it is paired with is further than this (s)", float_range(0.01, 10.0)),

@@ -1,0 +1,336 @@
+"""Inference engines for the rollout: the torch model itself, or its exported graphs run by
+onnxruntime or OpenVINO.
+
+An engine offers exactly what ``Predictor.rollout`` / ``rollout_naive`` call on the model, so both
+drive any engine unchanged:
+
+    cfg                                   the model's ModelConfig
+    init_state(B, device, dtype)          -> zero (h, c), each [B, hidden, X, Y]
+    convlstm_step(x [B,1,X,Y], (h, c))    -> (h', c')                    graph ``convlstm_step``
+    convlstm(frames [B,T,X,Y])            -> (h, c) after T steps (rollout_naive; a loop of the above)
+    encode(h [B,hidden,X,Y], m [B,X,Y])   -> (mu, logvar) [B,2,16,16]   graph ``encode`` (m: SOGMP++ only)
+    decode(z [B,2,16,16])                 -> probabilities [B,X,Y]       graph ``decode`` (sigmoid included)
+
+Engines, chosen by name in :func:`make_engine`:
+
+- ``torch`` (default): the model itself; every precision and device ``Predictor`` supports.
+- ``onnxruntime``: fp32. CPU (CPUExecutionProvider); with ``device`` cuda it asks for the
+  TensorrtExecutionProvider / CUDAExecutionProvider of an onnxruntime-gpu install. The GPU path
+  was not run here (no GPU on the development machine); only the CPU provider is tested.
+- ``openvino``: the CPU. ``fp32`` sets ``INFERENCE_PRECISION_HINT`` to f32, so the graphs run exactly
+  in fp32 (OpenVINO's own default on CPUs with AMX / AVX512-BF16 is bf16); ``bf16`` sets the hint to
+  bf16, which OpenVINO honours on CPUs with bf16 support (elsewhere it runs fp32).
+
+The three graphs are exported on the fly from the loaded torch model (a model file is all a user
+needs) and kept in memory by a fingerprint of the weights, so several engines or predictors built
+from the same model export once; :func:`export_onnx` also writes them, with a JSON description,
+to a directory (``sogmp export``). Every graph has a dynamic batch dimension ``batch``; all
+tensors are float32 in NCHW layout. The ONNX opset is pinned to :data:`ONNX_OPSET`.
+
+Exporter: torch's TorchScript-based ONNX exporter (``torch.onnx.export(..., dynamo=False)``). It
+works with the torch this package is tested with (2.13), needs only the ``onnx`` package and writes
+opset 17 natively. The torch.export-based exporter (torch's default since 2.9) would also need the
+``onnxscript`` package and implements opset 18 and up only (it converts down to 17 afterwards).
+torch marks the TorchScript exporter deprecated; its DeprecationWarning is silenced here. Should a
+later torch drop it, switching to ``dynamo=True`` (with ``dynamic_shapes`` for the batch
+dimension and onnxscript installed) is the change to make.
+
+Tensors cross the engine boundary as torch tensors: inputs become numpy views of contiguous fp32
+CPU tensors (a copy only where a tensor lives on the GPU or in channels-last layout), outputs are
+wrapped with ``torch.from_numpy`` (no copy) and moved to the predictor's device.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib
+import io
+import json
+import warnings
+from collections import OrderedDict
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn as nn
+
+ENGINES = ("torch", "onnxruntime", "openvino")
+ONNX_OPSET = 17
+GRAPH_FORMAT = "sogmp_ros/onnx/1"
+PACKAGES = {"onnxruntime": ("onnx", "onnxruntime"), "openvino": ("onnx", "openvino")}  # engine -> pip packages
+_CACHE_SIZE = 4                                                         # models whose graphs stay in memory
+_GRAPHS: OrderedDict[str, dict[str, bytes]] = OrderedDict()             # fingerprint -> {graph: ONNX bytes}
+
+
+class EngineError(RuntimeError):
+    """An engine cannot be built: unknown name, or a precision / device it does not run (one line)."""
+
+
+class EngineUnavailable(EngineError):
+    """The optional package an engine needs is not installed (one line naming the pip package)."""
+
+
+# ---------------------------------------------------------------------------------- the graphs
+def graph_specs(cfg) -> dict[str, dict]:
+    """Inputs and outputs of the three graphs: {graph: {"inputs": {name: shape}, "outputs": {...}}}
+    with shapes as lists whose first entry is the dynamic dimension "batch"."""
+    n, L = cfg.grid_size, cfg.latent_size
+    state = ["batch", cfg.hidden, n, n]
+    latent = ["batch", cfg.latent_channels, L, L]
+    return {
+        "convlstm_step": {"inputs": {"x": ["batch", 1, n, n], "h": state, "c": state},
+                          "outputs": {"h_next": state, "c_next": state}},
+        "encode": {"inputs": {"h": state, **({"m": ["batch", n, n]} if cfg.use_map else {})},
+                   "outputs": {"mu": latent, "logvar": latent}},
+        "decode": {"inputs": {"z": latent}, "outputs": {"prob": ["batch", n, n]}},
+    }
+
+
+class _Step(nn.Module):
+    """(x [B,1,X,Y], h, c) -> (h', c'): one ConvLSTM step with the state passed explicitly."""
+
+    def __init__(self, model):
+        super().__init__()
+        self.model = model
+
+    def forward(self, x, h, c):
+        return self.model.convlstm_step(x, (h, c))
+
+
+class _Encode(nn.Module):
+    """(h [B,hidden,X,Y], m [B,X,Y] for SOGMP++) -> (mu, logvar)."""
+
+    def __init__(self, model):
+        super().__init__()
+        self.model = model
+
+    def forward(self, h, m=None):
+        return self.model.encode(h, m)
+
+
+class _Decode(nn.Module):
+    """z [B,2,16,16] -> occupancy probabilities [B,X,Y]."""
+
+    def __init__(self, model):
+        super().__init__()
+        self.model = model
+
+    def forward(self, z):
+        return self.model.decode(z)
+
+
+_WRAPPERS = {"convlstm_step": _Step, "encode": _Encode, "decode": _Decode}
+
+
+def fingerprint(model) -> str:
+    """sha256 over the config and every weight / buffer: the key of the in-memory graph cache."""
+    d = hashlib.sha256(json.dumps(asdict(model.cfg), sort_keys=True).encode())
+    for k, v in model.state_dict().items():
+        d.update(k.encode())
+        d.update(v.detach().cpu().contiguous().numpy().tobytes())
+    return d.hexdigest()
+
+
+def _export(model, graph: str, spec: dict) -> bytes:
+    """One graph of ``model`` (eval mode: BatchNorm with its running statistics) -> ONNX bytes."""
+    w = next(model.parameters())
+    dummy = tuple(torch.zeros([2, *s[1:]], device=w.device) for s in spec["inputs"].values())  # batch 2
+    names = [*spec["inputs"], *spec["outputs"]]
+    buf = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)     # the TorchScript exporter's notice
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)
+        torch.onnx.export(_WRAPPERS[graph](model).eval(), dummy, buf, dynamo=False, opset_version=ONNX_OPSET,
+                          input_names=list(spec["inputs"]), output_names=list(spec["outputs"]),
+                          dynamic_axes={k: {0: "batch"} for k in names})
+    return buf.getvalue()
+
+
+def onnx_graphs(model) -> dict[str, bytes]:
+    """{"convlstm_step" | "encode" | "decode": ONNX bytes} of ``model``, exported once per set of
+    weights (cached in memory for the last few models)."""
+    _require("onnx", "exporting the ONNX graphs")    # torch's exporter writes them with it
+    key = fingerprint(model)
+    if key in _GRAPHS:
+        _GRAPHS.move_to_end(key)
+        return _GRAPHS[key]
+    was_training = model.training
+    try:
+        graphs = {g: _export(model, g, spec) for g, spec in graph_specs(model.cfg).items()}
+    finally:
+        model.train(was_training)       # the exporter leaves the wrappers' mode on the model
+    _GRAPHS[key] = graphs
+    while len(_GRAPHS) > _CACHE_SIZE:
+        _GRAPHS.popitem(last=False)
+    return graphs
+
+
+def export_onnx(model, out_dir, card: dict | None = None) -> list[Path]:
+    """Write ``convlstm_step.onnx``, ``encode.onnx``, ``decode.onnx`` and ``sogmp_onnx.json`` (inputs,
+    outputs, shapes, opset, how to run the rollout, the model card) into ``out_dir``; -> the paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = model.cfg
+    files = []
+    for g, data in onnx_graphs(model).items():
+        files.append(out / f"{g}.onnx")
+        files[-1].write_bytes(data)
+    specs = graph_specs(cfg)
+    desc = {
+        "format": GRAPH_FORMAT,
+        "opset": ONNX_OPSET,
+        "exporter": f"torch.onnx.export (TorchScript-based, dynamo=False), torch {torch.__version__}",
+        "model_type": cfg.model_type,
+        "config": asdict(cfg),
+        "weights_sha256": fingerprint(model),
+        "dtype": "float32",
+        "layout": "NCHW; dimension 0 'batch' is dynamic",
+        "graphs": {g: {"file": f"{g}.onnx",
+                       "inputs": {k: {"shape": s, "dtype": "float32"} for k, s in spec["inputs"].items()},
+                       "outputs": {k: {"shape": s, "dtype": "float32"} for k, s in spec["outputs"].items()}}
+                   for g, spec in specs.items()},
+        "rollout": [
+            "grids o_1..o_tau [B, tau, X, Y] in {0, 1}, ego-motion compensated into the frame predicted for t + n "
+            "(SOGMP++ also takes the local static map m [B, X, Y]); see sogmp_ros/core/pipeline.py",
+            "step k = 1..n: (h, c) = zeros, then convlstm_step over the last tau frames of "
+            "[o_1..o_tau, p_1..p_{k-1}] (x = one frame [B, 1, X, Y]), oldest first",
+            "mu, logvar = encode(h[, m]);  z = mu + eps * exp(0.5 * logvar) with eps ~ N(0, I) "
+            f"[B, {cfg.latent_channels}, {cfg.latent_size}, {cfg.latent_size}]",
+            "p_k = decode(z) (occupancy probabilities [B, X, Y]), fed back as the newest frame",
+            "S samples: run S copies in the batch dimension; the prediction is the mean (and std) over them",
+        ],
+        "card": card or {},
+    }
+    files.append(out / "sogmp_onnx.json")
+    files[-1].write_text(json.dumps(desc, indent=2) + "\n")
+    return files
+
+
+# ---------------------------------------------------------------------------------- the engines
+def _require(pkg: str, who: str):
+    """The optional package ``pkg`` (import name = pip name), or EngineUnavailable naming it."""
+    try:
+        return importlib.import_module(pkg)
+    except ImportError:
+        raise EngineUnavailable(f"{who} needs the {pkg} package: pip install {pkg}") from None
+
+
+def _to_numpy(t: torch.Tensor) -> np.ndarray:
+    """An NCHW-contiguous fp32 numpy view of ``t`` (copied only off the GPU / out of channels-last)."""
+    return np.ascontiguousarray(t.detach().to("cpu", torch.float32).numpy())
+
+
+class GraphEngine:
+    """The model interface the rollout uses, over the three exported graphs; subclasses provide
+    ``_run(graph, inputs) -> list of numpy arrays`` (outputs in the order of ``graph_specs``)."""
+
+    name = ""
+
+    def __init__(self, model, device: torch.device):
+        self.cfg = model.cfg
+        self.device = device
+        self.specs = graph_specs(model.cfg)
+
+    def _run(self, graph: str, inputs: dict[str, np.ndarray]) -> list[np.ndarray] | tuple[np.ndarray, ...]:
+        raise NotImplementedError
+
+    def _call(self, graph: str, *tensors) -> list[torch.Tensor]:
+        arrays = dict(zip(self.specs[graph]["inputs"], map(_to_numpy, tensors)))
+        return [torch.from_numpy(a).to(self.device) for a in self._run(graph, arrays)]
+
+    def init_state(self, batch: int, device=None, dtype=None):
+        """Zero (h, c), each [B, hidden, X, Y], fp32 NCHW: the graphs' layout and precision (``dtype``
+        is taken for the model's signature and not used)."""
+        shape = (batch, self.cfg.hidden, self.cfg.grid_size, self.cfg.grid_size)
+        device = self.device if device is None else device
+        return torch.zeros(shape, device=device), torch.zeros(shape, device=device)
+
+    def convlstm_step(self, x, state):
+        """x [B,1,X,Y] (or [B,X,Y]), state (h, c) [B,hidden,X,Y] -> new (h, c)."""
+        h, c = self._call("convlstm_step", x if x.dim() == 4 else x.unsqueeze(1), *state)
+        return h, c
+
+    def convlstm(self, frames, state=None):
+        """Run the step over frames [B,T,X,Y] (oldest first) from ``state`` (zeros if None)."""
+        state = self.init_state(frames.shape[0]) if state is None else state
+        for t in range(frames.shape[1]):                          # temporal recursion (sequential)
+            state = self.convlstm_step(frames[:, t:t + 1], state)
+        return state
+
+    def encode(self, h, m=None):
+        """h [B,hidden,X,Y], m [B,X,Y] / [B,1,X,Y] (SOGMP++ only) -> (mu, logvar) [B,2,16,16]."""
+        if self.cfg.use_map and m is None:
+            raise ValueError(f"model_type {self.cfg.model_type!r} needs the local map m ([B,X,Y]), got None")
+        if not self.cfg.use_map and m is not None:
+            raise ValueError(f"model_type {self.cfg.model_type!r} takes no local map m; pass m=None")
+        mu, logvar = self._call("encode", h, *([] if m is None else [m.reshape(h.shape[0], *h.shape[-2:])]))
+        return mu, logvar
+
+    def decode(self, z):
+        """z [B,2,16,16] -> occupancy probabilities [B,X,Y]."""
+        return self._call("decode", z)[0]
+
+
+class OnnxRuntimeEngine(GraphEngine):
+    """The graphs in onnxruntime sessions, fp32. CPU; with device cuda the TensorRT / CUDA providers
+    of an onnxruntime-gpu install, CPU as fallback (not run here: no GPU on the development machine)."""
+
+    name = "onnxruntime"
+
+    def __init__(self, model, device: torch.device):
+        super().__init__(model, device)
+        ort = _require("onnxruntime", f"engine {self.name!r}")
+        providers = ["CPUExecutionProvider"]
+        if device.type == "cuda":
+            gpu = [p for p in ("TensorrtExecutionProvider", "CUDAExecutionProvider")
+                   if p in ort.get_available_providers()]
+            if not gpu:
+                raise EngineUnavailable("engine 'onnxruntime' on cuda needs an onnxruntime with the CUDA provider: "
+                                        "pip install onnxruntime-gpu")
+            providers = gpu + providers
+        self.sessions = {g: ort.InferenceSession(data, providers=providers) for g, data in onnx_graphs(model).items()}
+        self.providers = self.sessions["decode"].get_providers()
+
+    def _run(self, graph, inputs):
+        return self.sessions[graph].run(None, inputs)
+
+
+class OpenVinoEngine(GraphEngine):
+    """The graphs compiled by OpenVINO for the CPU, fp32 exact (hint f32) or bf16 (hint bf16)."""
+
+    name = "openvino"
+    HINTS = {"fp32": "f32", "bf16": "bf16"}
+
+    def __init__(self, model, device: torch.device, precision: str):
+        super().__init__(model, device)
+        ov = _require("openvino", f"engine {self.name!r}")
+        core = ov.Core()
+        cfg = {"INFERENCE_PRECISION_HINT": self.HINTS[precision]}
+        self.compiled = {g: core.compile_model(core.read_model(data), "CPU", cfg)
+                         for g, data in onnx_graphs(model).items()}
+
+    def _run(self, graph, inputs):
+        return self.compiled[graph](inputs).to_tuple()   # outputs copied out of the request (share_outputs=False)
+
+
+def make_engine(name: str, model, precision: str = "fp32", device: str | torch.device = "cpu"):
+    """The engine ``name`` (see ENGINES) for ``model`` (in eval mode, on ``device``): the model itself
+    for "torch", else a :class:`GraphEngine` over its exported graphs. Raises EngineError for an
+    unknown name or a precision / device the engine does not run, EngineUnavailable (a subclass)
+    when its package is missing; both one line."""
+    device = torch.device(device)
+    if name == "torch":
+        return model
+    if name not in ENGINES:
+        raise EngineError(f"unknown engine {name!r}: expected one of {', '.join(ENGINES)}")
+    if name == "onnxruntime" and precision != "fp32":
+        raise EngineError(f"engine 'onnxruntime' runs fp32 only, got precision {precision!r}")
+    if name == "openvino" and device.type != "cpu":
+        raise EngineError(f"engine 'openvino' runs on the CPU, got device {device.type!r}")
+    if name == "openvino" and precision not in OpenVinoEngine.HINTS:
+        raise EngineError(f"engine 'openvino' runs fp32 or bf16, got precision {precision!r}")
+    for pkg in PACKAGES[name]:                    # before any export work
+        _require(pkg, f"engine {name!r}")
+    if name == "onnxruntime":
+        return OnnxRuntimeEngine(model, device)
+    return OpenVinoEngine(model, device, precision)
