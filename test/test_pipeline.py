@@ -29,9 +29,11 @@ def test_fast_rollout_equals_naive_loop(model_type, horizon):
     eps = pred.draw_noise(2, horizon, 3, torch.Generator().manual_seed(1))
     fast = pred.rollout(obs, horizon, 3, eps)
     naive = pred.rollout_naive(obs, horizon, 3, eps)
+    authors = pred.rollout_authors(obs, horizon, 3, eps)          # samples batched, window re-run
     assert fast.shape == (2, 3, 64, 64)
     assert fast.std(1).max() > 0.05, "samples must differ for this test to mean anything"
     torch.testing.assert_close(fast, naive, rtol=0, atol=1e-5)
+    torch.testing.assert_close(authors, naive, rtol=0, atol=1e-5)
 
 
 def test_rollout_uses_every_observed_frame_and_the_noise():

@@ -133,3 +133,28 @@ def test_mixing_frame_intervals_or_bad_weights_is_a_one_line_error(tmp_path, cap
     assert sogmp(["train", "--data", a, "--weight", "1", "2", "--out", str(tmp_path / "c.ckpt")]) == 2
     assert "one --weight per --data" in capsys.readouterr().err
     assert not (tmp_path / "c.ckpt").exists()
+
+
+def test_cast_rays_names_the_segment_each_beam_hit():
+    seg = np.array([[2.0, -5.0, 2.0, 5.0], [4.0, -5.0, 4.0, 5.0]])     # two walls ahead, x = 2 and x = 4
+    angles = np.array([0.0, 0.3, np.pi])
+    r, sid = cast_rays(np.zeros((1, 2)), np.zeros(1), angles, seg, np.array([[1.0, 0.0]]), 0.1,
+                       return_segment=True)
+    # beam 0 hits the disc at x = 0.9 first (no segment), beam 1 the near wall, beam 2 nothing
+    assert r[0, 0] == pytest.approx(0.9, abs=1e-5) and sid[0].tolist() == [-1, 0, -1]
+    assert r[0, 1] == pytest.approx(2.0 / np.cos(0.3), abs=1e-5) and np.isinf(r[0, 2])
+    np.testing.assert_array_equal(r, cast_rays(np.zeros((1, 2)), np.zeros(1), angles, seg,
+                                               np.array([[1.0, 0.0]]), 0.1))
+
+
+def test_dark_walls_return_nothing_beyond_the_lidars_dark_range():
+    urg = P.SENSORS["hokuyo-urg-04lx"]                                  # dark surfaces seen to 2 m
+    scans = {}
+    for dark in (0.0, 1.0):
+        sim = Simulation("office", seed=6, lidar=urg, num_peds=0, episode_frames=40, dark=dark)
+        scans[dark] = stack_frames(list(sim.frames(40)))["scans"]
+    bright, dark = scans[0.0], scans[1.0]
+    near = np.isfinite(bright) & (bright < 1.9)
+    np.testing.assert_array_equal(dark[near], bright[near])             # inside 2 m nothing changes
+    assert np.isinf(dark[np.isfinite(bright) & (bright > 2.1)]).all()    # beyond it every wall is dark
+    assert (np.isfinite(bright) & (bright > 2.1)).sum() > 100

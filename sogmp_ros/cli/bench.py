@@ -2,9 +2,10 @@
 
 - ``mapping``: the vectorised mapper g() vs a straightforward per-window, per-scan loop with traced
   beams (``map_logodds_reference``), for one 10 x 1080 window and for a batch of windows.
-- ``prediction``: the node's job (8 samples, horizon 6, mapping included) for SOGMP and SOGMP++,
-  fast rollout (eager, and with the gate arithmetic fused by torch.compile) vs the naive
-  re-run-the-window algorithm of the authors' demo, fp32 and bf16, alternating in rounds.
+- ``prediction``: the node's job (8 samples, horizon 6, mapping included) for SOGMP and SOGMP++:
+  the authors' algorithm (samples batched, window re-run every step), the per-sample loop, and the
+  fast exact rollout on every engine (torch eager and compiled, onnxruntime, openvino) at fp32 and
+  bf16, alternating in rounds; ratios at the same precision and against fp32.
 - ``training``: windows/s of a full training step (input pipeline, forward, loss, backward, Adam),
   fp32 vs bf16 autocast, batch 16, SOGMP and SOGMP++.
 - ``node``: the live predictor node over DDS fed a bag at its recorded timing (the shipped demo
@@ -134,42 +135,60 @@ def bench_mapping(repeats: int) -> dict:
     return res
 
 
-def bench_prediction(repeats: int) -> dict:
-    """The node's job for SOGMP and SOGMP++: every variant is timed once per round, rounds
-    alternate the variants (this VM's speed drifts by tens of percent within a minute), and each
-    speed-up is the median over rounds of (naive fp32 eager) / (variant) measured in that round.
+def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino")) -> dict:
+    """The node's job (compensation, grids, mapping, 8 samples x horizon 6) for SOGMP and SOGMP++.
 
-    Variants: ``fast`` (``Predictor.rollout``) and ``naive`` (``rollout_naive``), in fp32 and
-    bf16, eager, plus ``fast`` with the gate arithmetic fused by ``torch.compile``
-    (``Predictor(compile=True)``; its compile time is reported separately)."""
+    Variants, each timed once per round, rounds alternating the variants (this VM's speed drifts by
+    tens of percent within a minute); each ratio is the median over rounds of two times measured in
+    the same round:
+
+    - ``authors <precision>``: the authors' algorithm as their code runs it (the S samples as one
+      batch, the ConvLSTM re-run over the whole window at every step; ``Predictor.rollout_authors``);
+    - ``per-sample <precision>``: the same, one sample at a time (``rollout_naive``);
+    - ``fast <engine>/<precision>``: the exact fast rollout (``Predictor.rollout``) on each engine:
+      torch eager, torch with the gate arithmetic compiled (``compiled``), onnxruntime, openvino.
+
+    ``vs_authors_same_precision`` compares with ``authors`` at the variant's own precision (the
+    like-with-like figure); ``vs_authors_fp32`` with the fp32 authors' run."""
     import copy
 
+    from ..core.engines import EngineError
     from ..core.models import SOGMP, ModelConfig
     from ..core.pipeline import Predictor
     L = HOKUYO_UTM30LX
     r, p, v = synthetic_window(1)
-    out = {}
+    out = {"errors": {}}
     for mtype in ("sogmp", "sogmp++"):
         torch.manual_seed(0)
         model = SOGMP(ModelConfig(model_type=mtype))
         preds, compile_s = {}, {}
         for precision in ("fp32", "bf16"):
-            preds[f"eager/{precision}"] = Predictor(model, precision=precision, device="cpu")
+            preds[f"torch/{precision}"] = Predictor(model, precision=precision, device="cpu")
             t0 = time.perf_counter()
             pc = Predictor(copy.deepcopy(model), precision=precision, device="cpu", compile=True)
             compile_s[precision] = round(time.perf_counter() - t0, 1)
             if pc.compiled:
                 preds[f"compiled/{precision}"] = pc
             else:
-                out.setdefault("compile_error", pc.compile_error)
-        jobs = {f"fast {k}": (lambda pr=pr: pr.predict(r, L, p, v, horizon=6, num_samples=8,
-                                                       generator=torch.Generator().manual_seed(0)))
-                for k, pr in preds.items()}
+                out["errors"]["compile"] = pc.compile_error
+        for engine, precisions in (("onnxruntime", ("fp32",)), ("openvino", ("fp32", "bf16"))):
+            if engine not in engines:
+                continue
+            for precision in precisions:
+                try:
+                    preds[f"{engine}/{precision}"] = Predictor(copy.deepcopy(model), precision=precision,
+                                                               device="cpu", engine=engine)
+                except EngineError as e:
+                    out["errors"][engine] = str(e)
+
+        def job(pr, how):
+            return lambda: pr.predict(r, L, p, v, horizon=6, num_samples=8,
+                                      generator=torch.Generator().manual_seed(0), naive=how)
+        jobs = {}
         for precision in ("fp32", "bf16"):
-            pr = preds[f"eager/{precision}"]
-            jobs[f"naive eager/{precision}"] = (lambda pr=pr: pr.predict(r, L, p, v, horizon=6, num_samples=8,
-                                                                         generator=torch.Generator().manual_seed(0),
-                                                                         naive=True))
+            jobs[f"authors {precision}"] = job(preds[f"torch/{precision}"], "authors")
+            jobs[f"per-sample {precision}"] = job(preds[f"torch/{precision}"], True)
+        jobs.update({f"fast {k}": job(pr, False) for k, pr in preds.items()})
         for fn in jobs.values():                                        # warm-up (oneDNN primitives, caches)
             fn()
         times = {k: [] for k in jobs}
@@ -178,14 +197,17 @@ def bench_prediction(repeats: int) -> dict:
                 t0 = time.perf_counter()
                 fn()
                 times[k].append((time.perf_counter() - t0) * 1e3)
-        base = times["naive eager/fp32"]
         res = {}
         for k, ts in times.items():
+            prec = k.rsplit("/", 1)[-1] if "/" in k else k.split()[-1]
+            same, fp32 = times[f"authors {prec}"], times["authors fp32"]
             res[k] = {"ms": round(statistics.median(ts), 1),
-                      "speedup_vs_naive_fp32": round(statistics.median(b / t for b, t in zip(base, ts)), 2)}
+                      "vs_authors_same_precision": round(statistics.median(b / t for b, t in zip(same, ts)), 2),
+                      "vs_authors_fp32": round(statistics.median(b / t for b, t in zip(fp32, ts)), 2)}
         res["compile_s"] = compile_s
         out[mtype] = res
     out["rounds"] = repeats
+    out["job"] = "one window: compensation + grids (+ local map for SOGMP++) + 8 samples x 6 steps"
     return out
 
 

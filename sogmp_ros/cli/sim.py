@@ -59,6 +59,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "'random' draws one per episode (default: the scenario's robot, perfect odometry)")
     g.add_argument("--standing", type=float, default=None, metavar="FRACTION",
                    help="fraction of pedestrians standing still (default: the scenario's: office 0.25, else 0)")
+    g.add_argument("--dark", type=float, default=None, metavar="FRACTION",
+                   help="fraction of wall segments that are dark, seen only up to the lidar's dark range "
+                        "(default: the scenario's: office 0.3, else 0)")
     g.add_argument("--frames", type=_positive_int, default=1000, help="frames to simulate at 10 Hz (default 1000)")
     g.add_argument("--seed", type=int, default=0, help="random seed; the same seed gives the same output (default 0)")
     g.add_argument("--peds", type=int, default=None, help="number of pedestrians (default: the scenario's: 34/40/20)")
@@ -229,8 +232,9 @@ def run(args) -> int:
         robots = P.resolve_profiles(args.robot, "robot") if args.robot else None
     except P.ProfileError as e:
         return _error(str(e), 2)
-    if args.standing is not None and not 0 <= args.standing <= 1:
-        return _error(f"--standing must be a fraction in [0, 1], got {args.standing}", 2)
+    for flag, val in (("--standing", args.standing), ("--dark", args.dark)):
+        if val is not None and not 0 <= val <= 1:
+            return _error(f"{flag} must be a fraction in [0, 1], got {val}", 2)
     if (sensors and len(sensors) > 1) or (robots and len(robots) > 1):
         return _run_collection(args, scenario, sensors, robots)
     try:
@@ -242,8 +246,9 @@ def run(args) -> int:
                       odom_noise=tuple(args.odom_noise))
     if robots:
         sim_kwargs["robot"] = P.ROBOTS[robots[0]]
-    if args.standing is not None:
-        sim_kwargs["standing"] = args.standing
+    for key in ("standing", "dark"):
+        if getattr(args, key) is not None:
+            sim_kwargs[key] = getattr(args, key)
     sim = Simulation(**sim_kwargs)
     meta = dataset_meta(sim)
 
@@ -312,8 +317,9 @@ def _run_collection(args, scenario, sensors, robots) -> int:
     robots = robots or [None]
     base = dict(scenario=args.scenario, seed=args.seed, num_peds=args.peds, episode_frames=args.episode_frames,
                 ped_shape=args.ped_shape, odom_noise=tuple(args.odom_noise))
-    if args.standing is not None:
-        base["standing"] = args.standing
+    for key in ("standing", "dark"):
+        if getattr(args, key) is not None:
+            base[key] = getattr(args, key)
     plan = Simulation(**base).episode_plan(args.frames)
     draws = draw_profiles(args.seed, [ep for ep, _, _ in plan], sensors, robots)
 

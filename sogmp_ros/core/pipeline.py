@@ -225,12 +225,35 @@ class Predictor:
                 out.append(p)
         return torch.stack(out, 1)
 
+    @torch.no_grad()
+    def rollout_authors(self, obs: Observation, horizon: int, num_samples: int, eps: torch.Tensor | None = None,
+                        generator: torch.Generator | None = None) -> torch.Tensor:
+        """The authors' algorithm as their demo code runs it: the S samples as one batch, and at every
+        step the ConvLSTM re-run over the whole window of the last ``tau`` frames. Same draws and
+        result as :meth:`rollout` (the speed baseline of ``sogmp bench``)."""
+        model = self.engine
+        B, S, n = obs.grids.shape[0], num_samples, horizon
+        tau = obs.grids.shape[1]
+        eps = self.draw_noise(B, n, S, generator) if eps is None else eps
+        window = obs.grids.repeat_interleave(S, 0)                                   # [B*S, tau, X, Y]
+        m_s = None if obs.local_map is None else obs.local_map.repeat_interleave(S, 0)
+        with autocast_context(self.device, self.precision):
+            for k in range(n):
+                h, _ = model.convlstm(window)
+                mu, logvar = model.encode(h, m_s)
+                z = mu + eps[k].reshape(B * S, *LATENT_SHAPE) * torch.exp(0.5 * logvar)
+                p = model.decode(z).float()
+                window = torch.cat([window[:, 1:], p.unsqueeze(1)], 1)
+        return p.view(B, S, *p.shape[-2:])
+
     # ---------------------------------------------------------------- the job
     def predict(self, ranges: torch.Tensor, layout: ScanLayout, poses: torch.Tensor, velocities: torch.Tensor,
                 horizon: int = 6, num_samples: int = 8, generator: torch.Generator | None = None,
-                naive: bool = False) -> Prediction:
+                naive: bool | str = False) -> Prediction:
+        """``naive``: False (the fast exact rollout), True / "per-sample" (:meth:`rollout_naive`) or
+        "authors" (:meth:`rollout_authors`); all give the same samples for the same generator."""
         obs = self.observe(ranges, layout, poses, velocities, horizon)
-        roll = self.rollout_naive if naive else self.rollout
+        roll = (self.rollout_authors if naive == "authors" else self.rollout_naive if naive else self.rollout)
         samples = roll(obs, horizon, num_samples, generator=generator)
         mean = samples.mean(1)
         std = samples.std(1, unbiased=False) if num_samples > 1 else torch.zeros_like(mean)

@@ -10,8 +10,10 @@ Returns: the range of the nearest hit plus N(0, noise_std^2); beams with no hit,
 range falls outside [range_min, range_max], are ``inf`` (REP 117 "no return"): a short-range lidar
 does not see what is beyond ``range_max``. ``invalid_rate`` drops that fraction of the returns at
 random (dark or shiny surfaces, the sensor's error codes); ``stamp_jitter`` (s, std) is the noise of
-the scan's header stamp (used by the simulator's recorded stamps, not by the ray casting). Named
-devices: :mod:`.profiles`.
+the scan's header stamp (used by the simulator's recorded stamps, not by the ray casting);
+``dark_range`` is how far the sensor still sees a dark, low-reflectivity surface (the simulator marks
+a fraction of the walls dark per episode): beyond it such a wall returns nothing, so a weak lidar's
+scans have long runs of missing beams, as real ones do. Named devices: :mod:`.profiles`.
 
 Ray p + t d (|d| = 1) against segment a + u e, e = b - a (q = a - p, x = 2D cross product):
 
@@ -40,6 +42,7 @@ class LidarConfig:
     rate_hz: float = 10.0
     invalid_rate: float = 0.0  # fraction of returns dropped at random
     stamp_jitter: float = 0.0  # s, std of the recorded scan stamp
+    dark_range: float = float("inf")  # m: a dark (low-reflectivity) wall returns only up to this range
     name: str = ""  # the device profile it came from, if any
 
     def __post_init__(self):
@@ -83,7 +86,9 @@ class LidarConfig:
                 "angle_max": float(self.angle_max), "angle_increment": float(self.angle_increment),
                 "range_min": self.range_min, "range_max": self.range_max, "noise_std": self.noise_std,
                 "fov_deg": self.fov_deg, "rate_hz": self.rate_hz, "invalid_rate": self.invalid_rate,
-                "stamp_jitter": self.stamp_jitter, **({"profile": self.name} if self.name else {})}
+                "stamp_jitter": self.stamp_jitter,
+                **({"dark_range": self.dark_range} if np.isfinite(self.dark_range) else {}),
+                **({"profile": self.name} if self.name else {})}
 
 
 def _uniform_step(angles: np.ndarray) -> float | None:
@@ -98,7 +103,8 @@ def _uniform_step(angles: np.ndarray) -> float | None:
 
 def cast_rays(origins: np.ndarray, headings: np.ndarray, angles: np.ndarray, segments: np.ndarray | None,
               circles: np.ndarray | None = None, radii: np.ndarray | float | None = None,
-              max_range: float = np.inf, dtype=np.float32, one_sided: bool = False) -> np.ndarray:
+              max_range: float = np.inf, dtype=np.float32, one_sided: bool = False,
+              return_segment: bool = False):
     """Noise-free ranges of the nearest hit for F sensor poses.
 
     origins [F, 2], headings [F], angles [B] (sensor frame), segments [S, 4],
@@ -106,7 +112,9 @@ def cast_rays(origins: np.ndarray, headings: np.ndarray, angles: np.ndarray, seg
     ``one_sided``: a segment a->b is only seen from its left side (``(b - a) x (p - a) > 0``); exact
     for closed polygons oriented with free space on the left (see ``Scenario.segments``) and a
     sensor in free space, and it halves the work.
-    Returns [F, B] in ``dtype``; ``inf`` where nothing is hit within ``max_range``.
+    Returns [F, B] in ``dtype``; ``inf`` where nothing is hit within ``max_range``. With
+    ``return_segment`` also the index [F, B] (int64) of the segment each beam hit, -1 where the beam
+    hit a circle or nothing.
     """
     origins = np.asarray(origins, dtype=np.float64).reshape(-1, 2)
     headings = np.asarray(headings, dtype=np.float64).reshape(-1)
@@ -116,17 +124,19 @@ def cast_rays(origins: np.ndarray, headings: np.ndarray, angles: np.ndarray, seg
     dx = np.cos(ang).astype(dtype)[..., None]  # [F, B, 1]
     dy = np.sin(ang).astype(dtype)[..., None]
     best = np.full((f, nb), np.inf, dtype=dtype)
+    seg_id = np.full((f, nb), -1, dtype=np.int64)
 
     with np.errstate(divide="ignore", invalid="ignore"):
         if segments is not None and len(segments):
             seg = np.asarray(segments, dtype=np.float64)
+            ids = np.arange(len(seg))
             visible = None
             if one_sided:
                 e = seg[None, :, 2:4] - seg[None, :, 0:2]
                 r = origins[:, None, :] - seg[None, :, 0:2]
                 visible = (e[..., 0] * r[..., 1] - e[..., 1] * r[..., 0]) > 0  # [F, S]
                 if f == 1:
-                    seg, visible = seg[visible[0]], None
+                    seg, ids, visible = seg[visible[0]], ids[visible[0]], None
             ex = (seg[:, 2] - seg[:, 0]).astype(dtype)  # [S]
             ey = (seg[:, 3] - seg[:, 1]).astype(dtype)
             qx = (seg[None, :, 0] - origins[:, 0:1]).astype(dtype)[:, None, :]  # [F, 1, S]
@@ -139,7 +149,10 @@ def cast_rays(origins: np.ndarray, headings: np.ndarray, angles: np.ndarray, seg
             if visible is not None:
                 hit &= visible[:, None, :]
             if seg.shape[0]:
-                best = np.minimum(best, np.where(hit, t, np.inf).min(axis=-1))
+                ts = np.where(hit, t, np.inf)
+                k = ts.argmin(axis=-1)                                          # [F, B]
+                best = np.take_along_axis(ts, k[..., None], -1)[..., 0].astype(dtype)
+                seg_id = np.where(np.isfinite(best), ids[k], -1)
 
         if circles is not None and np.size(circles):
             c = np.asarray(circles, dtype=np.float64)
@@ -147,12 +160,17 @@ def cast_rays(origins: np.ndarray, headings: np.ndarray, angles: np.ndarray, seg
                 c = np.broadcast_to(c, (f,) + c.shape)
             r = np.broadcast_to(np.asarray(radii, dtype=np.float64), c.shape[1:2])
             inc = _uniform_step(angles)
+            before = best.copy() if return_segment else None
             if inc is None:
                 best = np.minimum(best, _circles_dense(origins, dx, dy, c, r, dtype))
             else:
                 _circles_windowed(best, origins, headings, float(angles[0]), inc, c, r, dtype)
+            if return_segment:
+                seg_id = np.where(best < before, -1, seg_id)                   # a circle is nearer
 
     best[best > max_range] = np.inf
+    if return_segment:
+        return best, np.where(np.isfinite(best), seg_id, -1)
     return best
 
 

@@ -5,12 +5,16 @@ noise, the rate of invalid returns and the jitter of the scan stamps. Figures ar
 data-sheet values where they exist; noise, invalid rate and jitter are typical of logged data
 (e.g. the shipped URG-04LX recordings: ~2 % no-returns inside 5.6 m, stamps 56-144 ms apart).
 
-| profile | beams | FOV | range | noise | invalid | jitter |
-|---|---|---|---|---|---|---|
-| ``hokuyo-urg-04lx`` | 682 | 240 deg | 0.02-5.6 m | 15 mm | 2 % | 20 ms |
-| ``hokuyo-utm-30lx`` | 1081 | 270 deg | 0.1-30 m | 15 mm | 0.3 % | 3 ms |
-| ``velodyne-vlp16-2d`` | 1800 | 360 deg | 0.4-100 m | 20 mm | 1 % | 2 ms |
-| ``rplidar-a2`` | 800 | 360 deg | 0.15-12 m | 25 mm | 3 % | 10 ms |
+| profile | beams | FOV | range | noise | invalid | jitter | dark surfaces seen to |
+|---|---|---|---|---|---|---|---|
+| ``hokuyo-urg-04lx`` | 682 | 240 deg | 0.02-5.6 m | 15 mm | 2 % | 20 ms | 2 m |
+| ``hokuyo-utm-30lx`` | 1081 | 270 deg | 0.1-30 m | 15 mm | 0.3 % | 3 ms | 8 m |
+| ``velodyne-vlp16-2d`` | 1800 | 360 deg | 0.4-100 m | 20 mm | 1 % | 2 ms | 20 m |
+| ``rplidar-a2`` | 800 | 360 deg | 0.15-12 m | 25 mm | 3 % | 10 ms | 4 m |
+
+(The shipped URG-04LX recordings have only ~50 % valid returns in the central beams, in runs of
+10-150 missing beams: corridors longer than 5.6 m and dark surfaces. The dark-surface ranges are
+rough figures for ~10 % reflectance, below the data sheets' white-paper ranges.)
 
 ``velodyne-vlp16-2d`` is the horizontal ring of a VLP-16 published as a LaserScan (SCAND Jackal's
 ``/velodyne_2dscan``: 0.2 deg steps at 10 Hz); ``rplidar-a2`` stands for the RPLidar class of
@@ -36,13 +40,14 @@ from .world import JACKAL, SPOT, TURTLEBOT2, RobotProfile
 
 SENSORS: dict[str, LidarConfig] = {
     "hokuyo-urg-04lx": LidarConfig(num_beams=682, fov_deg=239.77, range_min=0.02, range_max=5.6, noise_std=0.015,
-                                   invalid_rate=0.02, stamp_jitter=0.02, name="hokuyo-urg-04lx"),
+                                   invalid_rate=0.02, stamp_jitter=0.02, dark_range=2.0, name="hokuyo-urg-04lx"),
     "hokuyo-utm-30lx": LidarConfig(num_beams=1081, fov_deg=270.0, range_min=0.1, range_max=30.0, noise_std=0.015,
-                                   invalid_rate=0.003, stamp_jitter=0.003, name="hokuyo-utm-30lx"),
+                                   invalid_rate=0.003, stamp_jitter=0.003, dark_range=8.0, name="hokuyo-utm-30lx"),
     "velodyne-vlp16-2d": LidarConfig(num_beams=1800, fov_deg=360.0, range_min=0.4, range_max=100.0, noise_std=0.02,
-                                     invalid_rate=0.01, stamp_jitter=0.002, name="velodyne-vlp16-2d"),
+                                     invalid_rate=0.01, stamp_jitter=0.002, dark_range=20.0,
+                                     name="velodyne-vlp16-2d"),
     "rplidar-a2": LidarConfig(num_beams=800, fov_deg=360.0, range_min=0.15, range_max=12.0, noise_std=0.025,
-                              invalid_rate=0.03, stamp_jitter=0.01, name="rplidar-a2"),
+                              invalid_rate=0.03, stamp_jitter=0.01, dark_range=4.0, name="rplidar-a2"),
 }
 
 ROBOTS: dict[str, RobotProfile] = {

@@ -59,7 +59,9 @@ class Simulation:
     ``lidar`` (default: the robot profile's); ``controller`` (default :class:`ReactiveController`);
     ``ped_shape`` 'legs' (two swinging legs per pedestrian) or 'circle' (one 0.25 m disc);
     ``robot`` (default: the scenario's robot profile, e.g. one of :data:`.profiles.ROBOTS`);
-    ``standing``: this fraction of the pedestrians stands still for the whole episode.
+    ``standing``: this fraction of the pedestrians stands still for the whole episode;
+    ``dark``: this fraction of the wall segments is dark (drawn per episode), seen by the lidar only
+    up to its ``dark_range``.
     """
 
     def __init__(self, scenario: str | Scenario = "lobby", *, seed: int = 0, num_peds: int | None = None,
@@ -67,12 +69,16 @@ class Simulation:
                  episode_frames: int | tuple[int, int] | None = None, controller: Controller | None = None,
                  ped_shape: str = "legs", odom_noise: tuple[float, float] = (0.0, 0.0), warmup: float = 3.0,
                  social: SocialForceParams | None = None, robot: RobotProfile | None = None,
-                 standing: float | None = None):
+                 standing: float | None = None, dark: float | None = None):
         self.scenario = make_scenario(scenario) if isinstance(scenario, str) else scenario
         self.profile = robot or self.scenario.robot
         if standing is not None and not 0.0 <= standing <= 1.0:
             raise ValueError(f"standing must be a fraction in [0, 1], got {standing}")
         self.standing = float(standing if standing is not None else self.scenario.standing)
+        self.dark = float(dark if dark is not None else self.scenario.dark)
+        if not 0.0 <= self.dark <= 1.0:
+            raise ValueError(f"dark must be a fraction in [0, 1], got {dark}")
+        self.dark_walls = np.zeros(len(self.scenario.lidar_segments), dtype=bool)
         self.lidar = lidar or self.profile.lidar
         self.num_peds = self.scenario.num_peds if num_peds is None else int(num_peds)
         if self.num_peds < 0:
@@ -158,6 +164,9 @@ class Simulation:
         self.crowd.standing[:k_stand] = True
         self.crowd.vel[:k_stand] = 0.0
         self.odom_bias = np.zeros(2)
+        if self.dark > 0:     # own stream: the rest of the episode does not depend on it
+            g = np.random.default_rng(np.random.SeedSequence([self.seed, self.episode, 2]))
+            self.dark_walls = g.random(len(self.scenario.lidar_segments)) < self.dark
         h = self.dt / self.substeps
         for _ in range(int(round(self.warmup / h))):
             self.crowd.step(h, self.robot.pose, np.zeros(2), r)
@@ -171,8 +180,14 @@ class Simulation:
         """The scan at the current state (float32 [B])."""
         circles, radius = self._ped_circles()
         pose = self.robot.pose
-        ranges = cast_rays(pose[None, :2], pose[None, 2], self.angles, self.scenario.lidar_segments,
-                           circles[None], radius, one_sided=True)[0]
+        dark = self.dark > 0 and np.isfinite(self.lidar.dark_range)
+        out = cast_rays(pose[None, :2], pose[None, 2], self.angles, self.scenario.lidar_segments,
+                        circles[None], radius, one_sided=True, return_segment=dark)
+        if dark:
+            ranges, seg = out[0][0], out[1][0]
+            ranges[(seg >= 0) & self.dark_walls[seg] & (ranges > self.lidar.dark_range)] = np.inf
+        else:
+            ranges = out[0]
         return apply_noise(ranges, self.lidar, self.rng)
 
     def step(self, cmd: tuple[float, float] | None = None) -> Frame:
@@ -268,6 +283,7 @@ class Simulation:
             "odom_noise": list(self.odom_noise),
             "odom_bias_drift": list(self.odom_bias_drift),
             "standing": self.standing,
+            "dark": self.dark,
             "episode_frames": (list(self.episode_frames) if isinstance(self.episode_frames, (tuple, list))
                                else self.episode_frames if self.episode_frames is not None
                                else list(DEFAULT_EPISODE_FRAMES)),

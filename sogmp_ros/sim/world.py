@@ -220,6 +220,7 @@ class Scenario:
     extra_nodes: np.ndarray | None = None  # points of interest added to the lattice [K, 2]
     glass: list[np.ndarray] = field(default_factory=list)  # polygons that stop bodies but return no lidar echo
     standing: float = 0.0  # default fraction of pedestrians standing still
+    dark: float = 0.0  # default fraction of dark (low-reflectivity) wall segments
 
     @cached_property
     def segments(self) -> np.ndarray:
@@ -410,6 +411,18 @@ def _wall(x0, y0, x1, y1, doors=(), t=0.15):
     return out
 
 
+def _legs(x0, y0, x1, y1, size=0.05):
+    """Furniture as a low-mounted 2D lidar sees it: four legs (small squares) at the corners of the
+    rectangle (x0, y0)-(x1, y1), not a solid block."""
+    h = size / 2
+    return [square(x, y, size) for x in (x0 + h, x1 - h) for y in (y0 + h, y1 - h)]
+
+
+def _chairs(centres, size=0.42):
+    return [leg for cx, cy in centres for leg in _legs(cx - size / 2, cy - size / 2, cx + size / 2, cy + size / 2,
+                                                        0.04)]
+
+
 def _office() -> Scenario:
     # 24 x 16 m office floor: a 2.1 m corridor (y 7.15..9.25) between six rooms, 1.4 m doorways, an
     # irregular outer wall (a recess in the north wall, a jog in the east wall), a glass wall between
@@ -424,27 +437,30 @@ def _office() -> Scenario:
              + _wall(8.0, 0, 8.0, 7.0, doors=[(2.0, 3.4)]) + _wall(16.0, 0, 16.0, 7.0)
              + _wall(9.0, 9.4, 9.0, 15.4) + _wall(17.0, 9.4, 17.0, 16.0, doors=[(13.0, 14.4)]))
     glass = [rectangle(14.2, 9.25, 20.5, 9.33)]                      # glass wall of the meeting room
-    furniture = [
-        rectangle(1.0, 1.0, 2.4, 1.7), rectangle(1.0, 3.8, 2.4, 4.5), rectangle(5.0, 1.0, 6.4, 1.7),  # desks (SW)
-        square(1.7, 2.2, 0.45), square(5.7, 2.2, 0.45), rectangle(7.3, 4.0, 7.85, 5.4), square(4.3, 4.6, 0.4),
-        rectangle(10.5, 2.5, 13.5, 4.0),                                          # meeting table (S)
-        square(11.0, 1.9, 0.4), square(13.0, 1.9, 0.4), square(11.0, 4.6, 0.4), square(13.0, 4.6, 0.4),
-        rectangle(18.0, 1.0, 18.4, 5.0), rectangle(20.6, 1.0, 21.0, 5.0), rectangle(22.9, 1.0, 23.4, 5.0),  # shelves
-        rectangle(1.0, 14.6, 3.5, 15.4), regular_polygon(4.5, 12.5, 0.5), square(7.0, 13.0, 0.4),   # sofa, table
-        regular_polygon(0.6, 10.0, 0.25, 6),                                       # plant
-        rectangle(10.5, 11.0, 12.0, 11.7), rectangle(13.5, 11.0, 15.0, 11.7),      # open-plan desks (N)
-        rectangle(10.5, 13.3, 12.0, 14.0), rectangle(13.5, 13.3, 15.0, 14.0),
-        square(11.2, 12.2, 0.45), square(14.2, 12.2, 0.45),                        # chairs
-        regular_polygon(19.5, 12.0, 0.6), regular_polygon(22.0, 14.2, 0.6), square(22.0, 11.2, 0.8),  # NE
-        square(6.0, 8.4, 0.3), square(16.5, 8.0, 0.3),                             # corridor pillars / bins
-    ]
+    # a lidar 0.2-0.4 m above the floor sees tables, desks and chairs as their legs: small static
+    # fragments, easily taken for a pedestrian's legs; cabinets, shelves, the sofa and the kiosk are solid
+    furniture = (
+        _legs(1.0, 1.0, 2.4, 1.7) + _legs(1.0, 3.8, 2.4, 4.5) + _legs(5.0, 1.0, 6.4, 1.7)       # desks (SW)
+        + _chairs([(1.7, 2.2), (5.7, 2.2), (1.7, 5.0)]) + [rectangle(7.3, 4.0, 7.85, 5.4), square(4.3, 4.6, 0.4)]
+        + _legs(10.5, 2.5, 13.5, 4.0) + _legs(11.7, 2.5, 12.3, 4.0, 0.08)                        # meeting table
+        + _chairs([(11.0, 1.9), (13.0, 1.9), (11.0, 4.6), (13.0, 4.6), (10.0, 3.25), (14.0, 3.25)])
+        + [rectangle(18.0, 1.0, 18.4, 5.0), rectangle(20.6, 1.0, 21.0, 5.0), rectangle(22.9, 1.0, 23.4, 5.0)]  # shelves
+        + [rectangle(1.0, 14.6, 3.5, 15.4), regular_polygon(4.5, 12.5, 0.5), square(7.0, 13.0, 0.4)]  # sofa, table
+        + _chairs([(3.6, 12.0), (5.4, 13.0)]) + [regular_polygon(0.6, 10.0, 0.25, 6)]            # plant
+        + _legs(10.5, 11.0, 12.0, 11.7) + _legs(13.5, 11.0, 15.0, 11.7)                          # open-plan desks (N)
+        + _legs(10.5, 13.3, 12.0, 14.0) + _legs(13.5, 13.3, 15.0, 14.0)
+        + _chairs([(11.2, 12.2), (14.2, 12.2), (11.2, 14.6), (14.2, 14.6)])
+        + [regular_polygon(19.5, 12.0, 0.6), regular_polygon(22.0, 14.2, 0.6), square(22.0, 11.2, 0.8)]  # NE
+        + _chairs([(18.6, 12.0), (20.4, 12.0), (22.0, 13.3)])
+        + [square(6.0, 8.4, 0.3), square(16.5, 8.0, 0.3)]                                       # corridor pillars / bins
+    )
     pois = np.array([[3.7, 8.2], [10.7, 8.2], [18.7, 8.2], [5.7, 8.2], [12.7, 8.2], [21.7, 8.2],
                      [3.5, 5.5], [12.0, 5.6], [19.5, 6.0], [4.0, 11.0], [12.8, 12.6], [20.0, 14.5],
                      [8.5, 2.7], [17.7, 13.7]])
     return Scenario("office", "office floor 24x16 m: corridor, six rooms, doorways, furniture, glass wall, "
                     "standing people (Turtlebot2, 16 pedestrians)", boundary, walls + furniture, TURTLEBOT2,
                     num_peds=16, node_spacing=0.7, node_clearance=0.45, edge_clearance=0.4, max_edge=4.0,
-                    extra_nodes=pois, glass=glass, standing=0.25)
+                    extra_nodes=pois, glass=glass, standing=0.25, dark=0.3)
 
 
 SCENARIOS = {"lobby": _lobby, "outdoor": _outdoor, "indoor": _indoor, "office": _office}
