@@ -252,7 +252,8 @@ def targets_for(predictor: Predictor, frames: list[Frame], rec: Record, horizon:
 
 
 def score(predictor: Predictor, frames, records, horizon: int) -> dict:
-    per = {name: {k: {"wmse": [], "ssim": [], "ospa": []} for k in range(1, horizon + 1)}
+    per = {name: {k: {"wmse": [], "ssim": [], "ospa": [], "targets": [], "targets_true": []}
+                  for k in range(1, horizon + 1)}
            for name in ("model", "last-frame", "local-map", "last-or-map")}
     for rec in records:
         last = torch.from_numpy(rec.last).float()
@@ -263,11 +264,14 @@ def score(predictor: Predictor, frames, records, horizon: int) -> dict:
                 d = per[name][k]
                 d["wmse"].append(float(M.wmse(pred, truth)))
                 d["ssim"].append(float(M.ssim(pred, truth)))
-                d["ospa"].append(float(M.ospa(pred, truth)))
+                o, n_p, n_t = M.ospa(pred, truth, return_counts=True)     # and OSPA's object counts
+                d["ospa"].append(float(o))
+                d["targets"].append(float(n_p))
+                d["targets_true"].append(float(n_t))
     out = {"per_horizon": {}}
     for name, byk in per.items():
         out["per_horizon"][name] = {}
-        for metric in ("wmse", "ssim", "ospa"):
+        for metric in ("wmse", "ssim", "ospa", "targets", "targets_true"):
             means, cis, ns = [], [], []
             for k in range(1, horizon + 1):
                 v = np.asarray(byk[k][metric])
