@@ -96,10 +96,10 @@ def sections(done: dict, evals: Path) -> str:
         out.append(f"""## Real data: `mines_exp1.bag` (held out, nothing tuned on it)
 
 A real indoor run (Hokuyo URG-04LX, 682 beams over 240 degrees, 5.6 m range, wheel odometry; see
-`../shared/data/real/README.md`), replayed exactly as the node would see it:
+`data/real/README.md`), replayed exactly as the node would see it:
 
 ```
-sogmp replay ../shared/data/real/mines_exp1.bag --scan-topic /scan --odom-topic /odom --model models/<sogmp|sogmp_pp>.pt --samples 8 --horizon 6 --every 10 --seed 0 --out DIR
+sogmp replay data/real/mines_exp1.bag --scan-topic /scan --odom-topic /odom --model models/<sogmp|sogmp_pp>.pt --samples 8 --horizon 6 --every 10 --seed 0 --out DIR
 ```
 
 {first['frames']} frames at 10 Hz, {first['full_buffers']} full buffers, a prediction on every 10th
