@@ -15,9 +15,10 @@ from sogmp_ros.cli.bench import synthetic_window
 from sogmp_ros.cli.main import build_parser, main as cli_main
 from sogmp_ros.core.engines import (ENGINES, ONNX_OPSET, EngineError, EngineUnavailable, graph_specs,
                                     make_engine)
-from sogmp_ros.core.models import SOGMP, ModelConfig, load_model, save_model
+from sogmp_ros.core.models import load_model, save_model
 from sogmp_ros.core.pipeline import Predictor
 from sogmp_ros.core.scan import HOKUYO_UTM30LX as L
+from test_pipeline import sharp_model as _sharp_model
 
 FP32_ATOL = 1e-4
 CASES = [("onnxruntime", "fp32"), ("openvino", "fp32"), ("openvino", "bf16")]
@@ -25,13 +26,8 @@ PKG = {"onnxruntime": "onnxruntime", "openvino": "openvino"}
 
 
 def sharp_model(model_type, seed=0):
-    """A seeded random model with weights scaled up so that outputs depend strongly on inputs and noise."""
-    torch.manual_seed(seed)
-    model = SOGMP(ModelConfig(model_type=model_type))
-    with torch.no_grad():
-        for p in model.parameters():
-            p.mul_(2.0)
-    return model.eval()
+    """test_pipeline's seeded random model with scaled-up weights, in eval mode."""
+    return _sharp_model(model_type, seed).eval()
 
 
 @pytest.fixture(scope="module")
