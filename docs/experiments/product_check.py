@@ -11,7 +11,8 @@ from sogmp_ros.core.models import load_model
 from sogmp_ros.core.pipeline import Predictor, seeded_generator
 from sogmp_ros.core.scan import ScanLayout
 from sogmp_ros.data.dataset import WindowIndex, load_dataset
-d = load_dataset(sys.argv[1])   # a dataset made by sogmp extract; L = ScanLayout.from_meta(d.meta)
+d = load_dataset(sys.argv[1])      # a dataset made by sogmp extract
+L = ScanLayout.from_meta(d.meta)
 win = WindowIndex(d, split=None, length=16)
 idx = np.linspace(0, len(win) - 1, 64).round().astype(int)
 for path in ("models/sogmp_pp.pt", "models/sogmp_pp_mines.pt"):
