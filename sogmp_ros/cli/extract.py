@@ -10,6 +10,8 @@ def add_arguments(p):
     p.add_argument("--preset", choices=["scand-jackal", "scand-spot"], default=None)
     p.add_argument("--scan-topic", default=None)
     p.add_argument("--odom-topic", default=None)
+    p.add_argument("--tolerance", type=float, default=None, metavar="S",
+                   help="fixed resampling tolerance in s (default: adaptive, half the lidar's period; see core/stream.py)")
     p.add_argument("--overwrite", action="store_true")
     p.add_argument("--no-progress", action="store_true")
 
@@ -23,7 +25,7 @@ def run(args) -> int:
     try:
         res = extract(args.bags, args.out, args.scan_topic or preset.get("scan_topic", "/scan"),
                       args.odom_topic or preset.get("odom_topic", "/odom"), preset.get("twist_in_odom_frame", False),
-                      overwrite=args.overwrite, progress=not args.no_progress)
+                      overwrite=args.overwrite, progress=not args.no_progress, tolerance=args.tolerance)
     except (BagError, ExtractError, DatasetError, ValueError) as e:
         print(f"sogmp extract: {e}", file=sys.stderr)
         return 2

@@ -52,6 +52,20 @@ class Observation:
     reference: torch.Tensor    # [B, 3] pose of that frame in the odometry frame
 
 
+TRIVIAL_GRIDS = ("last-frame", "local-map", "last-or-map")
+
+
+def trivial_grid(name: str, last: torch.Tensor, local_map: torch.Tensor | None) -> torch.Tensor:
+    """A trivial predictor's grid [..., X, Y] for every horizon, from the newest observed grid and the
+    local map m: ``last-frame``, ``local-map`` (m binarised, as SOGMP++ sees it) or ``last-or-map``
+    (their cell-wise max)."""
+    if name == "local-map":
+        return local_map
+    if name == "last-or-map":
+        return torch.maximum(last, local_map)
+    return last
+
+
 @dataclass
 class Prediction:
     samples: torch.Tensor      # [B, S, X, Y] per-sample probability maps at t + n
@@ -207,23 +221,9 @@ class Predictor:
     @torch.no_grad()
     def rollout_naive(self, obs: Observation, horizon: int, num_samples: int, eps: torch.Tensor | None = None,
                       generator: torch.Generator | None = None) -> torch.Tensor:
-        """The authors' demo algorithm: per sample, per step, re-run the ConvLSTM over the whole window."""
-        model = self.engine
-        B, S, n = obs.grids.shape[0], num_samples, horizon
-        tau = obs.grids.shape[1]
-        eps = self.draw_noise(B, n, S, generator) if eps is None else eps
-        out = []
-        with autocast_context(self.device, self.precision):
-            for s in range(S):
-                window = obs.grids
-                for k in range(n):
-                    h, _ = model.convlstm(window)
-                    mu, logvar = model.encode(h, obs.local_map)
-                    z = mu + eps[k, :, s] * torch.exp(0.5 * logvar)
-                    p = model.decode(z).float()
-                    window = torch.cat([window[:, 1:], p.unsqueeze(1)], 1)[:, -tau:]
-                out.append(p)
-        return torch.stack(out, 1)
+        """The authors' demo algorithm one sample at a time: :meth:`rollout_authors` per sample."""
+        eps = self.draw_noise(obs.grids.shape[0], horizon, num_samples, generator) if eps is None else eps
+        return torch.cat([self.rollout_authors(obs, horizon, 1, eps[:, :, s:s + 1]) for s in range(num_samples)], 1)
 
     @torch.no_grad()
     def rollout_authors(self, obs: Observation, horizon: int, num_samples: int, eps: torch.Tensor | None = None,

@@ -31,7 +31,7 @@ import torch
 
 from ..core import metrics as M
 from ..core.models import SOGMP, ModelConfig, load_model
-from ..core.pipeline import Predictor, seeded_generator
+from ..core.pipeline import Predictor, seeded_generator, trivial_grid
 from ..data.dataset import WindowIndex, load_dataset
 from ..core.scan import ScanLayout
 from ..paths import resolve_model_path
@@ -44,11 +44,7 @@ METRICS = ("wmse", "ssim", "ospa", "entropy", "targets", "targets_true")
 
 def trivial_prediction(name: str, obs) -> torch.Tensor:
     """The grid [B, X, Y] a trivial predictor ``name`` (TRIVIAL) predicts for every horizon."""
-    if name == "local-map":
-        return obs.local_map
-    if name == "last-or-map":
-        return torch.maximum(obs.grids[:, -1], obs.local_map)
-    return obs.grids[:, -1]
+    return trivial_grid(name, obs.grids[:, -1], obs.local_map)   # last-frame-nemc: its own frame
 
 
 @dataclass

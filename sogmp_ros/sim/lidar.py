@@ -150,9 +150,12 @@ def cast_rays(origins: np.ndarray, headings: np.ndarray, angles: np.ndarray, seg
                 hit &= visible[:, None, :]
             if seg.shape[0]:
                 ts = np.where(hit, t, np.inf)
-                k = ts.argmin(axis=-1)                                          # [F, B]
-                best = np.take_along_axis(ts, k[..., None], -1)[..., 0].astype(dtype)
-                seg_id = np.where(np.isfinite(best), ids[k], -1)
+                if return_segment:
+                    k = ts.argmin(axis=-1)                                      # [F, B]
+                    best = np.take_along_axis(ts, k[..., None], -1)[..., 0].astype(dtype)
+                    seg_id = np.where(np.isfinite(best), ids[k], -1)
+                else:
+                    best = ts.min(axis=-1).astype(dtype)
 
         if circles is not None and np.size(circles):
             c = np.asarray(circles, dtype=np.float64)

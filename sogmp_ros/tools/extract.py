@@ -20,14 +20,14 @@ class ExtractError(RuntimeError):
 
 
 def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_frame=False, dt=0.1,
-            overwrite=False, progress=True) -> dict:
+            overwrite=False, progress=True, tolerance=None) -> dict:
     from tqdm import tqdm
 
     from ..core.scan import ScanLayout
     scans, poses, vels, stamps, episodes = [], [], [], [], []
     layout0, episode, warnings = None, -1, {}
     for bag in bags:
-        buf = FrameBuffer(history=16, dt=dt, twist_in_odom_frame=twist_in_odom_frame)
+        buf = FrameBuffer(history=16, dt=dt, twist_in_odom_frame=twist_in_odom_frame, tolerance=tolerance)
         episode += 1
         for m in tqdm(iter_scan_odom(bag, scan_topic, odom_topic), disable=not progress, desc=Path(bag).name,
                       unit="msg"):

@@ -28,7 +28,7 @@ import torch
 
 from ..core import metrics as M
 from ..core.occgrid import to_grid_message
-from ..core.pipeline import Observation, Predictor, seeded_generator
+from ..core.pipeline import TRIVIAL_GRIDS, Observation, Predictor, seeded_generator, trivial_grid
 from ..core.scan import ScanLayout
 from ..core.stream import FrameBuffer, Window
 from ..core.transforms import yaw_to_quaternion
@@ -67,7 +67,7 @@ class Record:
     steps: np.ndarray           # [n, X, Y] sample mean of every rollout step (float16)
     std: np.ndarray             # [X, Y] std at step n (float16)
     last: np.ndarray            # [X, Y] newest observed grid in the prediction frame
-    local_map: np.ndarray | None
+    local_map: np.ndarray       # [X, Y] local map m (computed for every model: a trivial predictor)
 
 
 @dataclass
@@ -254,13 +254,13 @@ def targets_for(predictor: Predictor, frames: list[Frame], rec: Record, horizon:
 def score(predictor: Predictor, frames, records, horizon: int) -> dict:
     per = {name: {k: {"wmse": [], "ssim": [], "ospa": [], "targets": [], "targets_true": []}
                   for k in range(1, horizon + 1)}
-           for name in ("model", "last-frame", "local-map", "last-or-map")}
+           for name in ("model", *TRIVIAL_GRIDS)}
     for rec in records:
         last = torch.from_numpy(rec.last).float()
         m = torch.from_numpy(rec.local_map).float()
+        trivial = [(name, trivial_grid(name, last, m)) for name in TRIVIAL_GRIDS]
         for k, truth in targets_for(predictor, frames, rec, horizon).items():
-            for name, pred in (("model", torch.from_numpy(rec.steps[k - 1]).float()), ("last-frame", last),
-                               ("local-map", m), ("last-or-map", torch.maximum(last, m))):
+            for name, pred in [("model", torch.from_numpy(rec.steps[k - 1]).float()), *trivial]:
                 d = per[name][k]
                 d["wmse"].append(float(M.wmse(pred, truth)))
                 d["ssim"].append(float(M.ssim(pred, truth)))
