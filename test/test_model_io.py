@@ -121,3 +121,26 @@ def test_fp16_overflow_is_refused(tmp_path):
     with pytest.raises(ValueError, match="overflows fp16"):
         save_model(tmp_path / "m.pt", m, {})
     assert not (tmp_path / "m.pt").exists()
+
+
+def test_skip_model_round_trip_and_an_old_file_without_the_flag(tmp_path):
+    """A model with the skip head saves and loads with its head (card says so); a file whose config
+    predates the flag (no "skip" key) loads as the authors' network; a skip file whose head weights
+    were stripped is refused by name."""
+    torch.manual_seed(0)
+    m = SOGMP(ModelConfig("sogmp++", skip=True)).eval()
+    with torch.no_grad():
+        m.skip.net[-1].weight.normal_(0, 0.1)
+    path = save_model(tmp_path / "s.pt", m, {})
+    m2, card = load_model(path, expected_type="sogmp++")
+    assert m2.cfg.skip and torch.allclose(m2.skip.net[-1].weight, m.skip.net[-1].weight, atol=1e-3)
+    assert "skip head (4913 parameters" in card["architecture"]["note"]
+    assert card["architecture"]["parameters"] == 731_269 + 4913
+    payload = torch.load(path, weights_only=True)
+    sd = {k: v for k, v in payload["state_dict"].items() if not k.startswith("skip.")}
+    torch.save(dict(payload, state_dict=sd), tmp_path / "stripped.pt")
+    _expect_error(tmp_path / "stripped.pt", r"missing keys \['skip.net.0.weight'")
+    old_cfg = {k: v for k, v in payload["config"].items() if k not in ("skip", "skip_channels")}
+    torch.save(dict(payload, config=old_cfg, state_dict=sd), tmp_path / "old.pt")
+    old, _ = load_model(tmp_path / "old.pt")
+    assert not old.cfg.skip and old.skip is None

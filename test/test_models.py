@@ -202,3 +202,29 @@ def test_loss_is_finite_at_saturation_and_checks_shapes():
     assert bce.item() == pytest.approx(400.0)
     with pytest.raises(ValueError, match="differ in shape"):
         loss_fn(torch.zeros(1, 64, 64), torch.zeros(1, 1, 64, 64), z, z)
+
+
+def test_skip_head_starts_as_the_authors_network_and_needs_h():
+    """ModelConfig.skip: a zero-initialised head added to trained weights changes nothing until trained;
+    once non-zero it adds per-cell logits computed from h (and m); decode without h is an error."""
+    torch.manual_seed(0)
+    base = SOGMP(ModelConfig(model_type="sogmp++")).eval()
+    skip = SOGMP(ModelConfig(model_type="sogmp++", skip=True)).eval()
+    missing, unexpected = skip.load_state_dict(base.state_dict(), strict=False)
+    assert not unexpected and sorted(missing) == ["skip.net.0.bias", "skip.net.0.weight",
+                                                  "skip.net.2.bias", "skip.net.2.weight"]
+    assert num_parameters(skip) - num_parameters(base) == 33 * 16 * 9 + 16 + 16 * 9 + 1
+    frames = (torch.rand(2, 10, 64, 64) > 0.9).float()
+    m = (torch.rand(2, 64, 64) > 0.9).float()
+    eps = torch.randn(2, 2, 16, 16)
+    with torch.no_grad():
+        want = base(frames, m, eps=eps)[0]
+        assert torch.equal(skip(frames, m, eps=eps)[0], want)
+        skip.skip.net[-1].bias.fill_(1.5)                  # constant extra logit: sigmoid shifts everywhere
+        got = skip(frames, m, eps=eps, return_logits=True)[0]
+        ref = base(frames, m, eps=eps, return_logits=True)[0]
+        torch.testing.assert_close(got, ref + 1.5)
+        with pytest.raises(ValueError, match="skip head"):
+            skip.decode(eps)
+        with pytest.raises(ValueError, match="local map"):
+            skip.decode(eps, torch.zeros(2, 32, 64, 64), None)

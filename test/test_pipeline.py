@@ -11,17 +11,22 @@ from sogmp_ros.core.scan import HOKUYO_UTM30LX as L
 
 
 def sharp_model(model_type, seed=0):
-    """A random model with weights scaled up so that its outputs depend strongly on inputs and noise."""
+    """A random model with weights scaled up so that its outputs depend strongly on inputs and noise.
+    ``model_type`` may end in "+skip": that model with the skip head, its zero last layer made random."""
     torch.manual_seed(seed)
-    model = SOGMP(ModelConfig(model_type=model_type))
+    skip = model_type.endswith("+skip")
+    model = SOGMP(ModelConfig(model_type=model_type.removesuffix("+skip"), skip=skip))
     with torch.no_grad():
         for p in model.parameters():
             p.mul_(2.0)
+        if skip:
+            for p in model.skip.net[-1].parameters():
+                p.normal_(0.0, 0.2)
     return model
 
 
 @pytest.mark.parametrize("model_type,horizon", [("sogmp", 1), ("sogmp", 6), ("sogmp", 12), ("sogmp++", 6),
-                                                ("sogmp_nemc", 4)])
+                                                ("sogmp_nemc", 4), ("sogmp+++skip", 6)])
 def test_fast_rollout_equals_naive_loop(model_type, horizon):
     r, p, v = synthetic_window(2, seed=horizon)
     pred = Predictor(sharp_model(model_type))

@@ -136,3 +136,23 @@ def test_init_warm_starts_from_a_shipped_model_and_rejects_another_type(tiny_dat
     with pytest.raises(ModelLoadError, match="model type is 'sogmp'"):
         Trainer(cfg(tiny_dataset, tmp_path / "pp.ckpt", model_type="sogmp++", init=str(tmp_path / "f.pt")),
                 progress=False)
+
+
+def test_init_adds_a_zero_skip_head_to_a_model_without_one(tiny_dataset, tmp_path):
+    """--skip with --init of a model without the head: its weights are taken, the head starts at zero
+    (same predictions as the source), and training moves the head."""
+    from sogmp_ros.core.models import load_model
+    first = Trainer(cfg(tiny_dataset, tmp_path / "f.ckpt", max_steps=2), progress=False)
+    first.fit()
+    first.export(tmp_path / "f.pt")
+    src, _ = load_model(tmp_path / "f.pt")
+    warm = Trainer(cfg(tiny_dataset, tmp_path / "s.ckpt", init=str(tmp_path / "f.pt"), skip=True, max_steps=3),
+                   progress=False)
+    assert warm.model.cfg.skip and not warm.model.skip.net[-1].weight.any()
+    for k, v in src.state_dict().items():
+        assert torch.equal(warm.model.state_dict()[k], v), k
+    warm.fit()
+    assert warm.model.skip.net[-1].weight.abs().sum() > 0
+    assert load_model(warm.export(tmp_path / "s.pt"))[0].cfg.skip
+    with pytest.raises(ValueError, match="differs from the one trained here"):
+        Trainer(cfg(tiny_dataset, tmp_path / "x.ckpt", init=str(tmp_path / "s.pt")), progress=False)  # skip -> none

@@ -19,6 +19,8 @@ def add_arguments(p):
     p.add_argument("--init", default=None, metavar="MODEL.pt",
                    help="warm start from a shipped model's weights (fresh optimizer, step 0); "
                         "use another --seed to draw a new data order")
+    p.add_argument("--skip", action="store_true",
+                   help="add the full-resolution skip head to the network (ours; --init may be a model without one)")
     p.add_argument("--epochs", type=int, default=1)
     p.add_argument("--steps", type=int, default=0, help="stop after this many steps in total (0: epochs decide)")
     p.add_argument("--batch-size", type=int, default=32)
@@ -53,7 +55,7 @@ def run(args) -> int:
                       max_steps=args.steps, precision=args.precision, device=args.device, seed=args.seed,
                       val_every=args.val_every, val_windows=args.val_windows, ckpt_every=args.ckpt_every,
                       train_split=args.train_split, stride=args.stride, log_dir=args.log_dir,
-                      init=args.init)
+                      init=args.init, skip=args.skip)
     try:
         trainer = Trainer(cfg, progress=not args.no_progress)
     except (ValueError, OSError, ModelLoadError) as e:

@@ -9,7 +9,8 @@ drive any engine unchanged:
     convlstm_step(x [B,1,X,Y], (h, c))    -> (h', c')                    graph ``convlstm_step``
     convlstm(frames [B,T,X,Y])            -> (h, c) after T steps (rollout_naive; a loop of the above)
     encode(h [B,hidden,X,Y], m [B,X,Y])   -> (mu, logvar) [B,2,16,16]   graph ``encode`` (m: SOGMP++ only)
-    decode(z [B,2,16,16])                 -> probabilities [B,X,Y]       graph ``decode`` (sigmoid included)
+    decode(z [B,2,16,16], h, m)           -> probabilities [B,X,Y]       graph ``decode`` (sigmoid included;
+                                             h and m are inputs of the graph only for a model with a skip head)
 
 Engines, chosen by name in :func:`make_engine`:
 
@@ -82,7 +83,9 @@ def graph_specs(cfg) -> dict[str, dict]:
                           "outputs": {"h_next": state, "c_next": state}},
         "encode": {"inputs": {"h": state, **({"m": ["batch", n, n]} if cfg.use_map else {})},
                    "outputs": {"mu": latent, "logvar": latent}},
-        "decode": {"inputs": {"z": latent}, "outputs": {"prob": ["batch", n, n]}},
+        "decode": {"inputs": {"z": latent, **({"h": state} if cfg.skip else {}),
+                              **({"m": ["batch", n, n]} if cfg.skip and cfg.use_map else {})},
+                   "outputs": {"prob": ["batch", n, n]}},
     }
 
 
@@ -109,14 +112,14 @@ class _Encode(nn.Module):
 
 
 class _Decode(nn.Module):
-    """z [B,2,16,16] -> occupancy probabilities [B,X,Y]."""
+    """(z [B,2,16,16], and h, m for a skip head) -> occupancy probabilities [B,X,Y]."""
 
     def __init__(self, model):
         super().__init__()
         self.model = model
 
-    def forward(self, z):
-        return self.model.decode(z)
+    def forward(self, z, h=None, m=None):
+        return self.model.decode(z, h, m)
 
 
 _WRAPPERS = {"convlstm_step": _Step, "encode": _Encode, "decode": _Decode}
@@ -196,7 +199,8 @@ def export_onnx(model, out_dir, card: dict | None = None) -> list[Path]:
             "[o_1..o_tau, p_1..p_{k-1}] (x = one frame [B, 1, X, Y]), oldest first",
             "mu, logvar = encode(h[, m]);  z = mu + eps * exp(0.5 * logvar) with eps ~ N(0, I) "
             f"[B, {cfg.latent_channels}, {cfg.latent_size}, {cfg.latent_size}]",
-            "p_k = decode(z) (occupancy probabilities [B, X, Y]), fed back as the newest frame",
+            "p_k = decode(z" + (", h" + (", m" if cfg.use_map else "") if cfg.skip else "")
+            + ") (occupancy probabilities [B, X, Y]), fed back as the newest frame",
             "S samples: run S copies in the batch dimension; the prediction is the mean (and std) over them",
         ],
         "card": card or {},
@@ -266,9 +270,15 @@ class GraphEngine:
         mu, logvar = self._call("encode", h, *([] if m is None else [m.reshape(h.shape[0], *h.shape[-2:])]))
         return mu, logvar
 
-    def decode(self, z):
-        """z [B,2,16,16] -> occupancy probabilities [B,X,Y]."""
-        return self._call("decode", z)[0]
+    def decode(self, z, h=None, m=None):
+        """z [B,2,16,16] -> occupancy probabilities [B,X,Y]; h [B,hidden,X,Y] and m (SOGMP++) are
+        read by a skip head only (``cfg.skip``), as in the model."""
+        if not self.cfg.skip:
+            return self._call("decode", z)[0]
+        if h is None or (self.cfg.use_map and m is None):
+            raise ValueError("this model has a skip head (cfg.skip): decode needs h (and m for SOGMP++)")
+        extra = [h] + ([m.reshape(h.shape[0], *h.shape[-2:])] if self.cfg.use_map else [])
+        return self._call("decode", z, *extra)[0]
 
 
 class OnnxRuntimeEngine(GraphEngine):

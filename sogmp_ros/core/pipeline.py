@@ -213,7 +213,7 @@ class Predictor:
                     state = model.convlstm_step(p.unsqueeze(1), state)
                 mu, logvar = model.encode(state[0], m_s)
                 z = mu + eps[k].reshape(B * S, *LATENT_SHAPE) * torch.exp(0.5 * logvar)
-                preds.append(model.decode(z).float())
+                preds.append(model.decode(z, state[0], m_s).float())
         if return_steps:
             return torch.stack(preds, 0).view(n, B, S, X, Y).transpose(0, 1)
         return preds[-1].view(B, S, X, Y)
@@ -242,7 +242,7 @@ class Predictor:
                 h, _ = model.convlstm(window)
                 mu, logvar = model.encode(h, m_s)
                 z = mu + eps[k].reshape(B * S, *LATENT_SHAPE) * torch.exp(0.5 * logvar)
-                p = model.decode(z).float()
+                p = model.decode(z, h, m_s).float()
                 window = torch.cat([window[:, 1:], p.unsqueeze(1)], 1)
         return p.view(B, S, *p.shape[-2:])
 

@@ -18,7 +18,7 @@ import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +58,7 @@ class TrainConfig:
     grad_clip: float = 100.0
     log_dir: str | None = None                   # TensorBoard + CSV logs (default: next to out)
     init: str | None = None                      # warm start: weights of a shipped model (fresh optimizer)
+    skip: bool = False                           # add the full-resolution skip head (ModelConfig.skip)
 
 
 def describe_source(path, d, split: str | None) -> dict:
@@ -162,7 +163,7 @@ class Trainer:
         if cfg.batch_size % self.world:
             raise ValueError(f"batch size {cfg.batch_size} is not divisible by the {self.world} ranks")
         torch.manual_seed(cfg.seed)                                  # same initial weights on every rank
-        self.model = SOGMP(ModelConfig(model_type=cfg.model_type, beta=cfg.beta)).to(self.device)
+        self.model = SOGMP(ModelConfig(model_type=cfg.model_type, beta=cfg.beta, skip=cfg.skip)).to(self.device)
         if self.device.type == "cpu":   # oneDNN convolutions are ~1.4x faster in NHWC (measured, bf16)
             self.model = self.model.to(memory_format=torch.channels_last)
         self.pred = Predictor(self.model, device=self.device, precision="fp32")  # data path in fp32
@@ -255,9 +256,14 @@ class Trainer:
         optimizer, step, data order and lr schedule start afresh. Returns the model's card."""
         from ..core.models import load_model
         src, card = load_model(path, expected_type=self.cfg.model_type)
-        if src.cfg != self.model.cfg:
-            raise ValueError(f"{path}: model config {src.cfg} differs from the one trained here {self.model.cfg}")
-        self.model.load_state_dict(src.state_dict())
+        mine = self.model.cfg
+        adds_skip = mine.skip and not src.cfg.skip and replace(src.cfg, skip=True, skip_channels=mine.skip_channels) == mine
+        if src.cfg != mine and not adds_skip:
+            raise ValueError(f"{path}: model config {src.cfg} differs from the one trained here {mine}")
+        # a model without a skip head can seed one with it: the head starts at zero (same predictions)
+        missing, unexpected = self.model.load_state_dict(src.state_dict(), strict=not adds_skip)
+        if unexpected or any(not k.startswith("skip.") for k in missing):
+            raise ValueError(f"{path}: weights do not fit this model (missing {missing[:3]}, unexpected {unexpected[:3]})")
         return card
 
     def _init_steps(self) -> int:

@@ -50,7 +50,9 @@ def _architecture(model: SOGMP) -> dict:
         "authors_code_parameters": AUTHORS_PARAMETER_COUNTS[t],
         "paper_table_parameters": PAPER_PARAMETER_COUNTS.get(t, PAPER_PARAMETER_COUNTS["sogmp"]),
         "note": ("layer structure of the authors' public code (TempleRAIL/SOGMP); the paper's table "
-                 "quotes ~8.8M parameters, the public code and this model have ~0.73M"),
+                 "quotes ~8.8M parameters, the public code and this model have ~0.73M"
+                 + (f"; plus a full-resolution skip head ({num_parameters(model.skip)} parameters, ours, "
+                    "not in the paper or the authors' code)" if model.skip is not None else "")),
     }
 
 

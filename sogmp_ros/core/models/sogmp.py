@@ -28,6 +28,18 @@ Deliberate differences from the authors' code (none change the parameter count):
 - The second latent head is read as log-variance (z = mu + eps * exp(0.5 * logvar)); the authors'
   head is log-sigma (= logvar / 2), i.e. the same family with a factor 2 in that head's output.
 - KL: analytic KL(q || N(0, I)) instead of their one-sample Monte-Carlo estimate (its expectation).
+
+Optional, ours (``ModelConfig.skip``, off by default, so the default is the authors' network): a
+full-resolution skip head. The authors' decoder sees only the 2 x 16 x 16 latent z, 512 numbers for
+4,096 cells, so a thin wall, a chair leg or a person 2 cells wide cannot come back sharp; on real
+scans the mean map loses small objects and loses to the last scan (docs/results.md). The skip head
+adds per-cell logits from the ConvLSTM state itself:
+
+    logits = decoder(z) + skip(cat[h, m])     skip: conv3x3(C_in -> 16) + ReLU + conv3x3(16 -> 1)
+                                              (C_in = 32, or 33 with SOGMP++'s map m), 4,913 params
+
+Its last layer starts at zero, so a model warm-started from the authors' network predicts exactly
+what that network did until training moves it. The samples still differ only through z.
 - The decoder can return logits so training uses BCE-with-logits (numerically safe, fp32 under
   autocast); the sigmoid is applied outside the Sequential.
 
@@ -68,6 +80,8 @@ class ModelConfig:
     res_layers: int = 2            # num_residual_layers
     latent_channels: int = 2       # embedding_dim: latent z is [latent_channels, 16, 16]
     beta: float = 0.01             # KL weight of the loss
+    skip: bool = False             # full-resolution skip head (ours, see the module docstring)
+    skip_channels: int = 16        # its hidden channels
     use_map: bool = field(init=False)
     compensate: bool = field(init=False)
 
@@ -217,6 +231,23 @@ class Decoder(nn.Module):
         return self.up(self.res(self.proj(z)))
 
 
+class SkipHead(nn.Module):
+    """cat[h, m] [B,C_in,64,64] -> per-cell logits [B,1,64,64] added to the decoder's (ours)."""
+
+    def __init__(self, in_channels: int, channels: int):
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Conv2d(in_channels, channels, 3, padding=1),              # -> [B,16,64,64]
+            nn.ReLU(),
+            nn.Conv2d(channels, 1, 3, padding=1),                        # -> [B,1,64,64]
+        )
+        nn.init.zeros_(self.net[-1].weight)                              # starts as "no skip"
+        nn.init.zeros_(self.net[-1].bias)
+
+    def forward(self, x):
+        return self.net(x)
+
+
 class SOGMP(nn.Module):
     """The predictor. One forward = one step: frames o_{t-tau+1..t} -> p(o_{t+1})."""
 
@@ -226,6 +257,7 @@ class SOGMP(nn.Module):
         self.cell = ConvLSTMCell(1, cfg.hidden, cfg.kernel_size)
         self.encoder = Encoder(cfg.hidden + (1 if cfg.use_map else 0), cfg)
         self.decoder = Decoder(cfg)
+        self.skip = SkipHead(cfg.hidden + (1 if cfg.use_map else 0), cfg.skip_channels) if cfg.skip else None
 
     # ---- recurrent part -------------------------------------------------------------------
     def init_state(self, batch: int, device=None, dtype=None):
@@ -261,6 +293,10 @@ class SOGMP(nn.Module):
     # ---- VAE -----------------------------------------------------------------------------
     def encode(self, h, m=None):
         """h [B,hidden,H,W], m [B,H,W] / [B,1,H,W] (SOGMP++ only) -> (mu, logvar) [B,2,16,16]."""
+        return self.encoder(self._features(h, m))
+
+    def _features(self, h, m=None):
+        """What the encoder (and the skip head) read: h, or cat[h, m] for SOGMP++ [B,hidden+1,H,W]."""
         if self.cfg.use_map:
             if m is None:
                 raise ValueError("model_type 'sogmp++' needs the local map m ([B,64,64]), got None")
@@ -272,11 +308,16 @@ class SOGMP(nn.Module):
             h = torch.cat([h, m.to(h.dtype)], dim=1)              # [B,hidden+1,H,W]
         elif m is not None:
             raise ValueError(f"model_type {self.cfg.model_type!r} takes no local map m; pass m=None")
-        return self.encoder(h)
+        return h
 
-    def decode(self, z, return_logits: bool = False):
-        """z [B,2,16,16] -> occupancy probability (or logits) [B,H,W]."""
+    def decode(self, z, h=None, m=None, return_logits: bool = False):
+        """z [B,2,16,16] -> occupancy probability (or logits) [B,H,W]. ``h`` (the ConvLSTM state z was
+        encoded from) and ``m`` are read by the skip head only: required with ``cfg.skip``, else unused."""
         logits = self.decoder(z).squeeze(1)                       # [B,H,W]
+        if self.skip is not None:
+            if h is None:
+                raise ValueError("this model has a skip head (cfg.skip): decode needs the ConvLSTM state h")
+            logits = logits + self.skip(self._features(h, m)).squeeze(1)
         return logits if return_logits else torch.sigmoid(logits)
 
     @staticmethod
@@ -294,7 +335,7 @@ class SOGMP(nn.Module):
         h, _ = self.convlstm(frames)
         mu, logvar = self.encode(h, m)
         z = self.reparameterize(mu, logvar, eps)
-        return self.decode(z, return_logits), mu, logvar
+        return self.decode(z, h, m, return_logits=return_logits), mu, logvar
 
 
 def num_parameters(model: nn.Module) -> int:
