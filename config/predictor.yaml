@@ -14,5 +14,15 @@ sogmp_predictor:
     engine: "torch"           # torch | onnxruntime (fp32) | openvino (CPU, fp32 | bf16); needs pip packages onnx + onnxruntime / openvino
     seed: -1                  # >= 0: seeded sampling (replay and node agree)
     publish_debug: false      # also publish prediction/input and prediction/local_map
+    # prediction/costmap: the prediction for a nav2 costmap (config/nav2_local_costmap.yaml): axis-aligned
+    # in the odometry frame, values 0..98 = round(100 / 254 * max(G(d_pred), G(d_unc))), -1 = unknown
+    publish_costmap: true
+    costmap_mode: "dwa_pu"    # dwa_p (mean only) | dwa_pu (mean and std)
+    costmap_resolution: 0.05  # m, match the nav2 costmap's resolution
+    prediction_threshold: 0.5 # as config/planner.yaml: mean p above which a cell gets a Gaussian cost
+    uncertainty_threshold: 0.15   # std sigma above which a cell gets a Gaussian cost
+    gaussian_amplitude: 200.0 # cost of 254 at such a cell: never lethal
+    gaussian_covariance: 0.25 # m^2
+    gaussian_cutoff: 10.0
     max_odom_gap: 0.5         # s: odometry farther than this from a scan is stale (scan skipped)
     twist_in_odom_frame: false  # true when the driver publishes the twist in the odom frame (Spot)

@@ -375,8 +375,51 @@ def test_parameters_have_descriptors_and_the_config_file_loads(model_files):
         assert n.describe_parameter("num_samples").integer_range[0].from_value == 1
         assert n.describe_parameter("dt").floating_point_range[0].to_value == 2.0
         assert n.device_note.startswith("cpu fp32")
+        assert n.cfg["publish_costmap"] is True and n.cfg["costmap_mode"] == "dwa_pu"
+        assert n.costmap_cfg.resolution == 0.05 and n.costmap_cfg.gaussian_amplitude == 200.0
     finally:
         h.close()
+
+
+def msg_to_core(msg):
+    from sogmp_ros.core.occgrid import GridMessage
+    q = msg.info.origin.orientation
+    return GridMessage(width=msg.info.width, height=msg.info.height, resolution=msg.info.resolution,
+                       origin_x=msg.info.origin.position.x, origin_y=msg.info.origin.position.y,
+                       origin_yaw=quaternion_to_yaw(q.x, q.y, q.z, q.w), data=np.asarray(msg.data, dtype=np.int8))
+
+
+def test_nav2_costmap_reaches_a_late_transient_local_subscriber(harness):
+    """prediction/costmap: reliable + transient-local depth 1, so a costmap node that subscribes after the
+    prediction was published still gets the latest grid; it is the function of that prediction's mean and
+    std (planner/nav2.py), axis-aligned in the odometry frame on the 0.05 m lattice."""
+    from sogmp_ros.planner.costmap import CostmapConfig
+    from sogmp_ros.planner.nav2 import prediction_costmap
+    h = harness(num_samples=4, horizon=3, seed=2)
+    stamps = T0 + 0.1 * np.arange(11)
+    for t in stamps:
+        h.frame(t)
+    last = lambda: [m for m in list(h.got["mean"]) if stamp_s(m) == pytest.approx(stamps[-1], abs=1e-6)]  # noqa: E731
+    assert wait_for(lambda: bool(last()) and any(stamp_s(m) == pytest.approx(stamps[-1], abs=1e-6)
+                                                 for m in list(h.got["std"])), 20)
+    time.sleep(0.2)
+    got = []
+    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    h.io.create_subscription(OccupancyGrid, "/prediction/costmap", got.append, qos)   # joins late
+    assert wait_for(lambda: len(got) >= 1, 10)
+    cm = got[-1]
+    assert len(got) == 1 and stamp_s(cm) == pytest.approx(stamps[-1], abs=1e-6)      # the last one only
+    assert cm.header.frame_id == "odom" and cm.info.resolution == pytest.approx(0.05)
+    q = cm.info.origin.orientation
+    assert (q.x, q.y, q.z, q.w) == (0.0, 0.0, 0.0, 1.0)
+    for o in (cm.info.origin.position.x, cm.info.origin.position.y):
+        assert abs(o / 0.05 - round(o / 0.05)) < 1e-6
+    std = [m for m in list(h.got["std"]) if stamp_s(m) == pytest.approx(stamps[-1], abs=1e-6)][0]
+    want = prediction_costmap(msg_to_core(last()[0]), msg_to_core(std), CostmapConfig(resolution=0.05))
+    assert (cm.info.width, cm.info.height) == (want.width, want.height)
+    assert np.array_equal(np.asarray(cm.data, dtype=np.int8), want.data)
+    v = np.asarray(cm.data, dtype=np.int16)
+    assert v.max() <= 98 and (v >= 0).mean() > 0.5 and (v > 0).any()
 
 
 def test_bad_model_or_parameters_fail_with_one_line(model_files, tmp_path):

@@ -3,6 +3,7 @@
 Thin ROS glue around two ROS-free pieces (see ``docs`` / docs/interfaces.md for the topics):
 
     scan (LaserScan) ─┐                     ┌─ prediction/mean, prediction/std (OccupancyGrid)
+                      │                                                       ├─ prediction/costmap (nav2-ready, planner/nav2.py)
                       ├─ core.stream.FrameBuffer ─ depth-1 slot ─ worker: core.pipeline.Predictor ─┤
     odom (Odometry) ──┘   (10 frames at dt, by stamp)                         ├─ prediction/input, prediction/local_map (debug)
                                                                               └─ /diagnostics (latency, rate)
@@ -26,7 +27,13 @@ Parameters (all read-only, declared with descriptions and ranges; defaults in co
 ``engine`` (torch | onnxruntime | openvino: what runs the network, see core/engines.py; an engine that
 cannot run, e.g. its package is missing, stops the start-up with one line),
 ``seed`` -1 (>= 0: seeded by (seed, newest scan stamp)),
-``publish_debug`` false; and for odd odometry sources ``max_odom_gap`` 0.5 s and
+``publish_debug`` false;
+``publish_costmap`` true (``prediction/costmap``: the prediction resampled axis-aligned into the
+odometry frame as graded costs 0..98, -1 unknown, for a nav2 StaticLayer; see planner/nav2.py and
+config/nav2_local_costmap.yaml) with ``costmap_mode`` (dwa_p | dwa_pu), ``costmap_resolution`` 0.05 m and
+the planner's Gaussian-cost parameters (``prediction_threshold``, ``uncertainty_threshold``,
+``gaussian_amplitude``, ``gaussian_covariance``, ``gaussian_cutoff``; same meaning and defaults as
+config/planner.yaml); and for odd odometry sources ``max_odom_gap`` 0.5 s and
 ``twist_in_odom_frame`` false (see core/stream.py). ``device: auto`` runs CUDA with fp16 autocast when
 torch sees a GPU (bf16 if asked), else the CPU in ``precision`` (see :func:`choose_device`); with an
 engine other than torch, ``auto`` is the CPU.
@@ -51,6 +58,8 @@ DEVICES = ("auto", "cpu", "cuda")
 PRECISIONS = ("fp32", "bf16", "fp16")
 ENGINES = ("torch", "onnxruntime", "openvino")
 NODE_NAME = "sogmp_predictor"
+COSTMAP_KEYS = ("prediction_threshold", "uncertainty_threshold", "gaussian_amplitude",
+                "gaussian_covariance", "gaussian_cutoff")
 
 
 
@@ -171,6 +180,17 @@ class PredictorNode(_Node):
                                            precision=prec, compile=c["compile"], engine=c["engine"])
             except EngineError as e:   # unknown / unusable engine, missing package: one line
                 raise StartupError(f"parameter engine={c['engine']!r}: {e}") from None
+            self.costmap_cfg = None
+            if c["publish_costmap"]:
+                from ..planner.costmap import CostmapConfig, check_mode
+                try:
+                    check_mode(c["costmap_mode"])
+                    if c["costmap_mode"] == "dwa":
+                        raise ValueError("costmap_mode must be dwa_p or dwa_pu (dwa has no prediction)")
+                    self.costmap_cfg = CostmapConfig.from_dict({"resolution": c["costmap_resolution"],
+                                                                **{k: c[k] for k in COSTMAP_KEYS}})
+                except ValueError as e:
+                    raise StartupError(f"prediction/costmap parameters: {e}") from None
             if c["compile"] and not self.predictor.compiled:
                 self.get_logger().warning(f"parameter compile=true but the gates are not compiled, running eager: "
                                           f"{self.predictor.compile_error}")
@@ -199,6 +219,8 @@ class PredictorNode(_Node):
         if c["publish_debug"]:
             self.pub_input = self.create_publisher(OccupancyGrid, "prediction/input", grid_qos)
             self.pub_map = self.create_publisher(OccupancyGrid, "prediction/local_map", grid_qos)
+        self.pub_costmap = (self.create_publisher(OccupancyGrid, "prediction/costmap", grid_qos)
+                            if self.costmap_cfg is not None else None)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(LaserScan, "scan", self._on_scan, qos_profile_sensor_data)
         self.create_subscription(Odometry, "odom", self._on_odom, qos_profile_sensor_data)
@@ -229,6 +251,14 @@ class PredictorNode(_Node):
             ("engine", "torch", "what runs the network: torch | onnxruntime (fp32) | openvino (CPU, fp32 or bf16); the graphs are exported from the model file at start-up", {"additional_constraints": "torch, onnxruntime, openvino"}),
             ("seed", -1, ">= 0: sampling seeded by (seed, newest scan stamp), so replay and node agree; -1: unseeded", int_range(-1, 2**62)),
             ("publish_debug", False, "also publish prediction/input and prediction/local_map", {}),
+            ("publish_costmap", True, "publish prediction/costmap: the prediction as graded costs 0..98 in an axis-aligned odometry-frame grid for a nav2 StaticLayer", {}),
+            ("costmap_mode", "dwa_pu", "prediction/costmap from the mean only (dwa_p) or mean and std (dwa_pu)", {"additional_constraints": "dwa_p, dwa_pu"}),
+            ("costmap_resolution", 0.05, "cell size of prediction/costmap (m); match the nav2 costmap's", float_range(0.01, 1.0)),
+            ("prediction_threshold", 0.5, "mean p above which a cell gets a Gaussian cost (as the planner)", float_range(0.0, 1.0)),
+            ("uncertainty_threshold", 0.15, "std sigma above which a cell gets a Gaussian cost (as the planner)", float_range(0.0, 0.5)),
+            ("gaussian_amplitude", 200.0, "cost (of 254) at a predicted / uncertain cell", float_range(0.0, 252.0)),
+            ("gaussian_covariance", 0.25, "isotropic variance of the Gaussian cost (m^2)", float_range(1e-4, 10.0)),
+            ("gaussian_cutoff", 10.0, "Gaussian costs below this are dropped", float_range(0.0, 252.0)),
             ("max_odom_gap", 0.5, "skip a scan when the odometry it is paired with is further than this (s)", float_range(0.01, 10.0)),
             ("twist_in_odom_frame", False, "the odometry twist is in the odometry frame (e.g. Spot), not the robot frame", {}),
         ]
@@ -316,19 +346,25 @@ class PredictorNode(_Node):
         obs = pred.observation
         ref = obs.reference[0].double().cpu().numpy()
         stamp_ns = int(w.stamps_ns[-1])
-        self.pub_mean.publish(self._grid_msg(pred.mean[0], ref, "probability", job.frame_id, stamp_ns))
-        self.pub_std.publish(self._grid_msg(pred.std[0], ref, "std", job.frame_id, stamp_ns))
+        from ..core.occgrid import to_grid_message
+        g_mean, g_std = (to_grid_message(v, ref, self.grid, e) for v, e in ((pred.mean[0], "probability"),
+                                                                          (pred.std[0], "std")))
+        self.pub_mean.publish(self._grid_msg(g_mean, job.frame_id, stamp_ns))
+        self.pub_std.publish(self._grid_msg(g_std, job.frame_id, stamp_ns))
+        if self.pub_costmap is not None:
+            from ..planner.nav2 import prediction_costmap
+            g = prediction_costmap(g_mean, g_std, self.costmap_cfg, c["costmap_mode"])
+            self.pub_costmap.publish(self._grid_msg(g, job.frame_id, stamp_ns))
         if self.pub_input is not None:
-            self.pub_input.publish(self._grid_msg(obs.grids[0, -1], ref, "probability", job.frame_id, stamp_ns))
+            self.pub_input.publish(self._grid_msg(to_grid_message(obs.grids[0, -1], ref, self.grid), job.frame_id, stamp_ns))
             if obs.local_map is not None:
-                self.pub_map.publish(self._grid_msg(obs.local_map[0], ref, "probability", job.frame_id, stamp_ns))
+                self.pub_map.publish(self._grid_msg(to_grid_message(obs.local_map[0], ref, self.grid), job.frame_id, stamp_ns))
 
-    def _grid_msg(self, values, pose, encoding: str, frame_id: str, stamp_ns: int):
+    def _grid_msg(self, g, frame_id: str, stamp_ns: int):
+        """A core GridMessage -> nav_msgs/OccupancyGrid in ``frame_id`` stamped ``stamp_ns``."""
         from builtin_interfaces.msg import Time
 
-        from ..core.occgrid import to_grid_message
         from ..core.transforms import yaw_to_quaternion
-        g = to_grid_message(values, pose, self.grid, encoding)
         msg = self._OccupancyGrid()
         msg.header.frame_id = frame_id
         msg.header.stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
