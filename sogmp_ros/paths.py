@@ -4,7 +4,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-MODEL_FILES = {"sogmp": "sogmp.pt", "sogmp++": "sogmp_pp.pt"}
+MODEL_FILES = {"sogmp": "sogmp.pt", "sogmp++": "sogmp_pp.pt", "sogmp_nemc": "sogmp_nemc.pt", "sogmp_student": "sogmp_student.pt"}
 _SOURCE_ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -28,7 +28,7 @@ def demo_bag() -> Path | None:
 
 
 def packaged_model(model_type: str) -> Path:
-    """The shipped weights for ``model_type`` (sogmp | sogmp++); $SOGMP_MODELS_DIR overrides."""
+    """The shipped weights for ``model_type`` (a key of MODEL_FILES); $SOGMP_MODELS_DIR overrides."""
     if model_type not in MODEL_FILES:
         raise ValueError(f"no packaged model for {model_type!r}; choose from {', '.join(MODEL_FILES)}")
     roots = [Path(os.environ["SOGMP_MODELS_DIR"])] if os.environ.get("SOGMP_MODELS_DIR") else []

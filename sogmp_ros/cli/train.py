@@ -1,4 +1,5 @@
-"""`sogmp train`: train SOGMP / SOGMP++ / SOGMP_NEMC on dataset directories (resumable)."""
+"""`sogmp train`: train SOGMP / SOGMP++ / SOGMP_NEMC on dataset directories (resumable), or distil a
+SOGMP++ into the one-pass student (``--model sogmp_student --teacher MODEL.pt``, learn/distill.py)."""
 from __future__ import annotations
 
 import sys
@@ -12,7 +13,7 @@ def add_arguments(p):
                    help="sampling weight of each --data entry, in order (default: by size); e.g. "
                         "--data sim --weight 3 --data mine --weight 1 draws 1 window in 4 from mine")
     p.add_argument("--val", default=None, help="dataset directory whose val split validates (default: first --data)")
-    p.add_argument("--model", default="sogmp", choices=["sogmp", "sogmp++", "sogmp_nemc"])
+    p.add_argument("--model", default="sogmp", choices=["sogmp", "sogmp++", "sogmp_nemc", "sogmp_student"])
     p.add_argument("--out", required=True, help="training checkpoint path (CKPT); CKPT_best.ckpt keeps the best")
     p.add_argument("--resume", action="store_true", help="continue exactly from --out if it exists")
     p.add_argument("--export", default=None, help="after training write the shipped fp16 model (+ .json card)")
@@ -40,6 +41,14 @@ def add_arguments(p):
     p.add_argument("--threads", type=int, default=0, help="torch intra-op threads (0: default)")
     p.add_argument("--log-dir", default=None, help="TensorBoard + CSV logs (default: CKPT_logs/)")
     p.add_argument("--no-progress", action="store_true")
+    d = p.add_argument_group("distillation (--model sogmp_student)")
+    d.add_argument("--teacher", default=None, metavar="MODEL.pt", help="the SOGMP++ sampler to distil")
+    d.add_argument("--teacher-samples", type=int, default=16, help="samples per teacher rollout (targets)")
+    d.add_argument("--teacher-windows", type=int, default=1500, help="training windows with teacher targets")
+    d.add_argument("--horizon", type=int, default=6, help="rollout steps distilled")
+    d.add_argument("--std-weight", type=float, default=10.0, help="weight of the std term of the loss")
+    d.add_argument("--teacher-cache", default=None, metavar="NPZ",
+                   help="keep the teacher targets here and reuse them when nothing they depend on changed")
 
 
 def run(args) -> int:
@@ -49,6 +58,8 @@ def run(args) -> int:
     from ..learn.train import Trainer, TrainConfig
     if args.threads:
         torch.set_num_threads(args.threads)
+    if args.model == "sogmp_student":
+        return _distill(args)
     cfg = TrainConfig(model_type=args.model, data=list(args.data), weights=args.weight, val=args.val, out=args.out,
                       batch_size=args.batch_size, lr=args.lr, lr_final=args.lr_final,
                       decay_start=args.decay_start, weight_decay=args.weight_decay, epochs=args.epochs,
@@ -71,4 +82,30 @@ def run(args) -> int:
         print(f"exported {path} ({path.stat().st_size / 1e6:.1f} MB)")
     if trainer.world > 1:
         torch.distributed.destroy_process_group()
+    return 0
+
+
+def _distill(args) -> int:
+    from ..core.models import ModelLoadError
+    from ..data.dataset import DatasetError
+    from ..learn.distill import DistillConfig, Distiller
+    if not args.teacher:
+        print("sogmp train: --model sogmp_student needs --teacher MODEL.pt (a SOGMP++ file)", file=sys.stderr)
+        return 2
+    out = args.export or args.out
+    cfg = DistillConfig(teacher=args.teacher, data=list(args.data), weights=args.weight, val=args.val,
+                        out=out, windows=args.teacher_windows, val_windows=args.val_windows,
+                        teacher_samples=args.teacher_samples, horizon=args.horizon, steps=args.steps or 1000,
+                        batch_size=args.batch_size, lr=args.lr, lr_final=args.lr_final if args.lr_final is not None else args.lr,
+                        weight_decay=args.weight_decay, std_weight=args.std_weight, precision=args.precision,
+                        device="cpu" if args.device == "auto" else args.device, seed=args.seed,
+                        val_every=args.val_every, cache=args.teacher_cache)
+    try:
+        d = Distiller(cfg, progress=not args.no_progress)
+        d.fit(log_csv=Path(args.log_dir) / "log.csv" if args.log_dir else Path(out).with_name(Path(out).stem + "_log.csv"))
+    except (ValueError, OSError, ModelLoadError, DatasetError) as e:
+        print(f"sogmp train: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+    path = d.export(out)
+    print(f"exported {path} ({path.stat().st_size / 1e6:.1f} MB)")
     return 0

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import torch
 
 from .conversion import points_to_grid
-from .engines import make_engine
+from .engines import EngineError, make_engine
 from .grid import DEFAULT_GRID, GridSpec
 from .mapping import MapperConfig, local_map
 from .motion import compensate
@@ -68,7 +68,7 @@ def trivial_grid(name: str, last: torch.Tensor, local_map: torch.Tensor | None) 
 
 @dataclass
 class Prediction:
-    samples: torch.Tensor      # [B, S, X, Y] per-sample probability maps at t + n
+    samples: torch.Tensor      # [B, S, X, Y] per-sample probability maps at t + n (the student: its mean, S = 1)
     mean: torch.Tensor         # [B, X, Y]
     std: torch.Tensor          # [B, X, Y] (population std over the S samples)
     observation: Observation
@@ -109,6 +109,10 @@ class Predictor:
             self.model = self.model.to(memory_format=torch.channels_last)
         cfg = getattr(model, "cfg", None)
         self.use_map = bool(getattr(cfg, "use_map", False))
+        # the distilled student (core/models/student.py) predicts mean and std itself: no sampling
+        self.deterministic = bool(getattr(model, "deterministic_stats", False))
+        if self.deterministic and engine != "torch":
+            raise EngineError(f"engine {engine!r} runs the sampling models' graphs; the student runs on engine 'torch'")
         self.compensate = bool(getattr(cfg, "compensate", True))
         self.grid, self.mapper, self.history, self.dt = grid, mapper, history, dt
         self.precision = precision
@@ -140,7 +144,7 @@ class Predictor:
             obs = Observation(grids=torch.zeros((1, self.history, X, Y), device=self.device),
                               local_map=torch.zeros((1, X, Y), device=self.device) if self.use_map else None,
                               reference=torch.zeros((1, 3), device=self.device))
-            self.rollout(obs, horizon=3, num_samples=2, generator=torch.Generator().manual_seed(0))
+            self.rollout_stats(obs, horizon=3, num_samples=2, generator=torch.Generator().manual_seed(0))
         except Exception as e:  # noqa: BLE001 - fall back to eager, say why
             cell.eager_pointwise()
             self.compile_error = " ".join(f"{type(e).__name__}: {e}".split())[:300]
@@ -179,6 +183,24 @@ class Predictor:
         return eps.to(self.device)
 
     # ---------------------------------------------------------------- rollouts
+    @torch.no_grad()
+    def rollout_stats(self, obs: Observation, horizon: int, num_samples: int, generator: torch.Generator | None = None,
+                      return_steps: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, std) [B, X, Y] at step ``horizon`` (``return_steps``: [B, n, X, Y], every step): over
+        ``num_samples`` samples of :meth:`rollout`, or straight from a distilled student (which
+        ignores ``num_samples`` and ``generator``)."""
+        if self.deterministic:
+            with autocast_context(self.device, self.precision):
+                mean, std = self.model.rollout_stats(obs.grids, obs.local_map, horizon)
+            mean, std = mean.float(), std.float()
+            return (mean, std) if return_steps else (mean[:, -1], std[:, -1])
+        s = self.rollout(obs, horizon, num_samples, generator=generator, return_steps=True)   # [B, n, S, X, Y]
+        if not return_steps:
+            s = s[:, -1:]
+        mean = s.mean(2)
+        std = s.std(2, unbiased=False) if num_samples > 1 else torch.zeros_like(mean)
+        return (mean, std) if return_steps else (mean[:, 0], std[:, 0])
+
     @torch.no_grad()
     def rollout(self, obs: Observation, horizon: int, num_samples: int, eps: torch.Tensor | None = None,
                 generator: torch.Generator | None = None, return_steps: bool = False) -> torch.Tensor:
@@ -253,6 +275,11 @@ class Predictor:
         """``naive``: False (the fast exact rollout), True / "per-sample" (:meth:`rollout_naive`) or
         "authors" (:meth:`rollout_authors`); all give the same samples for the same generator."""
         obs = self.observe(ranges, layout, poses, velocities, horizon)
+        if self.deterministic:
+            if naive:
+                raise ValueError("the authors' / per-sample rollouts are the sampler's; the student has one pass")
+            mean, std = self.rollout_stats(obs, horizon, num_samples)
+            return Prediction(samples=mean[:, None], mean=mean, std=std, observation=obs)
         roll = (self.rollout_authors if naive == "authors" else self.rollout_naive if naive else self.rollout)
         samples = roll(obs, horizon, num_samples, generator=generator)
         mean = samples.mean(1)

@@ -102,7 +102,7 @@ def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32,
                     means = trivial_prediction(c.name, obs)[:, None].expand(-1, horizons, -1, -1)
                 else:
                     g = seeded_generator(seed, s)
-                    means = c.predictor.rollout(obs, horizons, samples, generator=g, return_steps=True).mean(2)
+                    means = c.predictor.rollout_stats(obs, horizons, samples, generator=g, return_steps=True)[0]
                 pairs = [(h, means[:, h - 1].float().cpu(), truth[:, h - 1]) for h in range(1, horizons + 1)]
             else:
                 pairs = []
@@ -114,7 +114,7 @@ def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32,
                         mean = trivial_prediction(c.name, obs)
                     else:
                         g = seeded_generator(seed, s * 1000 + h)       # same draws for every model
-                        mean = c.predictor.rollout(obs, h, samples, generator=g).mean(1)
+                        mean = c.predictor.rollout_stats(obs, h, samples, generator=g)[0]
                     pairs.append((h, mean.float().cpu(), truth.float().cpu()))
             for h, mean, truth in pairs:
                 v = values[c.name]

@@ -21,7 +21,8 @@ Thin ROS glue around two ROS-free pieces (see ``docs`` / docs/interfaces.md for 
   naming the file and what was expected, exit code 1. SIGINT stops it cleanly (exit code 0).
 
 Parameters (all read-only, declared with descriptions and ranges; defaults in config/predictor.yaml):
-``model_type`` (sogmp | sogmp++), ``model_path`` (empty: packaged model), ``num_samples`` 8 (1..256),
+``model_type`` (sogmp | sogmp++ | sogmp_nemc | sogmp_student: the distilled one-pass predictor of
+mean and std, core/models/student.py, which ignores ``num_samples``), ``model_path`` (empty: packaged model), ``num_samples`` 8 (1..256),
 ``horizon`` 6 (1..50), ``history`` 10 (1..100), ``dt`` 0.1 (0.01..2.0 s), ``device`` (auto | cpu | cuda),
 ``precision`` (fp32 | bf16 | fp16), ``compile`` false (torch.compile the gate arithmetic at start-up),
 ``engine`` (torch | onnxruntime | openvino: what runs the network, see core/engines.py; an engine that
@@ -53,7 +54,7 @@ import numpy as np
 
 from .common import StartupError, Throttle, declare_read_only, float_range, int_range, run_node, stamp_to_ns
 
-MODEL_TYPES = ("sogmp", "sogmp++", "sogmp_nemc")
+MODEL_TYPES = ("sogmp", "sogmp++", "sogmp_nemc", "sogmp_student")
 DEVICES = ("auto", "cpu", "cuda")
 PRECISIONS = ("fp32", "bf16", "fp16")
 ENGINES = ("torch", "onnxruntime", "openvino")
@@ -161,7 +162,7 @@ class PredictorNode(_Node):
             self.cfg = self._declare_parameters()
             c = self.cfg
             if c["model_type"] not in MODEL_TYPES:
-                raise StartupError(f"parameter model_type={c['model_type']!r}: expected sogmp or sogmp++")
+                raise StartupError(f"parameter model_type={c['model_type']!r}: expected one of {', '.join(MODEL_TYPES)}")
             if c["engine"] not in ENGINES:
                 raise StartupError(f"parameter engine={c['engine']!r}: expected one of {', '.join(ENGINES)}")
             dev, prec, note = choose_device(c["device"], c["precision"], torch.cuda.is_available(), c["engine"])
@@ -239,7 +240,7 @@ class PredictorNode(_Node):
     # ------------------------------------------------------------------ parameters
     def _declare_parameters(self) -> dict:
         spec = [  # name, default, description, extra descriptor fields
-            ("model_type", "sogmp++", "model architecture: sogmp | sogmp++", {"additional_constraints": "sogmp, sogmp++"}),
+            ("model_type", "sogmp++", "model architecture: sogmp | sogmp++ | sogmp_nemc | sogmp_student (distilled: one pass per step, num_samples unused)", {"additional_constraints": "sogmp, sogmp++, sogmp_nemc, sogmp_student"}),
             ("model_path", "", "model file (.pt); empty: the packaged model for model_type", {}),
             ("num_samples", 8, "future grids sampled per prediction (mean and std over them)", int_range(1, 256)),
             ("horizon", 6, "prediction horizon in steps of dt (6 x 0.1 s = 0.6 s ahead)", int_range(1, 50)),

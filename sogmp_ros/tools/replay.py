@@ -166,8 +166,8 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
         m_all = obs.local_map                          # scored as a trivial predictor for every model
         if not predictor.use_map:
             obs = Observation(grids=obs.grids, local_map=None, reference=obs.reference)
-        steps = predictor.rollout(obs, horizon, samples, generator=gen, return_steps=True)   # [1, n, S, X, Y]
-        mean_n, std_n = steps[0, -1].mean(0), steps[0, -1].std(0, unbiased=False)
+        means, stds = predictor.rollout_stats(obs, horizon, samples, generator=gen, return_steps=True)  # [1, n, X, Y]
+        mean_n, std_n = means[0, -1], stds[0, -1]
         ref = obs.reference[0].double().cpu().numpy()
         stamp_ns = int(w.stamps_ns[-1])
         writer.write("prediction/mean", mean_n, ref, "probability", odom_frame, stamp_ns, grid)
@@ -176,7 +176,7 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
             writer.write("prediction/input", obs.grids[0, -1], ref, "probability", odom_frame, stamp_ns, grid)
             if predictor.use_map:
                 writer.write("prediction/local_map", obs.local_map[0], ref, "probability", odom_frame, stamp_ns, grid)
-        records.append(Record(len(frames) - 1, stamp_ns, ref, steps[0].mean(1).half().cpu().numpy(),
+        records.append(Record(len(frames) - 1, stamp_ns, ref, means[0].half().cpu().numpy(),
                               std_n.half().cpu().numpy(), obs.grids[0, -1].half().cpu().numpy(),
                               m_all[0].half().cpu().numpy()))
 

@@ -1,4 +1,4 @@
-"""Networks (SOGMP, SOGMP++, SOGMP_NEMC) and their file format."""
+"""Networks (SOGMP, SOGMP++, SOGMP_NEMC; the distilled student) and their file format."""
 from .sogmp import (
     AUTHORS_PARAMETER_COUNTS,
     MODEL_TYPES,
@@ -10,10 +10,12 @@ from .sogmp import (
     loss_fn,
     num_parameters,
 )
-from .io import FORMAT, ModelLoadError, load_model, save_model
+from .student import STUDENT_TYPES, SOGMPStudent, StudentConfig, student_loss
+from .io import FORMAT, ModelLoadError, build_model, load_model, save_model
 
 __all__ = [
     "AUTHORS_PARAMETER_COUNTS", "MODEL_TYPES", "PAPER_PARAMETER_COUNTS", "SOGMP", "ConvLSTMCell",
     "ModelConfig", "kl_divergence", "loss_fn", "num_parameters",
-    "FORMAT", "ModelLoadError", "load_model", "save_model",
+    "STUDENT_TYPES", "SOGMPStudent", "StudentConfig", "student_loss",
+    "FORMAT", "ModelLoadError", "build_model", "load_model", "save_model",
 ]

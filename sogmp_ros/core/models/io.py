@@ -21,6 +21,7 @@ import torch
 
 from .sogmp import (AUTHORS_PARAMETER_COUNTS, PAPER_PARAMETER_COUNTS, SOGMP, ModelConfig,
                     num_parameters)
+from .student import STUDENT_TYPES, SOGMPStudent, StudentConfig
 
 FORMAT = "sogmp_ros/1"
 
@@ -42,8 +43,19 @@ def _jsonable(obj):
     raise TypeError(f"model card value of type {type(obj).__name__} is not JSON serialisable")
 
 
-def _architecture(model: SOGMP) -> dict:
+def build_model(config: dict):
+    """A fresh network for a stored config dict (the type picks the module); ValueError if invalid."""
+    if config.get("model_type") in STUDENT_TYPES:
+        return SOGMPStudent(StudentConfig.from_dict(config))
+    return SOGMP(ModelConfig.from_dict(config))
+
+
+def _architecture(model) -> dict:
     t = model.cfg.model_type
+    if t in STUDENT_TYPES:
+        return {"model_type": t, "parameters": num_parameters(model),
+                "note": "distilled SOGMP++ student (ours, sogmp_ros/core/models/student.py): "
+                        "one pass per step predicts the teacher's sample mean and std"}
     return {
         "model_type": t,
         "parameters": num_parameters(model),
@@ -113,13 +125,13 @@ def load_model(path, expected_type: str | None = None, device="cpu"):
         keys = sorted(map(str, payload))[:6]
         fail(f"format {payload.get('format')!r} (top-level keys {keys})")
     try:
-        cfg = ModelConfig.from_dict(dict(payload["config"]))
+        model = build_model(dict(payload["config"]))
     except Exception as e:
         fail(f"bad config ({_one_line(e)})")
+    cfg = model.cfg
     if expected_type is not None and cfg.model_type != expected_type:
         fail(f"model type is {cfg.model_type!r}")
 
-    model = SOGMP(cfg)
     state = payload.get("state_dict")
     if not isinstance(state, dict):
         fail("no state_dict")
