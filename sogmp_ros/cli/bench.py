@@ -29,7 +29,7 @@ from ..core.scan import HOKUYO_UTM30LX
 
 
 def add_arguments(p):
-    p.add_argument("--what", default="mapping,prediction", help="comma list: mapping, prediction, training, node")
+    p.add_argument("--what", default="mapping,prediction", help="comma list: mapping, prediction, training, node, soak")
     p.add_argument("--bag", default=None, help="node: bag to play into the node (default: the shipped demo bag)")
     p.add_argument("--scan-topic", default="/velodyne_2dscan", help="node: scan topic in --bag")
     p.add_argument("--odom-topic", default="/jackal_velocity_controller/odom", help="node: odometry topic in --bag")
@@ -37,6 +37,14 @@ def add_arguments(p):
     p.add_argument("--repeats", type=int, default=20, help="timed repetitions per figure (median reported)")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch default)")
     p.add_argument("--out", default=None, help="directory to write bench.json into")
+    s = p.add_argument_group("soak (--what soak): one node, a looping bag, minutes of wall time")
+    s.add_argument("--minutes", type=float, default=20.0, help="soak: wall-clock minutes")
+    s.add_argument("--scan-repeat", type=int, default=1, help="soak: send every scan k times 1/(10k) s apart (4: a 40 Hz lidar)")
+    s.add_argument("--model-type", default="sogmp++", help="soak: the node's model_type")
+    s.add_argument("--model", default="", help="soak: the node's model_path (empty: packaged)")
+    s.add_argument("--precision", default="fp32", help="soak: the node's precision")
+    s.add_argument("--compile", action="store_true", help="soak: the node's compile parameter")
+    s.add_argument("--samples", type=int, default=8, help="soak: the node's num_samples")
 
 
 def timeit(fn, repeats: int, warmup: int = 2) -> float:
@@ -235,6 +243,18 @@ def run(args) -> int:
                           for m in ("sogmp", "sogmp++")
                           for prec, comp in (("fp32", False), ("bf16", False), ("bf16", True))]
         report["node_bag"] = str(bag)
+    if "soak" in what:
+        from ..paths import demo_bag
+        from ..tools.soak import soak_node
+        bag = args.bag or demo_bag()
+        if bag is None:
+            print("sogmp bench: no --bag given and the demo bag data/demo_jackal.bag is missing", file=sys.stderr)
+            return 2
+        report["soak"] = soak_node(bag, args.scan_topic, args.odom_topic, minutes=args.minutes,
+                                   scan_repeat=args.scan_repeat,
+                                   params={"model_type": args.model_type, "model_path": args.model,
+                                           "precision": args.precision, "compile": args.compile,
+                                           "num_samples": args.samples, "horizon": 6})
     text = json.dumps(report, indent=2)
     print(text)
     if args.out:

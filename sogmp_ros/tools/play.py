@@ -38,9 +38,36 @@ def _to_ros(kind: str, m, LaserScan, Odometry):
     return out
 
 
+def _events(bag, scan_topic, odom_topic, scan_repeat: int, scan_period: float):
+    """(stamp s, kind, rclpy message) in time order; scans repeated as ``play`` describes."""
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import LaserScan
+    if scan_repeat == 1:
+        for m in iter_scan_odom(bag, scan_topic, odom_topic):
+            yield m.stamp, m.kind, _to_ros(m.kind, m.msg, LaserScan, Odometry)
+        return
+    events = []
+    for m in iter_scan_odom(bag, scan_topic, odom_topic):
+        events.append((m.stamp, m.kind, _to_ros(m.kind, m.msg, LaserScan, Odometry)))
+        if m.kind == "scan":
+            for k in range(1, scan_repeat):
+                copy = _to_ros(m.kind, m.msg, LaserScan, Odometry)
+                ns = copy.header.stamp.sec * 1_000_000_000 + copy.header.stamp.nanosec
+                ns += int(round(k * scan_period / scan_repeat * 1e9))
+                copy.header.stamp.sec, copy.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+                events.append((m.stamp + k * scan_period / scan_repeat, m.kind, copy))
+    events.sort(key=lambda e: e[0])
+    yield from events
+
+
 def play(bag, scan_topic="/scan", odom_topic="/odom", rate=1.0, loop=False, out_scan=None, out_odom=None,
-         max_loops: int | None = None, node=None, progress=False, wait_for_subscribers: float = 5.0) -> int:
+         max_loops: int | None = None, node=None, progress=False, wait_for_subscribers: float = 5.0,
+         scan_repeat: int = 1, scan_period: float = 0.1, until: float | None = None) -> int:
     """Publish; returns the number of messages sent. ``node``: an existing rclpy node (tests).
+
+    ``scan_repeat`` k > 1 makes a k times faster lidar out of a ``scan_period`` one: every scan is also
+    sent k - 1 more times, stamped (and timed) ``scan_period / k`` apart (the soak's 40 Hz stream).
+    ``until``: stop at this ``time.monotonic()``, mid-loop if need be.
 
     A new publisher is not yet matched with the subscribers (DDS discovery), so messages sent at once
     would be lost: wait up to ``wait_for_subscribers`` seconds for both topics to have one."""
@@ -50,6 +77,8 @@ def play(bag, scan_topic="/scan", odom_topic="/odom", rate=1.0, loop=False, out_
     from sensor_msgs.msg import LaserScan
     if rate <= 0:
         raise ValueError(f"rate must be > 0, got {rate}")
+    if scan_repeat < 1:
+        raise ValueError(f"scan_repeat must be >= 1, got {scan_repeat}")
     own = node is None
     if own:
         rclpy.init()
@@ -66,13 +95,15 @@ def play(bag, scan_topic="/scan", odom_topic="/odom", rate=1.0, loop=False, out_
     try:
         while True:
             t_bag0 = t_wall0 = None
-            for m in iter_scan_odom(bag, scan_topic, odom_topic):
+            for stamp, kind, msg in _events(bag, scan_topic, odom_topic, scan_repeat, scan_period):
                 if t_bag0 is None:
-                    t_bag0, t_wall0 = m.stamp, time.monotonic()
-                delay = t_wall0 + (m.stamp - t_bag0) / rate - time.monotonic()
+                    t_bag0, t_wall0 = stamp, time.monotonic()
+                if until is not None and time.monotonic() >= until:
+                    return sent
+                delay = t_wall0 + (stamp - t_bag0) / rate - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
-                pubs[m.kind].publish(_to_ros(m.kind, m.msg, LaserScan, Odometry))
+                pubs[kind].publish(msg)
                 sent += 1
             loops += 1
             if not loop or (max_loops is not None and loops >= max_loops):
