@@ -50,6 +50,13 @@ def test_trivial_predictors_are_exact_on_a_static_scene(tmp_path, frames):
     assert res["models"]["last-frame"]["targets"]["mean"] == res["models"]["last-frame"]["targets_true"]["mean"]
     assert res["models"]["last-frame"]["targets_true"]["mean"] == [1.0] * 3
     assert (out / "metrics.png").stat().st_size > 10_000
+    if frames == "shared":                         # the model's std reliability table, every cell counted
+        cal = res["calibration"]["sogmp:m"]
+        assert list(res["calibration"]) == ["sogmp:m"] and set(cal["horizons"]) == {"1", "2", "3"}
+        assert sum(cal["horizons"]["1"]["count"]) == 4 * 64 * 64
+        assert len((out / "calibration.csv").read_text().strip().splitlines()) == 1 + 3 * (len(cal["std_bins"]) - 1)
+    else:
+        assert "calibration" not in res
 
 
 def test_bad_model_and_data_are_one_line_errors(tmp_path, capsys):
@@ -99,3 +106,15 @@ def test_merge_joins_models_of_one_protocol_and_refuses_others(tmp_path, capsys)
     assert (tmp_path / "m" / "metrics.csv").exists()
     assert sogmp(["eval", "--merge", a, c, "--out", str(tmp_path / "x")]) == 2
     assert "different samples (32 vs 8)" in capsys.readouterr().err
+
+
+def test_std_calibration_by_hand():
+    from sogmp_ros.core.metrics import std_calibration
+    mean = torch.tensor([[0.9, 0.5], [0.1, 0.5]])
+    std = torch.tensor([[0.01, 0.4], [0.03, 0.25]])
+    truth = torch.tensor([[1.0, 0.0], [0.0, 1.0]])
+    c = std_calibration(mean, std, truth, edges=(0.0, 0.02, 0.05, 0.3, 0.5001))
+    assert c["count"].tolist() == [1, 1, 1, 1]              # one cell per bin: 0.01 | 0.03 | 0.25 | 0.4
+    assert c["abs_err"] == pytest.approx([0.1, 0.1, 0.5, 0.5])
+    assert c["sq_err"] == pytest.approx([0.01, 0.01, 0.25, 0.25])
+    assert c["occupied"].tolist() == [1, 0, 1, 0]

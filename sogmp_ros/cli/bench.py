@@ -91,7 +91,7 @@ def bench_training(repeats: int, batch: int = 16) -> dict:
     """Windows/s of one full training step as ``Trainer.train_step`` does it (the shared input
     pipeline, forward, BCE + KL, backward, Adam) for SOGMP and SOGMP++, fp32 vs bf16 autocast,
     channels-last, alternating in rounds; synthetic windows instead of a dataset (same shapes)."""
-    from ..core.models import SOGMP, ModelConfig, loss_fn
+    from ..core.models import SOGMP, ModelConfig, SOGMPStudent, loss_fn
     from ..core.pipeline import Predictor, autocast_context
     L = HOKUYO_UTM30LX
     r, p, v = synthetic_window(batch)
@@ -154,7 +154,11 @@ def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino"))
       batch, the ConvLSTM re-run over the whole window at every step; ``Predictor.rollout_authors``);
     - ``per-sample <precision>``: the same, one sample at a time (``rollout_naive``);
     - ``fast <engine>/<precision>``: the exact fast rollout (``Predictor.rollout``) on each engine:
-      torch eager, torch with the gate arithmetic compiled (``compiled``), onnxruntime, openvino.
+      torch eager, torch with the gate arithmetic compiled (``compiled``), onnxruntime, openvino;
+    - ``fast skip-head torch/<precision>`` (SOGMP++ only): the fast rollout of the network with the
+      full-resolution skip head (``ModelConfig.skip``), what the skip costs;
+    - ``student <engine>/<precision>`` (SOGMP++ only): the distilled one-pass student
+      (core/models/student.py) doing the same job: not exact, it predicts the mean and std directly.
 
     ``vs_authors_same_precision`` compares with ``authors`` at the variant's own precision (the
     like-with-like figure); ``vs_authors_fp32`` with the fp32 authors' run."""
@@ -189,6 +193,18 @@ def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino"))
                 except EngineError as e:
                     out["errors"][engine] = str(e)
 
+        students = {}
+        if mtype == "sogmp++":
+            torch.manual_seed(0)
+            student = SOGMPStudent()
+            skip = SOGMP(ModelConfig(model_type=mtype, skip=True))
+            for precision in ("fp32", "bf16"):
+                preds[f"skip-head torch/{precision}"] = Predictor(skip, precision=precision, device="cpu")
+                students[f"torch/{precision}"] = Predictor(student, precision=precision, device="cpu")
+                sc = Predictor(copy.deepcopy(student), precision=precision, device="cpu", compile=True)
+                if sc.compiled:
+                    students[f"compiled/{precision}"] = sc
+
         def job(pr, how):
             return lambda: pr.predict(r, L, p, v, horizon=6, num_samples=8,
                                       generator=torch.Generator().manual_seed(0), naive=how)
@@ -197,6 +213,7 @@ def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino"))
             jobs[f"authors {precision}"] = job(preds[f"torch/{precision}"], "authors")
             jobs[f"per-sample {precision}"] = job(preds[f"torch/{precision}"], True)
         jobs.update({f"fast {k}": job(pr, False) for k, pr in preds.items()})
+        jobs.update({f"student {k}": job(pr, False) for k, pr in students.items()})
         for fn in jobs.values():                                        # warm-up (oneDNN primitives, caches)
             fn()
         times = {k: [] for k in jobs}

@@ -222,6 +222,27 @@ def entropy(prob, normalize: bool = False) -> torch.Tensor:
     return h / math.log(2.0) if normalize else h
 
 
+# ---- calibration of the published std ---------------------------------------------------------
+STD_BINS = (0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.5001)
+
+
+def std_calibration(mean, std, target, edges=STD_BINS) -> dict[str, np.ndarray]:
+    """Cells binned by their predicted std (``edges``, sigma of values in [0, 1] is <= 0.5) -> per bin
+    sums over all cells of the batch: ``count``, ``abs_err`` (sum |mean - o|), ``sq_err`` (sum of the
+    Brier score (mean - o)^2) and ``occupied`` (sum o). Divide by ``count`` for the reliability table:
+    a useful std has the error growing with it. Sums, so batches and runs simply add."""
+    mean, target = _check_pair(mean, target)
+    std = _as_tensor(std).to(mean.dtype)
+    e = torch.as_tensor(edges, dtype=mean.dtype)
+    k = (torch.bucketize(std.reshape(-1).clamp(0, float(e[-1]) - 1e-6), e, right=True) - 1).clamp(0, len(e) - 2)
+    err = (mean - target).reshape(-1)
+    n = len(e) - 1
+    def total(w):
+        return torch.zeros(n, dtype=torch.float64).index_add_(0, k, w.double()).numpy()
+    return {"count": total(torch.ones_like(err)), "abs_err": total(err.abs()), "sq_err": total(err.square()),
+            "occupied": total(target.reshape(-1).to(mean.dtype))}
+
+
 # ---- summary statistics --------------------------------------------------------------------
 def mean_ci95(values, axis: int = 0):
     """Mean and 95% confidence half-width along ``axis``: t_{0.975, n-1} * s / sqrt(n).

@@ -86,6 +86,8 @@ def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32,
     layout = ScanLayout.from_meta(data.meta)
     contenders = [resolve(m, device, precision, engine) for m in models]
     values = {c.name: {k: np.zeros((len(idx), horizons)) for k in METRICS} for c in contenders}
+    # reliability of the published std, per horizon (shared frames, models only): M.std_calibration sums
+    calib = {c.name: [None] * horizons for c in contenders if not c.trivial and frames == "shared"}
     bar = tqdm(total=len(idx) * len(contenders), disable=not progress, desc="eval", unit="window")
     for s in range(0, len(idx), batch):
         chunk = idx[s:s + batch]
@@ -102,7 +104,11 @@ def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32,
                     means = trivial_prediction(c.name, obs)[:, None].expand(-1, horizons, -1, -1)
                 else:
                     g = seeded_generator(seed, s)
-                    means = c.predictor.rollout_stats(obs, horizons, samples, generator=g, return_steps=True)[0]
+                    means, stds = c.predictor.rollout_stats(obs, horizons, samples, generator=g, return_steps=True)
+                    for h in range(horizons):
+                        part = M.std_calibration(means[:, h].float().cpu(), stds[:, h].float().cpu(), truth[:, h])
+                        acc = calib[c.name]
+                        acc[h] = part if acc[h] is None else {k: acc[h][k] + v for k, v in part.items()}
                 pairs = [(h, means[:, h - 1].float().cpu(), truth[:, h - 1]) for h in range(1, horizons + 1)]
             else:
                 pairs = []
@@ -135,6 +141,29 @@ def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32,
             mean, ci = M.mean_ci95(arr, axis=0)
             out["models"][name][k] = {"mean": [round(float(x), 6) for x in mean],
                                       "ci95": [round(float(x), 6) for x in ci]}
+    if calib:
+        out["calibration"] = {name: calibration_table(per_h) for name, per_h in calib.items()}
+    return out
+
+
+def calibration_table(per_horizon: list[dict]) -> dict:
+    """Summed ``M.std_calibration`` per horizon -> {"std_bins": edges, "horizons": {h: per-bin count,
+    mean |error|, Brier, occupied rate}, "spearman_bins": rank correlation of bin order and error}."""
+    from scipy.stats import spearmanr
+    out = {"std_bins": [float(x) for x in M.STD_BINS], "horizons": {}}
+    for h, acc in enumerate(per_horizon, start=1):
+        if acc is None:
+            continue
+        n = acc["count"]
+        ok = n > 0
+        mae = np.where(ok, acc["abs_err"] / np.maximum(n, 1), np.nan)
+        rows = {"count": [int(x) for x in n], "mae": [round(float(x), 5) for x in mae],
+                "brier": [round(float(x), 5) for x in np.where(ok, acc["sq_err"] / np.maximum(n, 1), np.nan)],
+                "occupied_rate": [round(float(x), 5) for x in np.where(ok, acc["occupied"] / np.maximum(n, 1), np.nan)],
+                "brier_all": round(float(acc["sq_err"].sum() / max(n.sum(), 1)), 6)}
+        if ok.sum() >= 3:
+            rows["spearman_std_vs_error"] = round(float(spearmanr(np.arange(ok.sum()), mae[ok]).statistic), 3)
+        out["horizons"][str(h)] = rows
     return out
 
 
@@ -157,6 +186,8 @@ def merge_results(results: list[dict]) -> dict:
             if name in out["models"] and ms != out["models"][name]:
                 raise ValueError(f"model {name!r} appears twice with different results")
             out["models"][name] = ms
+        if r.get("calibration"):
+            out.setdefault("calibration", {}).update(r["calibration"])
     return out
 
 
@@ -172,6 +203,16 @@ def write_outputs(result: dict, out_dir) -> list[Path]:
             for k, d in ms.items():
                 for h, (m, c) in enumerate(zip(d["mean"], d["ci95"]), start=1):
                     w.writerow([name, k, h, m, c])
+    if result.get("calibration"):                  # reliability of the published std, one row per bin
+        with (out / "calibration.csv").open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["model", "horizon", "std_from", "std_to", "cells", "mean_abs_error", "brier", "occupied_rate"])
+            for name, tab in result["calibration"].items():
+                e = tab["std_bins"]
+                for h, rows in tab["horizons"].items():
+                    for b in range(len(e) - 1):
+                        w.writerow([name, h, e[b], e[b + 1], rows["count"][b], rows["mae"][b], rows["brier"][b],
+                                    rows["occupied_rate"][b]])
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
