@@ -7,44 +7,37 @@ compute time of one prediction, publish rate and windows dropped because inferen
 """
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 
 NAMESPACE = "/sogmp_bench"
 
 
-def bench_node(bag, scan_topic: str, odom_topic: str, model_type: str = "sogmp++", precision: str = "fp32",
-               compile: bool = False, loops: int = 2, num_samples: int = 8, horizon: int = 6) -> dict:
-    """Play ``bag`` ``loops`` times into a fresh predictor node; returns its ``stats()`` + settings."""
+@contextlib.contextmanager
+def spinning_predictor(params: dict, namespace: str = NAMESPACE, io_name: str = "sogmp_bench_io"):
+    """A predictor node with ``params`` and a feeder node ``io`` in ``namespace`` on a private context,
+    spun in a thread -> yields (node, io); on exit the inference thread is joined and all is shut down."""
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
     from ..nodes.predictor import PredictorNode
-    from .play import play
 
     ctx = Context()
     rclpy.init(context=ctx)
-    params = {"model_type": model_type, "precision": precision, "compile": compile, "device": "cpu",
-              "num_samples": num_samples, "horizon": horizon}
-    t0 = time.perf_counter()
     node = io = ex = spin = None
     try:
-        node = PredictorNode(context=ctx, namespace=NAMESPACE,
+        node = PredictorNode(context=ctx, namespace=namespace,
                              parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
-        startup_s = time.perf_counter() - t0
-        compiled = node.predictor.compiled
-        io = rclpy.create_node("sogmp_bench_io", context=ctx, namespace=NAMESPACE)
+        io = rclpy.create_node(io_name, context=ctx, namespace=namespace)
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         ex.add_node(io)
         spin = threading.Thread(target=ex.spin, daemon=True)
         spin.start()
-        play(bag, scan_topic, odom_topic, loop=True, max_loops=loops, out_scan=f"{NAMESPACE}/scan",
-             out_odom=f"{NAMESPACE}/odom", node=io)
-        time.sleep(0.5)                                     # let the last window finish
-        stats = node.stats()
+        yield node, io
     finally:
         if node is not None:
             node.close()                                    # stops and joins the inference thread
@@ -56,5 +49,22 @@ def bench_node(bag, scan_topic: str, odom_topic: str, model_type: str = "sogmp++
             if n is not None:
                 n.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+def bench_node(bag, scan_topic: str, odom_topic: str, model_type: str = "sogmp++", precision: str = "fp32",
+               compile: bool = False, loops: int = 2, num_samples: int = 8, horizon: int = 6) -> dict:
+    """Play ``bag`` ``loops`` times into a fresh predictor node; returns its ``stats()`` + settings."""
+    from .play import play
+
+    params = {"model_type": model_type, "precision": precision, "compile": compile, "device": "cpu",
+              "num_samples": num_samples, "horizon": horizon}
+    t0 = time.perf_counter()
+    with spinning_predictor(params) as (node, io):
+        startup_s = time.perf_counter() - t0
+        compiled = node.predictor.compiled
+        play(bag, scan_topic, odom_topic, loop=True, max_loops=loops, out_scan=f"{NAMESPACE}/scan",
+             out_odom=f"{NAMESPACE}/odom", node=io)
+        time.sleep(0.5)                                     # let the last window finish
+        stats = node.stats()
     return {**params, "startup_s": round(startup_s, 1), "compiled": compiled,
             **{k: (round(v, 1) if isinstance(v, float) else v) for k, v in stats.items()}}

@@ -36,29 +36,14 @@ def _percentiles(x) -> dict:
 def soak_node(bag, scan_topic: str, odom_topic: str, minutes: float = 20.0, scan_repeat: int = 1,
               params: dict | None = None, sample_every: float = 60.0, progress: bool = True) -> dict:
     """Feed ``bag`` in a loop into a fresh predictor node with ``params`` for ``minutes``."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
     from tqdm import tqdm
 
-    from ..nodes.predictor import PredictorNode
+    from .node_bench import spinning_predictor
     from .play import play
 
     params = {"device": "cpu", **(params or {})}
-    ctx = Context()
-    rclpy.init(context=ctx)
-    node = io = ex = spin = feeder = None
     lat, comp, seen, memory = [], [], set(), []
-    try:
-        node = PredictorNode(context=ctx, namespace=NAMESPACE,
-                             parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
-        io = rclpy.create_node("sogmp_soak_io", context=ctx, namespace=NAMESPACE)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
-        ex.add_node(io)
-        spin = threading.Thread(target=ex.spin, daemon=True)
-        spin.start()
+    with spinning_predictor(params, NAMESPACE, "sogmp_soak_io") as (node, io):
         t_start = time.monotonic()
         until = t_start + 60.0 * minutes
         sent = {}
@@ -97,17 +82,6 @@ def soak_node(bag, scan_topic: str, odom_topic: str, minutes: float = 20.0, scan
         counts = dict(node.counts)
         stats = node.stats()
         rss_end = rss_mb()
-    finally:
-        if node is not None:
-            node.close()
-        if ex is not None:
-            ex.shutdown(timeout_sec=2.0)
-        if spin is not None:
-            spin.join(timeout=5.0)
-        for n in (io, node):
-            if n is not None:
-                n.destroy_node()
-        rclpy.try_shutdown(context=ctx)
     errors = {k: v for k, v in counts.items() if k.endswith("_error")}
     return {
         "bag": str(bag), "minutes": minutes, "wall_s": round(wall, 1), "scan_repeat": scan_repeat,

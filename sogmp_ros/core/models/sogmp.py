@@ -99,17 +99,22 @@ class ModelConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "ModelConfig":
-        """Inverse of ``dataclasses.asdict``: checks keys and that the derived flags agree."""
-        init_names = {f.name for f in fields(cls) if f.init}
-        derived = {f.name for f in fields(cls) if not f.init}
-        unknown = set(d) - init_names - derived
-        if unknown:
-            raise ValueError(f"unknown config keys {sorted(unknown)}")
-        cfg = cls(**{k: v for k, v in d.items() if k in init_names})
-        for k in derived & set(d):
-            if d[k] != getattr(cfg, k):
-                raise ValueError(f"config {k}={d[k]!r} disagrees with model_type {cfg.model_type!r}")
-        return cfg
+        return config_from_dict(cls, d)
+
+
+def config_from_dict(cls, d: dict):
+    """Inverse of ``dataclasses.asdict`` for a model config dataclass ``cls``: checks the keys and that
+    the derived (``init=False``) flags agree with what ``model_type`` implies."""
+    init_names = {f.name for f in fields(cls) if f.init}
+    derived = {f.name for f in fields(cls) if not f.init}
+    unknown = set(d) - init_names - derived
+    if unknown:
+        raise ValueError(f"unknown config keys {sorted(unknown)}")
+    cfg = cls(**{k: v for k, v in d.items() if k in init_names})
+    for k in derived & set(d):
+        if d[k] != getattr(cfg, k):
+            raise ValueError(f"config {k}={d[k]!r} disagrees with model_type {cfg.model_type!r}")
+    return cfg
 
 
 def lstm_pointwise(gates, c, hidden: int):

@@ -24,13 +24,13 @@ Shapes: B batch, T frames, grid 64 x 64 (indexed [i, j], see ``core/grid.py``).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from .sogmp import ConvLSTMCell
+from .sogmp import ConvLSTMCell, config_from_dict
 
 STUDENT_TYPES = ("sogmp_student",)
 
@@ -55,16 +55,7 @@ class StudentConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "StudentConfig":
-        init_names = {f.name for f in fields(cls) if f.init}
-        derived = {f.name for f in fields(cls) if not f.init}
-        unknown = set(d) - init_names - derived
-        if unknown:
-            raise ValueError(f"unknown config keys {sorted(unknown)}")
-        cfg = cls(**{k: v for k, v in d.items() if k in init_names})
-        for k in derived & set(d):
-            if d[k] != getattr(cfg, k):
-                raise ValueError(f"config {k}={d[k]!r} disagrees with model_type {cfg.model_type!r}")
-        return cfg
+        return config_from_dict(cls, d)
 
 
 class StatsHead(nn.Module):
