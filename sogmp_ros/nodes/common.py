@@ -111,3 +111,26 @@ def run_node(make_node, node_name: str, args=None, fatal=(StartupError,), on_sto
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def occupancy_grid_msg(g, frame_id: str, stamp) -> "nav_msgs.msg.OccupancyGrid":  # noqa: F821
+    """A core ``GridMessage`` -> nav_msgs/OccupancyGrid in ``frame_id``; ``stamp``: builtin_interfaces
+    Time or integer nanoseconds. The origin's yaw becomes its quaternion (0 -> identity)."""
+    import array
+
+    import numpy as np
+    from builtin_interfaces.msg import Time
+    from nav_msgs.msg import OccupancyGrid
+
+    from ..core.transforms import yaw_to_quaternion
+    msg = OccupancyGrid()
+    msg.header.frame_id = frame_id
+    msg.header.stamp = Time(sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000) if isinstance(stamp, int) else stamp
+    msg.info.map_load_time = msg.header.stamp
+    msg.info.resolution = float(g.resolution)
+    msg.info.width, msg.info.height = int(g.width), int(g.height)
+    msg.info.origin.position.x, msg.info.origin.position.y = float(g.origin_x), float(g.origin_y)
+    o = msg.info.origin.orientation
+    o.x, o.y, o.z, o.w = yaw_to_quaternion(g.origin_yaw)
+    msg.data = array.array("b", np.asarray(g.data).astype(np.int8).tobytes())
+    return msg

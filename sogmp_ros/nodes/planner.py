@@ -27,7 +27,6 @@ field of :class:`~sogmp_ros.planner.dwa.DWAConfig` and :class:`~sogmp_ros.planne
 """
 from __future__ import annotations
 
-import array
 import math
 import sys
 import time
@@ -37,7 +36,8 @@ import numpy as np
 
 from ..planner.costmap import MODES, CostmapBuilder, CostmapConfig
 from ..planner.dwa import DWAConfig, DWAPlanner
-from .common import StartupError, declare_read_only, float_range, int_range, run_node, stamp_seconds
+from .common import (StartupError, declare_read_only, float_range, int_range, occupancy_grid_msg, run_node,
+                     stamp_seconds)
 
 NODE_NAME = "sogmp_planner"
 
@@ -109,7 +109,7 @@ class PlannerNode(_Node):
         self.mode = p["mode"]
         self.builder = CostmapBuilder(self.costmap_cfg, self.mode)
         self.planner = DWAPlanner(self.dwa_cfg)
-        self._Twist, self._OccupancyGrid = Twist, OccupancyGrid
+        self._Twist = Twist
         self.odom = None      # (pose [3], vel [2], frame_id, receipt s)
         self.scan = None      # (ranges, angles, range_min, range_max, stamp s, receipt s)
         self.grids = {"mean": None, "std": None}   # name -> (GridMessage, stamp s, frame_id)
@@ -286,17 +286,7 @@ class PlannerNode(_Node):
             self.state = "driving"
 
     def _costmap_msg(self, cm, frame: str):
-        g = cm.to_grid_message()
-        msg = self._OccupancyGrid()
-        msg.header.frame_id = frame
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.info.map_load_time = msg.header.stamp
-        msg.info.resolution = float(g.resolution)
-        msg.info.width, msg.info.height = int(g.width), int(g.height)
-        msg.info.origin.position.x, msg.info.origin.position.y = float(g.origin_x), float(g.origin_y)
-        msg.info.origin.orientation.w = 1.0
-        msg.data = array.array("b", g.data.astype(np.int8).tobytes())
-        return msg
+        return occupancy_grid_msg(cm.to_grid_message(), frame, self.get_clock().now().to_msg())
 
 
 def main(args=None) -> int:

@@ -41,7 +41,6 @@ engine other than torch, ``auto`` is the CPU.
 """
 from __future__ import annotations
 
-import array
 import statistics
 import sys
 import threading
@@ -52,7 +51,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .common import StartupError, Throttle, declare_read_only, float_range, int_range, run_node, stamp_to_ns
+from .common import (StartupError, Throttle, declare_read_only, float_range, int_range, occupancy_grid_msg,
+                     run_node, stamp_to_ns)
 
 MODEL_TYPES = ("sogmp", "sogmp++", "sogmp_nemc", "sogmp_student")
 DEVICES = ("auto", "cpu", "cuda")
@@ -210,7 +210,7 @@ class PredictorNode(_Node):
         self._last_warning = ""
         self._odom_frame = "odom"
         self._last_stats_log = time.monotonic()
-        self._OccupancyGrid, self._DiagnosticArray = OccupancyGrid, DiagnosticArray
+        self._DiagnosticArray = DiagnosticArray
 
         grid_qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -362,22 +362,7 @@ class PredictorNode(_Node):
                 self.pub_map.publish(self._grid_msg(to_grid_message(obs.local_map[0], ref, self.grid), job.frame_id, stamp_ns))
 
     def _grid_msg(self, g, frame_id: str, stamp_ns: int):
-        """A core GridMessage -> nav_msgs/OccupancyGrid in ``frame_id`` stamped ``stamp_ns``."""
-        from builtin_interfaces.msg import Time
-
-        from ..core.transforms import yaw_to_quaternion
-        msg = self._OccupancyGrid()
-        msg.header.frame_id = frame_id
-        msg.header.stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
-        msg.info.map_load_time = msg.header.stamp
-        msg.info.resolution = float(g.resolution)
-        msg.info.width, msg.info.height = int(g.width), int(g.height)
-        msg.info.origin.position.x, msg.info.origin.position.y = float(g.origin_x), float(g.origin_y)
-        qx, qy, qz, qw = yaw_to_quaternion(g.origin_yaw)
-        o = msg.info.origin.orientation
-        o.x, o.y, o.z, o.w = qx, qy, qz, qw
-        msg.data = array.array("b", g.data.astype(np.int8).tobytes())
-        return msg
+        return occupancy_grid_msg(g, frame_id, stamp_ns)
 
     # ------------------------------------------------------------------ reporting
     def stats(self) -> dict:
