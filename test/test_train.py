@@ -154,5 +154,6 @@ def test_init_adds_a_zero_skip_head_to_a_model_without_one(tiny_dataset, tmp_pat
     warm.fit()
     assert warm.model.skip.net[-1].weight.abs().sum() > 0
     assert load_model(warm.export(tmp_path / "s.pt"))[0].cfg.skip
-    with pytest.raises(ValueError, match="differs from the one trained here"):
-        Trainer(cfg(tiny_dataset, tmp_path / "x.ckpt", init=str(tmp_path / "s.pt")), progress=False)  # skip -> none
+    again = Trainer(cfg(tiny_dataset, tmp_path / "x.ckpt", init=str(tmp_path / "s.pt")), progress=False)
+    assert again.model.cfg.skip                                          # --init of a skip model keeps the head
+    assert torch.equal(again.model.skip.net[-1].weight, load_model(tmp_path / "s.pt")[0].skip.net[-1].weight)

@@ -163,7 +163,9 @@ class Trainer:
         if cfg.batch_size % self.world:
             raise ValueError(f"batch size {cfg.batch_size} is not divisible by the {self.world} ranks")
         torch.manual_seed(cfg.seed)                                  # same initial weights on every rank
-        self.model = SOGMP(ModelConfig(model_type=cfg.model_type, beta=cfg.beta, skip=cfg.skip)).to(self.device)
+        # a warm start from a model with the skip head keeps it (--skip adds one to a model without)
+        skip = cfg.skip or bool(cfg.init and getattr(self._init_config(cfg.init), "skip", False))
+        self.model = SOGMP(ModelConfig(model_type=cfg.model_type, beta=cfg.beta, skip=skip)).to(self.device)
         if self.device.type == "cpu":   # oneDNN convolutions are ~1.4x faster in NHWC (measured, bf16)
             self.model = self.model.to(memory_format=torch.channels_last)
         self.pred = Predictor(self.model, device=self.device, precision="fp32")  # data path in fp32
@@ -250,6 +252,11 @@ class Trainer:
         self.step, self.epoch, self.pos = ck["step"], ck["epoch"], ck["pos"]
         self.best_val, self.history = ck["best_val"], ck["history"]
         torch.set_rng_state(ck["rng_torch"])
+
+    @staticmethod
+    def _init_config(path):
+        from ..core.models import load_model
+        return load_model(path)[0].cfg
 
     def init_from(self, path: str | Path) -> dict:
         """Warm start from a shipped model (``save_model`` file): its weights, nothing else; the
