@@ -91,7 +91,7 @@ def bench_training(repeats: int, batch: int = 16) -> dict:
     """Windows/s of one full training step as ``Trainer.train_step`` does it (the shared input
     pipeline, forward, BCE + KL, backward, Adam) for SOGMP and SOGMP++, fp32 vs bf16 autocast,
     channels-last, alternating in rounds; synthetic windows instead of a dataset (same shapes)."""
-    from ..core.models import SOGMP, ModelConfig, SOGMPStudent, loss_fn
+    from ..core.models import SOGMP, ModelConfig, loss_fn
     from ..core.pipeline import Predictor, autocast_context
     L = HOKUYO_UTM30LX
     r, p, v = synthetic_window(batch)
@@ -165,7 +165,7 @@ def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino"))
     import copy
 
     from ..core.engines import EngineError
-    from ..core.models import SOGMP, ModelConfig
+    from ..core.models import SOGMP, ModelConfig, SOGMPStudent
     from ..core.pipeline import Predictor
     L = HOKUYO_UTM30LX
     r, p, v = synthetic_window(1)
