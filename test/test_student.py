@@ -73,6 +73,9 @@ def test_predictor_runs_the_student_and_refuses_what_it_cannot(tmp_path):
         pred.predict(r, L, p, v, horizon=3, num_samples=8, naive="authors")
     with pytest.raises(EngineError, match="engine 'torch'"):
         Predictor(loaded, engine="onnxruntime")
+    from sogmp_ros.core.engines import export_onnx
+    with pytest.raises(EngineError, match="no exported graphs"):
+        export_onnx(loaded, tmp_path / "onnx")
     assert StudentConfig.from_dict(dict(card["config"])) == loaded.cfg
 
 

@@ -171,6 +171,9 @@ def onnx_graphs(model) -> dict[str, bytes]:
 def export_onnx(model, out_dir, card: dict | None = None) -> list[Path]:
     """Write ``convlstm_step.onnx``, ``encode.onnx``, ``decode.onnx`` and ``sogmp_onnx.json`` (inputs,
     outputs, shapes, opset, how to run the rollout, the model card) into ``out_dir``; -> the paths."""
+    if getattr(model, "deterministic_stats", False):
+        raise EngineError(f"model type {model.cfg.model_type!r} has no exported graphs yet: export works for "
+                          "the sampling models (sogmp, sogmp++, sogmp_nemc)")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cfg = model.cfg
