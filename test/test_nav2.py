@@ -114,8 +114,8 @@ def test_unknown_only_outside_the_prediction_and_the_rotated_grid_would_miss(gri
     wx, wy = world(3.08, 0.88)
     col = math.floor((wx - mean.origin_x) / mean.resolution)
     row = math.floor((wy - mean.origin_y) / mean.resolution)
-    if 0 <= col < mean.width and 0 <= row < mean.height:
-        assert mean.data[row * mean.width + col] == 0
+    # (origin (5.2, -1.0), yaw pi/2 ignored): column floor((1.12 - 5.2) / 0.1) = -41, off the grid
+    assert (col, row) == (-41, 30) and not 0 <= col < mean.width
     assert mean.origin_yaw == pytest.approx(math.pi / 2)
 
 

@@ -20,13 +20,14 @@ import hashlib
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from ..core.models import SOGMPStudent, StudentConfig, load_model, num_parameters, save_model, student_loss
+from ..core.models import (SOGMPStudent, StudentConfig, load_model, num_parameters, save_model, stats_from_logits,
+                           student_loss)
 from ..core.pipeline import Predictor, autocast_context
 from .train import OBSERVED, Windows
 
@@ -55,7 +56,6 @@ class DistillConfig:
     val_every: int = 250
     cache: str | None = None
     chunk: int = 8                               # windows per teacher rollout call
-    extra: dict = field(default_factory=dict)
 
 
 def draw_windows(windows: Windows, n: int, seed: int) -> np.ndarray:
@@ -157,7 +157,7 @@ class Distiller:
             with autocast_context(self.device, self.cfg.precision):
                 a, b = self.model.rollout_stats(grids, m, self.cfg.horizon, return_logits=True)
             loss, bce, se = student_loss(a, b, tm, ts, self.cfg.std_weight)
-            mu, sd = self.model.rollout_stats(grids, m, self.cfg.horizon)
+            mu, sd = stats_from_logits(a, b)                    # the same rollout, not run twice
             for k, v in (("loss", loss), ("bce", bce), ("std_se", se)):
                 tot[k] += float(v) * len(idx)
             tot["mean_mae"] += float((mu - tm).abs().mean()) * len(idx)
@@ -226,6 +226,5 @@ class Distiller:
                          "std_weight": c.std_weight, "precision": c.precision, "seed": c.seed,
                          "seconds": round(getattr(self, "seconds", 0.0), 1)},
             "validation": {"val": c.val or c.data[0], "windows": int(len(self.va["grids"])), "history": self.history},
-            **c.extra,
         }
         return save_model(path or c.out, self.model, card)

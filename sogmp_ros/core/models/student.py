@@ -58,6 +58,13 @@ class StudentConfig:
         return config_from_dict(cls, d)
 
 
+def stats_from_logits(a, b, eps: float = 0.0):
+    """Head logits (a, b) -> (mean, std): mu = sigmoid(a), sigma = sigmoid(b) sqrt(mu (1 - mu))
+    (``eps`` keeps the sqrt's gradient finite in training)."""
+    mu = torch.sigmoid(a)
+    return mu, torch.sigmoid(b) * torch.sqrt((mu * (1 - mu)).clamp_min(eps))
+
+
 class StatsHead(nn.Module):
     """cat[h, m] [B,33,64,64] -> (mean logit a, std logit b) [B,2,64,64]."""
 
@@ -102,10 +109,7 @@ class SOGMPStudent(nn.Module):
                              f"B={h.shape[0]}, got {None if m is None else list(m.shape)}")
         ab = self.head(torch.cat([h, m.reshape(h.shape[0], 1, *h.shape[-2:]).to(h.dtype)], 1)).float()
         a, b = ab[:, 0], ab[:, 1]                                  # [B,H,W] each, fp32
-        if return_logits:
-            return a, b
-        mu = torch.sigmoid(a)
-        return mu, torch.sigmoid(b) * torch.sqrt((mu * (1 - mu)).clamp_min(0))
+        return (a, b) if return_logits else stats_from_logits(a, b)
 
     def rollout_stats(self, frames, m, horizon: int, return_logits: bool = False):
         """frames [B,T,H,W] (oldest first), m [B,H,W] -> (mean, std) [B,n,H,W] for steps 1..n
@@ -123,10 +127,7 @@ class SOGMPStudent(nn.Module):
             if k + 1 < horizon:                                     # feed the predicted mean back
                 state = self.cell(torch.sigmoid(a).unsqueeze(1).to(state[0].dtype), state)
         a, b = torch.stack(out_a, 1), torch.stack(out_b, 1)
-        if return_logits:
-            return a, b
-        mu = torch.sigmoid(a)
-        return mu, torch.sigmoid(b) * torch.sqrt((mu * (1 - mu)).clamp_min(0))
+        return (a, b) if return_logits else stats_from_logits(a, b)
 
 
 def student_loss(a, b, teacher_mean, teacher_std, std_weight: float = 10.0):
@@ -137,7 +138,6 @@ def student_loss(a, b, teacher_mean, teacher_std, std_weight: float = 10.0):
         a, b, tm, ts = a.float(), b.float(), teacher_mean.float(), teacher_std.float()
         norm = a.shape[0] * a.shape[1]
         bce = F.binary_cross_entropy_with_logits(a, tm, reduction="sum") / norm
-        mu = torch.sigmoid(a)
-        sigma = torch.sigmoid(b) * torch.sqrt((mu * (1 - mu)).clamp_min(1e-12))
+        sigma = stats_from_logits(a, b, eps=1e-12)[1]
         se = (sigma - ts).square().sum() / norm
         return bce + std_weight * se, bce, se
