@@ -118,3 +118,58 @@ def test_std_calibration_by_hand():
     assert c["abs_err"] == pytest.approx([0.1, 0.1, 0.5, 0.5])
     assert c["sq_err"] == pytest.approx([0.01, 0.01, 0.25, 0.25])
     assert c["occupied"].tolist() == [1, 0, 1, 0]
+
+
+def test_shards_merge_to_the_unsharded_run_and_a_stopped_run_resumes(tmp_path, monkeypatch):
+    from sogmp_ros.learn import evaluate as E
+    # the robot drives at 0.5 m/s towards the wall and starts to turn: every window is different
+    ang = -math.pi / 2 + np.arange(N) * (math.pi / (N - 1))
+    t = np.arange(30)
+    poses = np.stack([0.05 * t, np.zeros(30), 0.01 * t * t / 2], 1).astype(np.float32)
+    scans = np.stack([np.where(np.cos(ang + p[2]) > 0.2, (4.05 - p[0]) / np.maximum(np.cos(ang + p[2]), 1e-6),
+                               np.inf) for p in poses]).astype(np.float32)
+    meta = {"angle_min": -math.pi / 2, "angle_increment": math.pi / (N - 1), "num_beams": N, "range_min": 0.1,
+            "range_max": 30.0, "dt": 0.1, "splits": {"train": [], "val": [], "test": [0]}}
+    vel = np.stack([np.full(30, 0.5), 0.1 * t], 1).astype(np.float32)
+    data = write_dataset(tmp_path / "moving", scans, poses, vel, t * 0.1, np.zeros(30, np.int32), meta)
+    torch.manual_seed(0)
+    model = str(save_model(tmp_path / "m.pt", SOGMP(ModelConfig(model_type="sogmp")), {}))
+    args = ["--data", str(data), "--model", model, "last-frame", "--horizons", "3", "--samples", "3",
+            "--batch", "4", "--no-progress"]
+    assert sogmp(["eval", *args, "--out", str(tmp_path / "full")]) == 0
+    for k in (0, 1):
+        assert sogmp(["eval", *args, "--shard", f"{k}/2", "--out", str(tmp_path / f"s{k}")]) == 0
+    s0 = json.loads((tmp_path / "s0" / "metrics.json").read_text())
+    assert s0["shard"] == [0, 2] and s0["windows"] == 18                 # 5 chunks of 4: shard 0 has 3 of them
+    assert len(E.load_per_window(tmp_path / "s0")["_per_window"]["positions"]) == 10
+    assert sogmp(["eval", "--merge", str(tmp_path / "s1"), str(tmp_path / "s0"), "--out", str(tmp_path / "m")]) == 0
+    full = json.loads((tmp_path / "full" / "metrics.json").read_text())
+    merged = json.loads((tmp_path / "m" / "metrics.json").read_text())
+    assert merged["models"] == full["models"] and merged["calibration"] == full["calibration"]
+    a, b = (E.load_per_window(tmp_path / d)["_per_window"]["values"] for d in ("full", "m"))
+    for name in a:
+        for k in a[name]:
+            assert np.array_equal(a[name][k], b[name][k], equal_nan=True)
+    assert np.unique(a["last-frame"]["wmse"][:, 0]).size > 5             # the windows differ
+    assert "shard" not in merged and merged["windows"] == 18
+    # one shard twice is refused
+    assert sogmp(["eval", "--merge", str(tmp_path / "s0"), str(tmp_path / "s0"), "--out", str(tmp_path / "x")]) == 2
+
+    # a run stopped after two chunks resumes with the three it had not done, and ends where the full run does
+    calls, real = [], E._score_pairs
+
+    def stop_after_two(*a, **k):
+        calls.append(a[6])                                            # the chunk start
+        if len(set(calls)) > 2:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+    monkeypatch.setattr(E, "_score_pairs", stop_after_two)
+    assert sogmp(["eval", *args, "--resume", "--out", str(tmp_path / "r")]) != 0      # "interrupted"
+    assert len(set(calls)) == 3
+    monkeypatch.setattr(E, "_score_pairs", lambda *a, **k: (calls.append(a[6]), real(*a, **k))[1])
+    calls.clear()
+    assert sogmp(["eval", *args, "--resume", "--out", str(tmp_path / "r")]) == 0
+    assert sorted(set(calls)) == [8, 12, 16]
+    assert json.loads((tmp_path / "r" / "metrics.json").read_text())["models"] == full["models"]
+    # the state of other settings is not mixed in
+    assert sogmp(["eval", *args[:-1], "--samples", "2", "--resume", "--out", str(tmp_path / "r")]) == 2

@@ -118,8 +118,31 @@ def test_distillation_targets_cache_and_learning(tiny_dataset, tmp_path, monkeyp
     card = load_model(path, expected_type="sogmp_student")[1]
     assert card["training"]["teacher_samples"] == 3 and card["training"]["steps"] == 30
     assert card["teacher"]["path"] == str(teacher)
+    assert card["training"]["started_from"].startswith("teacher's ConvLSTM cell")
     # a second run with the same settings reads the cache instead of rolling the teacher out again
     monkeypatch.setattr(D, "teacher_targets", lambda *a, **k: pytest.fail("targets recomputed"))
     d2 = D.Distiller(cfg, progress=False)
     d2.targets()
     assert np.array_equal(d2.tr["mean"], d.tr["mean"])
+
+
+def test_distiller_starts_from_the_teacher_cell_or_a_student(tiny_dataset, tmp_path):  # noqa: F811
+    from sogmp_ros.learn import distill as D
+    teacher = tmp_path / "teacher.pt"
+    tm = sharp_model("sogmp++").eval()
+    save_model(teacher, tm, {})
+    base = dict(teacher=str(teacher), data=[str(tiny_dataset)], out=str(tmp_path / "s.pt"), windows=4,
+                val_windows=2, teacher_samples=2, horizon=2, steps=1, batch_size=2, precision="fp32",
+                teacher_precision="fp32")
+    d = D.Distiller(D.DistillConfig(**base), progress=False)
+    w_t = load_model(teacher)[0].cell.conv.weight
+    assert torch.equal(d.model.cell.conv.weight, w_t)                 # the teacher's cell (fp16 round trip)
+    fresh = D.Distiller(D.DistillConfig(**base, init_cell=False), progress=False)
+    assert not torch.allclose(fresh.model.cell.conv.weight, w_t)
+    student = tmp_path / "student.pt"
+    save_model(student, fresh.model, {})
+    warm = D.Distiller(D.DistillConfig(**base, init=str(student)), progress=False)
+    assert warm.started_from == f"student {student}"
+    assert torch.allclose(warm.model.head.net[0].weight, fresh.model.head.net[0].weight, atol=1e-3)
+    with pytest.raises(ModelLoadError):                                 # a sampler is not a student
+        D.Distiller(D.DistillConfig(**base, init=str(teacher)), progress=False)

@@ -157,3 +157,25 @@ def test_init_adds_a_zero_skip_head_to_a_model_without_one(tiny_dataset, tmp_pat
     again = Trainer(cfg(tiny_dataset, tmp_path / "x.ckpt", init=str(tmp_path / "s.pt")), progress=False)
     assert again.model.cfg.skip                                          # --init of a skip model keeps the head
     assert torch.equal(again.model.skip.net[-1].weight, load_model(tmp_path / "s.pt")[0].skip.net[-1].weight)
+
+
+def test_ssim_term_is_added_and_sharpens_a_repeated_batch(tiny_dataset, tmp_path):
+    from sogmp_ros.core.metrics import ssim
+    idx = np.array([0, 7, 20, 33])
+
+    def run(weight):
+        torch.manual_seed(0)
+        tr = Trainer(cfg(tiny_dataset, tmp_path / f"w{weight}.ckpt", ssim_weight=weight, lr=2e-3), progress=False)
+        for _ in range(12):
+            out = tr.train_step(idx)
+        grids, m, target = make_batch(tr.pred, tr.train, idx)
+        eps = torch.zeros((4, 2, 16, 16))
+        with torch.no_grad():
+            prob = tr.model(grids, m, eps=eps)[0]
+        return out, float(ssim(prob, target).mean())
+
+    plain, s_plain = run(0.0)
+    sharp, s_sharp = run(200.0)
+    assert "dssim" not in plain and 0.0 < sharp["dssim"] < 1.0
+    assert sharp["loss"] == pytest.approx(sharp["bce"] + 0.01 * sharp["kl"] + 200.0 * sharp["dssim"], rel=1e-4)
+    assert s_sharp > s_plain                                  # the term does what it is for

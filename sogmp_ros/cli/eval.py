@@ -23,20 +23,30 @@ def add_arguments(p):
                    help="shared: one rollout to the last horizon (default); per-horizon: one rollout per horizon")
     p.add_argument("--out", required=True, help="directory for metrics.csv, metrics.json, metrics.png")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--shard", default="0/1", metavar="K/N",
+                   help="evaluate only chunk K, K+N, K+2N, ... of the windows (e.g. one process per core: 0/2 and "
+                        "1/2), then --merge the N output directories; the merged table equals the unsharded run")
+    p.add_argument("--resume", action="store_true",
+                   help="keep finished chunks in OUT/eval_state.npz and continue from it when run again")
     p.add_argument("--merge", nargs="+", action="extend", default=None, metavar="DIR",
-                   help="instead of evaluating: merge the metrics.json of DIRs (same protocol) into --out")
+                   help="instead of evaluating: merge the DIRs into --out: shards of one run (per_window.npz), "
+                        "or runs of other models under the same protocol")
 
 
 def run(args) -> int:
     from ..core.engines import EngineError
     from ..core.models import ModelLoadError
     from ..data.dataset import DatasetError
-    from ..learn.evaluate import evaluate, merge_results, write_outputs
+    from ..learn.evaluate import evaluate, load_per_window, merge_results, merge_shards, write_outputs
+    from pathlib import Path
     if args.merge:
         import json
-        from pathlib import Path
         try:
-            res = merge_results([json.loads((Path(d) / "metrics.json").read_text()) for d in args.merge])
+            parts = [json.loads((Path(d) / "metrics.json").read_text()) for d in args.merge]
+            if any("shard" in r for r in parts):
+                res = merge_shards([load_per_window(d) for d in args.merge])
+            else:
+                res = merge_results(parts)
         except (OSError, ValueError, KeyError) as e:
             print(f"sogmp eval --merge: {e}", file=sys.stderr)
             return 2
@@ -46,9 +56,15 @@ def run(args) -> int:
         print("sogmp eval: --data and --model are required (or --merge DIR ...)", file=sys.stderr)
         return 2
     try:
+        k, n = (int(x) for x in args.shard.split("/"))
+    except ValueError:
+        print(f"sogmp eval: --shard takes K/N (e.g. 0/2), got {args.shard!r}", file=sys.stderr)
+        return 2
+    try:
         res = evaluate(args.data, args.model, args.horizons, args.samples, args.split, args.max_windows,
                        args.batch, args.seed, args.device, args.precision, progress=not args.no_progress,
-                       frames=args.frames, engine=args.engine)
+                       frames=args.frames, engine=args.engine, shard=(k, n),
+                       state_path=Path(args.out) / "eval_state.npz" if args.resume else None)
     except (ModelLoadError, EngineError, DatasetError, ValueError) as e:
         print(f"sogmp eval: {e}", file=sys.stderr)
         return 2

@@ -22,6 +22,8 @@ def add_arguments(p):
                         "use another --seed to draw a new data order")
     p.add_argument("--skip", action="store_true",
                    help="add the full-resolution skip head to the network (ours; --init may be a model without one)")
+    p.add_argument("--ssim-weight", type=float, default=0.0,
+                   help="add W x (1 - SSIM) per window to the loss (ours; sharper maps; default 0: the paper's loss)")
     p.add_argument("--epochs", type=int, default=1)
     p.add_argument("--steps", type=int, default=0, help="stop after this many steps in total (0: epochs decide)")
     p.add_argument("--batch-size", type=int, default=32)
@@ -49,6 +51,9 @@ def add_arguments(p):
     d.add_argument("--std-weight", type=float, default=10.0, help="weight of the std term of the loss")
     d.add_argument("--teacher-cache", default=None, metavar="NPZ",
                    help="keep the teacher targets here and reuse them when nothing they depend on changed")
+    d.add_argument("--student-fresh-cell", action="store_true",
+                   help="start the student's ConvLSTM cell at random (default: the teacher's cell; --init "
+                        "STUDENT.pt warm-starts the whole student instead)")
 
 
 def run(args) -> int:
@@ -66,7 +71,7 @@ def run(args) -> int:
                       max_steps=args.steps, precision=args.precision, device=args.device, seed=args.seed,
                       val_every=args.val_every, val_windows=args.val_windows, ckpt_every=args.ckpt_every,
                       train_split=args.train_split, stride=args.stride, log_dir=args.log_dir,
-                      init=args.init, skip=args.skip)
+                      init=args.init, skip=args.skip, ssim_weight=args.ssim_weight)
     try:
         trainer = Trainer(cfg, progress=not args.no_progress)
     except (ValueError, OSError, ModelLoadError) as e:
@@ -99,7 +104,8 @@ def _distill(args) -> int:
                         batch_size=args.batch_size, lr=args.lr, lr_final=args.lr_final if args.lr_final is not None else args.lr,
                         weight_decay=args.weight_decay, std_weight=args.std_weight, precision=args.precision,
                         device="cpu" if args.device == "auto" else args.device, seed=args.seed,
-                        val_every=args.val_every, cache=args.teacher_cache)
+                        val_every=args.val_every, cache=args.teacher_cache, init=args.init,
+                        init_cell=not args.student_fresh_cell)
     try:
         d = Distiller(cfg, progress=not args.no_progress)
         d.fit(log_csv=Path(args.log_dir) / "log.csv" if args.log_dir else Path(out).with_name(Path(out).stem + "_log.csv"))

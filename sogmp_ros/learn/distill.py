@@ -8,7 +8,9 @@
    ``teacher_samples`` samples; its per-step sample mean and std (population) are the targets. They are
    computed once and kept in memory (and in ``cache``, an .npz reused when teacher, data, windows,
    samples, horizon and seed are the same), as are ``val_windows`` windows of the val split.
-2. Training. Adam on the student's own rollout (its mean fed back), loss ``student_loss`` over steps
+2. Training. The student starts with the teacher's ConvLSTM cell (same shape; its first-step state is then
+   the teacher's) and a fresh head, or from a shipped student (``init``, for staged training). Adam on the
+   student's own rollout (its mean fed back), loss ``student_loss`` over steps
    1..horizon, cosine lr from ``lr`` to ``lr_final``; validation loss and the mean's / std's mean
    absolute error against the teacher on the val windows every ``val_every`` steps.
 3. Export: fp16 state dict + card (teacher, data, targets, steps, validation).
@@ -56,6 +58,8 @@ class DistillConfig:
     val_every: int = 250
     cache: str | None = None
     chunk: int = 8                               # windows per teacher rollout call
+    init: str | None = None                      # warm start from a shipped student (.pt)
+    init_cell: bool = True                       # else: start the student's ConvLSTM cell as the teacher's
 
 
 def draw_windows(windows: Windows, n: int, seed: int) -> np.ndarray:
@@ -102,11 +106,25 @@ class Distiller:
         self.val_windows = Windows([cfg.val or cfg.data[0]], "val", dt=self.train_windows.dt)
         torch.manual_seed(cfg.seed)
         self.model = SOGMPStudent(StudentConfig(std_weight=cfg.std_weight)).to(self.device)
+        self.started_from = self._warm_start(teacher_model)
         if self.device.type == "cpu":
             self.model = self.model.to(memory_format=torch.channels_last)
         self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         self.history: list[dict] = []
         self.step = 0
+
+    def _warm_start(self, teacher_model) -> str:
+        """``init``: the weights of a shipped student; else (``init_cell``) the teacher's ConvLSTM cell, which
+        has the same shape, so the student's first-step state is the teacher's and only the head starts fresh."""
+        c = self.cfg
+        if c.init:
+            student, _ = load_model(c.init, expected_type="sogmp_student", device=self.device)
+            self.model.load_state_dict(student.state_dict())
+            return f"student {c.init}"
+        if c.init_cell:
+            self.model.cell.load_state_dict(teacher_model.cell.state_dict())
+            return "teacher's ConvLSTM cell, fresh head"
+        return "random"
 
     # ------------------------------------------------------------------ targets
     def _key(self) -> str:
@@ -198,7 +216,7 @@ class Distiller:
             self.step += 1
             bar.update(1)
             if writer and self.step % 20 == 0:
-                writer.writerow(["train", self.step, float(loss), float(bce), float(se), "", "", lr])
+                writer.writerow(["train", self.step, loss.item(), bce.item(), se.item(), "", "", lr])
             if self.step % c.val_every == 0 or self.step == c.steps:
                 v = self.validate()
                 self.history.append({"step": self.step, **v})
@@ -206,6 +224,9 @@ class Distiller:
                 if writer:
                     writer.writerow(["val", self.step, v["loss"], v["bce"], v["std_se"], v["mean_mae"], v["std_mae"], lr])
                     fh.flush()
+                if self.step < c.steps:
+                    self.seconds = time.perf_counter() - t0
+                    self.export()                        # a stop mid-way still leaves the latest student
         bar.close()
         if writer:
             fh.close()
@@ -224,6 +245,7 @@ class Distiller:
                          "horizon": c.horizon, "teacher_precision": c.teacher_precision, "steps": self.step,
                          "batch_size": c.batch_size, "lr": c.lr, "lr_final": c.lr_final,
                          "std_weight": c.std_weight, "precision": c.precision, "seed": c.seed,
+                         "started_from": self.started_from,
                          "seconds": round(getattr(self, "seconds", 0.0), 1)},
             "validation": {"val": c.val or c.data[0], "windows": int(len(self.va["grids"])), "history": self.history},
         }

@@ -68,8 +68,15 @@ def resolve(name_or_path: str, device="cpu", precision="fp32", engine="torch") -
 
 def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32, split: str = "test",
              max_windows: int = 0, batch: int = 8, seed: int = 0, device: str = "cpu", precision: str = "fp32",
-             progress: bool = True, frames: str = "shared", engine: str = "torch") -> dict:
-    """-> {"windows": n, "models": {name: {metric: {"mean": [H], "ci95": [H]}}}, "per_window": ...}."""
+             progress: bool = True, frames: str = "shared", engine: str = "torch", shard: tuple[int, int] = (0, 1),
+             state_path=None) -> dict:
+    """-> {"windows": n, "models": {name: {metric: {"mean": [H], "ci95": [H]}}}, "calibration": ...} and, under
+    the key ``"_per_window"``, the per-window values (what ``write_outputs`` keeps in per_window.npz).
+
+    Work is cut into chunks of ``batch`` windows, each with its own seeded noise, so any subset of chunks gives
+    the values the whole run gives for them: ``shard = (k, n)`` evaluates chunks k, k + n, k + 2n, ... (merge the
+    n shards with :func:`merge_shards`), and ``state_path`` (an .npz) keeps the finished chunks after each one,
+    so a run that stopped resumes where it was when started again with the same arguments."""
     from tqdm import tqdm
     data = load_dataset(data_dir)
     try:
@@ -80,48 +87,31 @@ def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32,
         win = WindowIndex(data, split=None, length=OBSERVED + horizons)
     if len(win) == 0:
         raise ValueError(f"{data_dir}: no window of {OBSERVED + horizons} frames")
+    k_shard, n_shards = shard
+    if not 0 <= k_shard < n_shards:
+        raise ValueError(f"shard {k_shard}/{n_shards}: need 0 <= K < N")
     idx = np.arange(len(win))
     if max_windows and len(idx) > max_windows:   # evenly spread over the split, deterministic
         idx = np.linspace(0, len(win) - 1, max_windows).round().astype(np.int64)
     layout = ScanLayout.from_meta(data.meta)
     contenders = [resolve(m, device, precision, engine) for m in models]
-    values = {c.name: {k: np.zeros((len(idx), horizons)) for k in METRICS} for c in contenders}
+    out = {"data": str(data_dir), "split": split, "windows": int(len(idx)), "horizons": horizons,
+           "samples": samples, "seed": seed, "frames": frames, "batch": batch, "models": {}}
+    starts = list(range(0, len(idx), batch))[k_shard::n_shards]          # this shard's chunks
+    key = json.dumps({**{k: out[k] for k in (*PROTOCOL_KEYS, "batch")}, "models": list(models),
+                      "precision": precision, "engine": engine, "shard": list(shard)}, sort_keys=True)
+    values = {c.name: {k: np.full((len(idx), horizons), np.nan) for k in METRICS} for c in contenders}
     # reliability of the published std, per horizon (shared frames, models only): M.std_calibration sums
     calib = {c.name: [None] * horizons for c in contenders if not c.trivial and frames == "shared"}
-    bar = tqdm(total=len(idx) * len(contenders), disable=not progress, desc="eval", unit="window")
-    for s in range(0, len(idx), batch):
+    done = _load_state(state_path, key, values, calib)
+    todo = [s for s in starts if s not in done]
+    bar = tqdm(total=len(starts) * len(contenders), initial=(len(starts) - len(todo)) * len(contenders),
+               disable=not progress, desc="eval", unit="chunk")
+    for s in todo:
         chunk = idx[s:s + batch]
         b = {k: torch.from_numpy(v) for k, v in win.batch(chunk).items()}
-        obs_s, obs_p, obs_v = b["scans"][:, :OBSERVED], b["poses"][:, :OBSERVED], b["velocities"][:, :OBSERVED]
         for c in contenders:
-            if frames == "shared":
-                # one rollout to the last horizon, in the frame predicted for t + H; step k is scored
-                # against the scan at t + k put into that frame
-                obs = c.predictor.observe(obs_s, layout, obs_p, obs_v, horizon=horizons)
-                truth = c.predictor.targets(b["scans"][:, OBSERVED:], layout, b["poses"][:, OBSERVED:],
-                                            obs.reference).float().cpu()                    # [B, H, X, Y]
-                if c.trivial:
-                    means = trivial_prediction(c.name, obs)[:, None].expand(-1, horizons, -1, -1)
-                else:
-                    g = seeded_generator(seed, s)
-                    means, stds = c.predictor.rollout_stats(obs, horizons, samples, generator=g, return_steps=True)
-                    for h in range(horizons):
-                        part = M.std_calibration(means[:, h].float().cpu(), stds[:, h].float().cpu(), truth[:, h])
-                        acc = calib[c.name]
-                        acc[h] = part if acc[h] is None else {k: acc[h][k] + v for k, v in part.items()}
-                pairs = [(h, means[:, h - 1].float().cpu(), truth[:, h - 1]) for h in range(1, horizons + 1)]
-            else:
-                pairs = []
-                for h in range(1, horizons + 1):
-                    obs = c.predictor.observe(obs_s, layout, obs_p, obs_v, horizon=h)
-                    truth = c.predictor.targets(b["scans"][:, OBSERVED + h - 1:OBSERVED + h], layout,
-                                                b["poses"][:, OBSERVED + h - 1:OBSERVED + h], obs.reference)[:, 0]
-                    if c.trivial:
-                        mean = trivial_prediction(c.name, obs)
-                    else:
-                        g = seeded_generator(seed, s * 1000 + h)       # same draws for every model
-                        mean = c.predictor.rollout_stats(obs, h, samples, generator=g)[0]
-                    pairs.append((h, mean.float().cpu(), truth.float().cpu()))
+            pairs = _score_pairs(c, b, layout, horizons, samples, seed, s, frames, calib.get(c.name))
             for h, mean, truth in pairs:
                 v = values[c.name]
                 v["wmse"][s:s + len(chunk), h - 1] = M.wmse(mean, truth).numpy()
@@ -131,19 +121,150 @@ def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32,
                 v["targets"][s:s + len(chunk), h - 1] = n_p
                 v["targets_true"][s:s + len(chunk), h - 1] = n_t
                 v["entropy"][s:s + len(chunk), h - 1] = M.entropy(mean).numpy()
-            bar.update(len(chunk))
+            bar.update(1)
+        done.add(s)
+        _save_state(state_path, key, values, calib, done)
     bar.close()
-    out = {"data": str(data_dir), "split": split, "windows": int(len(idx)), "horizons": horizons,
-           "samples": samples, "seed": seed, "frames": frames, "models": {}}
+    mine = np.concatenate([np.arange(s, min(s + batch, len(idx))) for s in starts]) if starts else np.zeros(0, int)
+    if n_shards > 1:
+        out["shard"] = [k_shard, n_shards]
+    return summarize(out, {n: {k: a[mine] for k, a in v.items()} for n, v in values.items()}, calib, mine)
+
+
+def _score_pairs(c: Contender, b, layout, horizons, samples, seed, s, frames, calib):
+    """One chunk, one contender -> [(h, mean [B,X,Y], truth [B,X,Y])] for h = 1..H (module docstring);
+    adds the std reliability sums of each step to ``calib`` (a list per horizon) when given."""
+    obs_s, obs_p, obs_v = b["scans"][:, :OBSERVED], b["poses"][:, :OBSERVED], b["velocities"][:, :OBSERVED]
+    if frames == "shared":
+        # one rollout to the last horizon, in the frame predicted for t + H; step k is scored
+        # against the scan at t + k put into that frame
+        obs = c.predictor.observe(obs_s, layout, obs_p, obs_v, horizon=horizons)
+        truth = c.predictor.targets(b["scans"][:, OBSERVED:], layout, b["poses"][:, OBSERVED:],
+                                    obs.reference).float().cpu()                    # [B, H, X, Y]
+        if c.trivial:
+            means = trivial_prediction(c.name, obs)[:, None].expand(-1, horizons, -1, -1)
+        else:
+            g = seeded_generator(seed, s)
+            means, stds = c.predictor.rollout_stats(obs, horizons, samples, generator=g, return_steps=True)
+            for h in range(horizons):
+                part = M.std_calibration(means[:, h].float().cpu(), stds[:, h].float().cpu(), truth[:, h])
+                calib[h] = part if calib[h] is None else {k: calib[h][k] + v for k, v in part.items()}
+        return [(h, means[:, h - 1].float().cpu(), truth[:, h - 1]) for h in range(1, horizons + 1)]
+    pairs = []
+    for h in range(1, horizons + 1):
+        obs = c.predictor.observe(obs_s, layout, obs_p, obs_v, horizon=h)
+        truth = c.predictor.targets(b["scans"][:, OBSERVED + h - 1:OBSERVED + h], layout,
+                                    b["poses"][:, OBSERVED + h - 1:OBSERVED + h], obs.reference)[:, 0]
+        if c.trivial:
+            mean = trivial_prediction(c.name, obs)
+        else:
+            g = seeded_generator(seed, s * 1000 + h)       # same draws for every model
+            mean = c.predictor.rollout_stats(obs, h, samples, generator=g)[0]
+        pairs.append((h, mean.float().cpu(), truth.float().cpu()))
+    return pairs
+
+
+def summarize(meta: dict, values: dict, calib: dict, positions) -> dict:
+    """Per-window values {model: {metric: [N, H]}} of the windows at ``positions`` (of the protocol's list)
+    -> ``meta`` + per-model means and 95 % CIs + the calibration table, with the raw values under
+    ``"_per_window"`` (positions, values, calibration sums) for ``write_outputs`` and :func:`merge_shards`."""
+    out = dict(meta, models={})
     for name, v in values.items():
         out["models"][name] = {}
         for k, arr in v.items():
             mean, ci = M.mean_ci95(arr, axis=0)
             out["models"][name][k] = {"mean": [round(float(x), 6) for x in mean],
                                       "ci95": [round(float(x), 6) for x in ci]}
+    calib = {n: per_h for n, per_h in calib.items() if any(a is not None for a in per_h)}
     if calib:
         out["calibration"] = {name: calibration_table(per_h) for name, per_h in calib.items()}
+    out["_per_window"] = {"positions": np.asarray(positions), "values": values, "calib": calib}
     return out
+
+
+def _state_arrays(values, calib, done) -> dict:
+    a = {"done": np.array(sorted(done), dtype=np.int64)}
+    for n, v in values.items():
+        a.update({f"v|{n}|{k}": arr for k, arr in v.items()})
+    for n, per_h in calib.items():
+        for h, acc in enumerate(per_h):
+            if acc is not None:
+                a.update({f"c|{n}|{h}|{k}": arr for k, arr in acc.items()})
+    return a
+
+
+def _save_state(path, key, values, calib, done) -> None:
+    if not path:
+        return
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, key=key, **_state_arrays(values, calib, done))
+    tmp.replace(path)                                      # atomic: a stop mid-write keeps the last state
+
+
+def _load_state(path, key, values, calib) -> set:
+    """Fill ``values`` / ``calib`` from a state file written by the same protocol -> chunk starts done."""
+    if not path or not Path(path).is_file():
+        return set()
+    z = np.load(path)
+    if str(z["key"]) != key:
+        raise ValueError(f"{path}: an evaluation state of other settings; delete it or use another --out")
+    for f in z.files:
+        kind, *rest = f.split("|")
+        if kind == "v":
+            values[rest[0]][rest[1]][...] = z[f]
+        elif kind == "c":
+            n, h, k = rest
+            calib[n][int(h)] = calib[n][int(h)] or {}
+            calib[n][int(h)][k] = z[f]
+    return set(int(s) for s in z["done"])
+
+
+def load_per_window(out_dir) -> dict:
+    """metrics.json + per_window.npz of an evaluation directory -> the result with ``"_per_window"``."""
+    out_dir = Path(out_dir)
+    res = json.loads((out_dir / "metrics.json").read_text())
+    z = np.load(out_dir / "per_window.npz")
+    values, calib = {}, {}
+    for f in z.files:
+        kind, *rest = f.split("|")
+        if kind == "v":
+            values.setdefault(rest[0], {})[rest[1]] = z[f]
+        elif kind == "c":
+            n, h, k = rest
+            per_h = calib.setdefault(n, [None] * res["horizons"])
+            per_h[int(h)] = per_h[int(h)] or {}
+            per_h[int(h)][k] = z[f]
+    res["_per_window"] = {"positions": z["positions"], "values": values, "calib": calib}
+    return res
+
+
+def merge_shards(results: list[dict]) -> dict:
+    """The shards k = 0..n-1 of one evaluation (results with ``"_per_window"``, see ``load_per_window``) -> the
+    result the unsharded run gives: the same protocol and models, every shard once, else ValueError."""
+    shards = sorted(results, key=lambda r: r.get("shard", [0, 1])[0])
+    n = shards[0].get("shard", [0, 1])[1]
+    if sorted(r.get("shard", [0, 1])[0] for r in shards) != list(range(n)) or any(
+            r.get("shard", [0, 1])[1] != n for r in shards):
+        raise ValueError(f"need each of the {n} shards exactly once, got "
+                         + ", ".join(str(r.get("shard", "unsharded")) for r in shards))
+    meta = {k: v for k, v in shards[0].items() if k not in ("models", "calibration", "_per_window", "shard")}
+    for r in shards[1:]:
+        diff = [k for k in (*PROTOCOL_KEYS, "batch") if r.get(k) != meta.get(k)]
+        if diff or list(r["models"]) != list(shards[0]["models"]):
+            raise ValueError("cannot merge shards of different evaluations: " + (", ".join(diff) or "models"))
+    pos = np.concatenate([r["_per_window"]["positions"] for r in shards])
+    order = np.argsort(pos, kind="stable")
+    values = {name: {k: np.concatenate([r["_per_window"]["values"][name][k] for r in shards])[order]
+                     for k in shards[0]["_per_window"]["values"][name]} for name in shards[0]["models"]}
+    calib = {}
+    for name in shards[0]["_per_window"]["calib"]:
+        per = [r["_per_window"]["calib"][name] for r in shards]
+        calib[name] = [None if all(p[h] is None for p in per) else
+                       {k: sum(p[h][k] for p in per if p[h] is not None) for k in next(p[h] for p in per if p[h] is not None)}
+                       for h in range(meta["horizons"])]
+    return summarize(meta, values, calib, pos[order])
 
 
 def calibration_table(per_horizon: list[dict]) -> dict:
@@ -195,7 +316,14 @@ def write_outputs(result: dict, out_dir) -> list[Path]:
     """metrics.json, metrics.csv (model, metric, horizon, mean, ci95) and a Fig. 3-like PNG."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    raw = result.get("_per_window")
+    result = {k: v for k, v in result.items() if k != "_per_window"}
     (out / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
+    files = [out / "metrics.json", out / "metrics.csv"]
+    if raw is not None:                            # per-window values: what merging shards needs
+        np.savez_compressed(out / "per_window.npz", positions=raw["positions"],
+                            **_state_arrays(raw["values"], raw["calib"], ()))
+        files.append(out / "per_window.npz")
     with (out / "metrics.csv").open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["model", "metric", "horizon", "mean", "ci95"])
@@ -233,4 +361,4 @@ def write_outputs(result: dict, out_dir) -> list[Path]:
     png = out / "metrics.png"
     fig.savefig(png, dpi=110)
     plt.close(fig)
-    return [out / "metrics.json", out / "metrics.csv", png]
+    return [*files, png]

@@ -4,7 +4,9 @@ A training sample is a 20-frame window (10 observed + 10 future). The inputs go 
 ``Predictor.observe`` as the live node (compensation into the frame predicted at t+1, grids, and
 for SOGMP++ the local map computed on the fly by the batched mapper); the target is the scan at
 t+1 with its own odometry pose, in that frame (``Predictor.targets``). Loss: BCE summed over cells,
-mean over the batch, + beta KL (beta = 0.01).
+mean over the batch, + beta KL (beta = 0.01). Optional, ours (``ssim_weight`` > 0, off by default): +
+ssim_weight x (1 - SSIM(p, target)) averaged over the batch (the metric of core/metrics.py, eq. 16), a
+sharpness term: BCE alone rewards a blurred but calibrated map, which SSIM scores below a sharp last scan.
 
 Exact resume: the checkpoint holds model, optimizer, step, the position in the epoch's permutation
 (the permutation is a function of (seed, epoch)) and the torch RNG state that draws the VAE noise.
@@ -24,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..core.metrics import ssim
 from ..core.models import SOGMP, ModelConfig, loss_fn, num_parameters, save_model
 from ..core.pipeline import Predictor, autocast_context
 from ..core.scan import ScanLayout
@@ -59,6 +62,7 @@ class TrainConfig:
     log_dir: str | None = None                   # TensorBoard + CSV logs (default: next to out)
     init: str | None = None                      # warm start: weights of a shipped model (fresh optimizer)
     skip: bool = False                           # add the full-resolution skip head (ModelConfig.skip)
+    ssim_weight: float = 0.0                     # + ssim_weight * (1 - SSIM) per window (module docstring)
 
 
 def describe_source(path, d, split: str | None) -> dict:
@@ -317,12 +321,18 @@ class Trainer:
         with autocast_context(self.device, cfg.precision):
             logits, mu, logvar = self.net(grids, m, return_logits=True)
         loss, bce, kl = loss_fn(logits, target, mu, logvar, cfg.beta, from_logits=True)
+        extra = {}
+        if cfg.ssim_weight:
+            with torch.autocast(device_type=self.device.type, enabled=False):
+                dissim = (1.0 - ssim(torch.sigmoid(logits.float()), target.float())).mean()
+            loss = loss + cfg.ssim_weight * dissim
+            extra["dssim"] = float(dissim.detach())
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         if cfg.grad_clip:
             torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)
         self.opt.step()
-        return {"loss": float(loss.detach()), "bce": float(bce.detach()), "kl": float(kl.detach()), "lr": lr}
+        return {"loss": float(loss.detach()), "bce": float(bce.detach()), "kl": float(kl.detach()), "lr": lr, **extra}
 
     @torch.no_grad()
     def validate(self) -> dict | None:
@@ -404,6 +414,7 @@ class Trainer:
                          "batch_size": self.cfg.batch_size, "lr": self.cfg.lr,
                          "lr_final": self.cfg.lr_final, "decay_start": self.cfg.decay_start,
                          "weight_decay": self.cfg.weight_decay, "beta": self.cfg.beta,
+                         **({"ssim_weight": self.cfg.ssim_weight} if self.cfg.ssim_weight else {}),
                          "precision": self.cfg.precision, "seed": self.cfg.seed},
             **({"init": {"path": str(self.cfg.init), "training": self.init_card.get("training"),
                          "best_validation_loss": self.init_card.get("best_validation_loss")}}
