@@ -6,9 +6,7 @@ import math
 import time
 from collections import Counter
 
-
-class StartupError(RuntimeError):
-    """A parameter, model or device problem found at start-up (reported as one FATAL line)."""
+from ..core.runtime import StartupError  # noqa: F401 (plain exception, shared with the ROS-free runtime)
 
 
 def stamp_to_ns(stamp) -> int:

@@ -20,113 +20,24 @@ Thin ROS glue around two ROS-free pieces (see ``docs`` / docs/interfaces.md for 
 * A model file that is missing, corrupt or of the other type stops the start-up with one line
   naming the file and what was expected, exit code 1. SIGINT stops it cleanly (exit code 0).
 
-Parameters (all read-only, declared with descriptions and ranges; defaults in config/predictor.yaml):
-``model_type`` (sogmp | sogmp++ | sogmp_nemc | sogmp_student: the distilled one-pass predictor of
-mean and std, core/models/student.py, which ignores ``num_samples``), ``model_path`` (empty: packaged model), ``num_samples`` 8 (1..256),
-``horizon`` 6 (1..50), ``history`` 10 (1..100), ``dt`` 0.1 (0.01..2.0 s), ``device`` (auto | cpu | cuda),
-``precision`` (fp32 | bf16 | fp16), ``compile`` false (torch.compile the gate arithmetic at start-up),
-``engine`` (torch | onnxruntime | openvino: what runs the network, see core/engines.py; an engine that
-cannot run, e.g. its package is missing, stops the start-up with one line),
-``seed`` -1 (>= 0: seeded by (seed, newest scan stamp)),
-``publish_debug`` false;
-``publish_costmap`` true (``prediction/costmap``: the prediction resampled axis-aligned into the
-odometry frame as graded costs 0..98, -1 unknown, for a nav2 StaticLayer; see planner/nav2.py and
-config/nav2_local_costmap.yaml) with ``costmap_mode`` (dwa_p | dwa_pu), ``costmap_resolution`` 0.05 m and
-the planner's Gaussian-cost parameters (``prediction_threshold``, ``uncertainty_threshold``,
-``gaussian_amplitude``, ``gaussian_covariance``, ``gaussian_cutoff``; same meaning and defaults as
-config/planner.yaml); and for odd odometry sources ``max_odom_gap`` 0.5 s and
-``twist_in_odom_frame`` false (see core/stream.py). ``device: auto`` runs CUDA with fp16 autocast when
-torch sees a GPU (bf16 if asked), else the CPU in ``precision`` (see :func:`choose_device`); with an
-engine other than torch, ``auto`` is the CPU.
+Parameters: ``nodes/predictor_params.py`` (one table with descriptions and ranges; config/predictor.yaml).
+ROS-free parts (device choice, the depth-1 slot, the latency log): ``core/runtime.py``.
 """
 from __future__ import annotations
 
-import statistics
 import sys
 import threading
 import time
-import warnings
-from collections import Counter, deque
-from dataclasses import dataclass
+from collections import Counter
 
 import numpy as np
 
-from .common import (StartupError, Throttle, declare_read_only, float_range, int_range, occupancy_grid_msg,
-                     run_node, stamp_to_ns)
+from ..core.runtime import (Job, LatencyLog, LatestSlot, StartupError, choose_device,  # noqa: F401 (re-exported)
+                            prepare_predictor)
+from .common import Throttle, declare_read_only, occupancy_grid_msg, run_node, stamp_to_ns
+from .predictor_params import predictor_parameters
 
-MODEL_TYPES = ("sogmp", "sogmp++", "sogmp_nemc", "sogmp_student")
-DEVICES = ("auto", "cpu", "cuda")
-PRECISIONS = ("fp32", "bf16", "fp16")
-ENGINES = ("torch", "onnxruntime", "openvino")
 NODE_NAME = "sogmp_predictor"
-COSTMAP_KEYS = ("prediction_threshold", "uncertainty_threshold", "gaussian_amplitude",
-                "gaussian_covariance", "gaussian_cutoff")
-
-
-
-def choose_device(device: str, precision: str, cuda_available: bool, engine: str = "torch") -> tuple[str, str, str]:
-    """-> (device type, precision, note). ``auto`` runs CUDA with fp16 autocast when there is a GPU
-    (``precision: bf16`` is kept; set ``device: cuda`` to run fp32 there), else the CPU with
-    ``precision`` (fp32, or bf16 when asked; fp16 falls back to fp32 on the CPU). With an ``engine``
-    other than torch ``auto`` is the CPU (openvino runs there; onnxruntime's GPU providers are
-    asked for with ``device: cuda``)."""
-    if device not in DEVICES:
-        raise StartupError(f"parameter device={device!r}: expected one of {', '.join(DEVICES)}")
-    if precision not in PRECISIONS:
-        raise StartupError(f"parameter precision={precision!r}: expected one of {', '.join(PRECISIONS)}")
-    if device == "cuda" and not cuda_available:
-        raise StartupError("parameter device='cuda' but torch sees no CUDA device; use device: auto or cpu")
-    if device == "cpu" and precision == "fp16":
-        raise StartupError("parameter precision='fp16' needs CUDA; use fp32 or bf16 with device: cpu")
-    if device == "auto":
-        if cuda_available and engine == "torch":
-            return "cuda", ("bf16" if precision == "bf16" else "fp16"), "auto: CUDA available"
-        why = f"auto: engine {engine} on the CPU" if cuda_available else "auto: no CUDA device"
-        if precision == "fp16":
-            return "cpu", "fp32", f"{why}, fp16 is a CUDA precision: running fp32 on the CPU"
-        return "cpu", precision, why
-    return device, precision, "as configured"
-
-
-class LatestSlot:
-    """Depth-1 hand-over between the callbacks and the worker: ``put`` replaces an item that was not
-    taken yet (counted in ``dropped``), ``take`` waits for one. Never holds more than one item."""
-
-    capacity = 1
-
-    def __init__(self):
-        self._cond = threading.Condition()
-        self._item = None
-        self._closed = False
-        self.dropped = 0
-
-    def put(self, item) -> None:
-        with self._cond:
-            if self._item is not None:
-                self.dropped += 1
-            self._item = item
-            self._cond.notify()
-
-    def take(self, timeout: float):
-        with self._cond:
-            self._cond.wait_for(lambda: self._item is not None or self._closed, timeout)
-            item, self._item = self._item, None
-            return item
-
-    def close(self) -> None:
-        with self._cond:
-            self._closed = True
-            self._cond.notify_all()
-
-    def __len__(self) -> int:
-        return 0 if self._item is None else 1
-
-
-@dataclass
-class Job:
-    window: object          # core.stream.Window
-    frame_id: str
-    created: float          # time.perf_counter() when the window was complete
 
 
 try:  # the node class needs rclpy at class definition time
@@ -143,70 +54,30 @@ class PredictorNode(_Node):
     """
 
     def __init__(self, **node_kwargs):
-        import torch
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import OccupancyGrid, Odometry
         from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                                qos_profile_sensor_data)
         from sensor_msgs.msg import LaserScan
 
-        from ..core.engines import EngineError
         from ..core.grid import DEFAULT_GRID
-        from ..core.models import load_model
-        from ..core.pipeline import Predictor
         from ..core.stream import FrameBuffer
-        from ..paths import packaged_model
 
         super().__init__(NODE_NAME, **node_kwargs)
         try:
-            self.cfg = self._declare_parameters()
-            c = self.cfg
-            if c["model_type"] not in MODEL_TYPES:
-                raise StartupError(f"parameter model_type={c['model_type']!r}: expected one of {', '.join(MODEL_TYPES)}")
-            if c["engine"] not in ENGINES:
-                raise StartupError(f"parameter engine={c['engine']!r}: expected one of {', '.join(ENGINES)}")
-            dev, prec, note = choose_device(c["device"], c["precision"], torch.cuda.is_available(), c["engine"])
-            path = c["model_path"] or str(packaged_model(c["model_type"]))
-            with warnings.catch_warnings():   # torch's unpickler warns about some corrupt files: the error says it
-                warnings.simplefilter("ignore")
-                model, self.card = load_model(path, expected_type=c["model_type"])   # ModelLoadError: one line
-            trained = getattr(model.cfg, "history", c["history"])
-            if trained != c["history"]:
-                self.get_logger().warning(f"parameter history={c['history']} but {path} was trained with "
-                                          f"history={trained}")
-            self.model_path = path
-            self.grid = DEFAULT_GRID
-            try:
-                self.predictor = Predictor(model, self.grid, history=c["history"], dt=c["dt"], device=dev,
-                                           precision=prec, compile=c["compile"], engine=c["engine"])
-            except EngineError as e:   # unknown / unusable engine, missing package: one line
-                raise StartupError(f"parameter engine={c['engine']!r}: {e}") from None
-            self.costmap_cfg = None
-            if c["publish_costmap"]:
-                from ..planner.costmap import CostmapConfig, check_mode
-                try:
-                    check_mode(c["costmap_mode"])
-                    if c["costmap_mode"] == "dwa":
-                        raise ValueError("costmap_mode must be dwa_p or dwa_pu (dwa has no prediction)")
-                    self.costmap_cfg = CostmapConfig.from_dict({"resolution": c["costmap_resolution"],
-                                                                **{k: c[k] for k in COSTMAP_KEYS}})
-                except ValueError as e:
-                    raise StartupError(f"prediction/costmap parameters: {e}") from None
-            if c["compile"] and not self.predictor.compiled:
-                self.get_logger().warning(f"parameter compile=true but the gates are not compiled, running eager: "
-                                          f"{self.predictor.compile_error}")
+            self.cfg = c = declare_read_only(self, predictor_parameters())
+            run = prepare_predictor(c, self.get_logger().warning)   # StartupError / ModelLoadError: one line
         except Exception:
             self.destroy_node()
             raise
-        engine = "" if c["engine"] == "torch" else f" {c['engine']}"
-        self.device_note = f"{dev} {prec}{engine}{' compiled' if self.predictor.compiled else ''} ({note})"
+        self.predictor, self.card, self.model_path = run.predictor, run.card, run.model_path
+        self.costmap_cfg, self.device_note, self.grid = run.costmap_cfg, run.device_note, DEFAULT_GRID
         self.buffer = FrameBuffer(history=c["history"], dt=c["dt"], max_odom_gap=c["max_odom_gap"],
                                   twist_in_odom_frame=c["twist_in_odom_frame"])
         self.counts: Counter = Counter()       # warnings and events by code (buffer codes + node codes)
         self.slot = LatestSlot()
         self._throttle = Throttle(5.0)
-        self._stats_lock = threading.Lock()
-        self._latency = deque(maxlen=50)       # (publish time, window->published s, compute s)
+        self.latency = LatencyLog(maxlen=50)
         self._last_warning = ""
         self._odom_frame = "odom"
         self._last_stats_log = time.monotonic()
@@ -231,39 +102,11 @@ class PredictorNode(_Node):
         self._worker = threading.Thread(target=self._work, name="sogmp_inference", daemon=True)
         self._worker.start()
         self.get_logger().info(
-            f"{c['model_type']} from {path} on {self.device_note}; {c['num_samples']} samples at horizon "
+            f"{c['model_type']} from {self.model_path} on {self.device_note}; {c['num_samples']} samples at horizon "
             f"{c['horizon']} x {c['dt']} s from {c['history']} frames; topics "
             f"{self.resolve_topic_name('scan')}, {self.resolve_topic_name('odom')} -> "
             f"{self.resolve_topic_name('prediction/mean')}, {self.resolve_topic_name('prediction/std')}"
             + (" (+ debug grids)" if c["publish_debug"] else ""))
-
-    # ------------------------------------------------------------------ parameters
-    def _declare_parameters(self) -> dict:
-        spec = [  # name, default, description, extra descriptor fields
-            ("model_type", "sogmp++", "model architecture: sogmp | sogmp++ | sogmp_nemc | sogmp_student (distilled: one pass per step, num_samples unused)", {"additional_constraints": "sogmp, sogmp++, sogmp_nemc, sogmp_student"}),
-            ("model_path", "", "model file (.pt); empty: the packaged model for model_type", {}),
-            ("num_samples", 8, "future grids sampled per prediction (mean and std over them)", int_range(1, 256)),
-            ("horizon", 6, "prediction horizon in steps of dt (6 x 0.1 s = 0.6 s ahead)", int_range(1, 50)),
-            ("history", 10, "observed frames per window (tau)", int_range(1, 100)),
-            ("dt", 0.1, "frame interval in seconds; faster lidars are decimated by stamp", float_range(0.01, 2.0)),
-            ("device", "auto", "auto (CUDA with fp16 if available, else CPU) | cpu | cuda", {"additional_constraints": "auto, cpu, cuda"}),
-            ("precision", "fp32", "fp32 | bf16 (CPU with AMX, or CUDA) | fp16 (CUDA)", {"additional_constraints": "fp32, bf16, fp16"}),
-            ("compile", False, "fuse the ConvLSTM gate arithmetic with torch.compile at start-up (compiles once, tens of seconds on a small CPU; faster inference, mostly with bf16)", {}),
-            ("engine", "torch", "what runs the network: torch | onnxruntime (fp32) | openvino (CPU, fp32 or bf16); the graphs are exported from the model file at start-up", {"additional_constraints": "torch, onnxruntime, openvino"}),
-            ("seed", -1, ">= 0: sampling seeded by (seed, newest scan stamp), so replay and node agree; -1: unseeded", int_range(-1, 2**62)),
-            ("publish_debug", False, "also publish prediction/input and prediction/local_map", {}),
-            ("publish_costmap", True, "publish prediction/costmap: the prediction as graded costs 0..98 in an axis-aligned odometry-frame grid for a nav2 StaticLayer", {}),
-            ("costmap_mode", "dwa_pu", "prediction/costmap from the mean only (dwa_p) or mean and std (dwa_pu)", {"additional_constraints": "dwa_p, dwa_pu"}),
-            ("costmap_resolution", 0.05, "cell size of prediction/costmap (m); match the nav2 costmap's", float_range(0.01, 1.0)),
-            ("prediction_threshold", 0.5, "mean p above which a cell gets a Gaussian cost (as the planner)", float_range(0.0, 1.0)),
-            ("uncertainty_threshold", 0.15, "std sigma above which a cell gets a Gaussian cost (as the planner)", float_range(0.0, 0.5)),
-            ("gaussian_amplitude", 200.0, "cost (of 254) at a predicted / uncertain cell", float_range(0.0, 252.0)),
-            ("gaussian_covariance", 0.25, "isotropic variance of the Gaussian cost (m^2)", float_range(1e-4, 10.0)),
-            ("gaussian_cutoff", 10.0, "Gaussian costs below this are dropped", float_range(0.0, 252.0)),
-            ("max_odom_gap", 0.5, "skip a scan when the odometry it is paired with is further than this (s)", float_range(0.01, 10.0)),
-            ("twist_in_odom_frame", False, "the odometry twist is in the odometry frame (e.g. Spot), not the robot frame", {}),
-        ]
-        return declare_read_only(self, spec)
 
     # ------------------------------------------------------------------ input
     def _warn(self, code: str, message: str) -> None:
@@ -329,10 +172,8 @@ class PredictorNode(_Node):
                     return
                 self._warn("inference_error", f"prediction failed ({type(e).__name__}: {' '.join(str(e).split())})")
                 continue
-            t1 = time.perf_counter()
-            with self._stats_lock:
-                self._latency.append((t1, t1 - job.created, t1 - t0))
-                self.counts["published"] += 1
+            self.latency.record(job.created, t0)
+            self.counts["published"] += 1
             self._log_stats()
 
     def _predict_and_publish(self, job: Job) -> None:
@@ -350,37 +191,27 @@ class PredictorNode(_Node):
         from ..core.occgrid import to_grid_message
         g_mean, g_std = (to_grid_message(v, ref, self.grid, e) for v, e in ((pred.mean[0], "probability"),
                                                                           (pred.std[0], "std")))
-        self.pub_mean.publish(self._grid_msg(g_mean, job.frame_id, stamp_ns))
-        self.pub_std.publish(self._grid_msg(g_std, job.frame_id, stamp_ns))
+        self.pub_mean.publish(occupancy_grid_msg(g_mean, job.frame_id, stamp_ns))
+        self.pub_std.publish(occupancy_grid_msg(g_std, job.frame_id, stamp_ns))
         if self.pub_costmap is not None:
             from ..planner.nav2 import prediction_costmap
             g = prediction_costmap(g_mean, g_std, self.costmap_cfg, c["costmap_mode"])
-            self.pub_costmap.publish(self._grid_msg(g, job.frame_id, stamp_ns))
+            self.pub_costmap.publish(occupancy_grid_msg(g, job.frame_id, stamp_ns))
         if self.pub_input is not None:
-            self.pub_input.publish(self._grid_msg(to_grid_message(obs.grids[0, -1], ref, self.grid), job.frame_id, stamp_ns))
+            self.pub_input.publish(occupancy_grid_msg(to_grid_message(obs.grids[0, -1], ref, self.grid), job.frame_id, stamp_ns))
             if obs.local_map is not None:
-                self.pub_map.publish(self._grid_msg(to_grid_message(obs.local_map[0], ref, self.grid), job.frame_id, stamp_ns))
-
-    def _grid_msg(self, g, frame_id: str, stamp_ns: int):
-        return occupancy_grid_msg(g, frame_id, stamp_ns)
+                self.pub_map.publish(occupancy_grid_msg(to_grid_message(obs.local_map[0], ref, self.grid), job.frame_id, stamp_ns))
 
     # ------------------------------------------------------------------ reporting
     def stats(self) -> dict:
         """Latency (window complete -> grids published) and compute time medians, effective rate."""
-        with self._stats_lock:
-            lat = list(self._latency)
-        out = {"published": self.counts["published"], "windows": self.counts["windows"], "dropped": self.slot.dropped}
-        if lat:
-            out["latency_ms"] = 1e3 * statistics.median(x[1] for x in lat)
-            out["compute_ms"] = 1e3 * statistics.median(x[2] for x in lat)
-        recent = [x[0] for x in lat if x[0] >= time.perf_counter() - 10.0]
-        out["rate_hz"] = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 1 and recent[-1] > recent[0] else 0.0
-        return out
+        return {"published": self.counts["published"], "windows": self.counts["windows"],
+                "dropped": self.slot.dropped, **self.latency.stats()}
 
     def queue_sizes(self) -> dict:
         """Everything the node buffers, for tests and diagnostics (all bounded)."""
         return {"slot": len(self.slot), "pending_scans": self.buffer.pending, "odom_samples": self.buffer.odom_samples,
-                "frames": len(self.buffer), "latency_samples": len(self._latency)}
+                "frames": len(self.buffer), "latency_samples": len(self.latency)}
 
     def _log_stats(self) -> None:
         now = time.monotonic()
@@ -389,7 +220,7 @@ class PredictorNode(_Node):
         self._last_stats_log = now
         s = self.stats()
         self.get_logger().info(f"predicting at {s['rate_hz']:.1f} Hz, latency {s.get('latency_ms', 0):.0f} ms "
-                               f"(compute {s.get('compute_ms', 0):.0f} ms, median of the last {len(self._latency)}), "
+                               f"(compute {s.get('compute_ms', 0):.0f} ms, median of the last {len(self.latency)}), "
                                f"{s['published']} published, {s['dropped']} windows dropped")
 
     def _publish_diagnostics(self) -> None:

@@ -56,8 +56,7 @@ def soak_node(bag, scan_topic: str, odom_topic: str, minutes: float = 20.0, scan
         rss_start = None
         while feeder.is_alive() or time.monotonic() < until:
             time.sleep(1.0)
-            with node._stats_lock:
-                recent = list(node._latency)
+            recent = node.latency.snapshot()
             for t_pub, latency, compute in recent:
                 if t_pub not in seen:
                     seen.add(t_pub)
