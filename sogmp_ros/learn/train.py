@@ -298,8 +298,8 @@ class Trainer:
                 self._writer = None
         new = not self._csv.exists()
         with self._csv.open("a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=["kind", "step", "epoch", "loss", "bce", "kl", "windows_per_s", "lr"],
-                               extrasaction="ignore")
+            w = csv.DictWriter(f, fieldnames=["kind", "step", "epoch", "loss", "bce", "kl", "windows_per_s", "lr",
+                                              *(["dssim"] if self.cfg.ssim_weight else [])], extrasaction="ignore")
             if new:
                 w.writeheader()
             w.writerow(row)
