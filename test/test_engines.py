@@ -32,7 +32,7 @@ def sharp_model(model_type, seed=0):
 
 @pytest.fixture(scope="module")
 def models():
-    return {t: sharp_model(t) for t in ("sogmp", "sogmp++", "sogmp+++skip")}
+    return {t: sharp_model(t) for t in ("sogmp", "sogmp++", "sogmp+++skip", "sogmp+++skip+last")}
 
 
 def engine_for(models, model_type, name, precision):
@@ -61,7 +61,7 @@ def assert_close(got, want, precision):
         assert err.max() < 0.1 * scale and err.mean() < 0.02 * scale, (err.max(), err.mean())
 
 
-@pytest.mark.parametrize("model_type", ["sogmp", "sogmp++", "sogmp+++skip"])
+@pytest.mark.parametrize("model_type", ["sogmp", "sogmp++", "sogmp+++skip", "sogmp+++skip+last"])
 @pytest.mark.parametrize("name,precision", CASES)
 def test_steps_match_torch_for_several_batch_sizes(models, model_type, name, precision):
     model, eng = models[model_type], engine_for(models, model_type, name, precision)
@@ -73,10 +73,12 @@ def test_steps_match_torch_for_several_batch_sizes(models, model_type, name, pre
         with torch.no_grad():
             want_h, want_c = model.convlstm_step(x, state)
             want_mu, want_lv = model.encode(want_h, m)
-            want_p = model.decode(z, want_h, m)                   # h, m: read by a skip head only
+            newest = x[:, 0] if model.cfg.skip_last else None
+            want_p = model.decode(z, want_h, m, newest)           # h, m, x: read by a skip head only
         h, c = eng.convlstm_step(x, state)
         mu, lv = eng.encode(want_h, m)
-        for got, want in ((h, want_h), (c, want_c), (mu, want_mu), (lv, want_lv), (eng.decode(z, want_h, m), want_p)):
+        got_p = eng.decode(z, want_h, m, newest)
+        for got, want in ((h, want_h), (c, want_c), (mu, want_mu), (lv, want_lv), (got_p, want_p)):
             assert_close(got, want, precision)
     h0, c0 = eng.init_state(2, torch.device("cpu"), torch.float32)
     assert h0.shape == c0.shape == (2, 32, 64, 64) and not h0.any() and not c0.any()
@@ -97,7 +99,7 @@ def reference(models):
     return out
 
 
-@pytest.mark.parametrize("model_type", ["sogmp", "sogmp++", "sogmp+++skip"])
+@pytest.mark.parametrize("model_type", ["sogmp", "sogmp++", "sogmp+++skip", "sogmp+++skip+last"])
 @pytest.mark.parametrize("name,precision", CASES)
 def test_rollout_matches_torch(models, reference, model_type, name, precision):
     engine_for(models, model_type, name, precision)          # skips without the package

@@ -12,10 +12,13 @@ from sogmp_ros.core.scan import HOKUYO_UTM30LX as L
 
 def sharp_model(model_type, seed=0):
     """A random model with weights scaled up so that its outputs depend strongly on inputs and noise.
-    ``model_type`` may end in "+skip": that model with the skip head, its zero last layer made random."""
+    ``model_type`` may end in "+skip": that model with the skip head, its zero last layer made random, or in
+    "+skip+last": the skip head that also reads the newest frame (ModelConfig.skip_last)."""
     torch.manual_seed(seed)
-    skip = model_type.endswith("+skip")
-    model = SOGMP(ModelConfig(model_type=model_type.removesuffix("+skip"), skip=skip))
+    last = model_type.endswith("+skip+last")
+    base = model_type.removesuffix("+last")
+    skip = base.endswith("+skip")
+    model = SOGMP(ModelConfig(model_type=base.removesuffix("+skip"), skip=skip, skip_last=last))
     with torch.no_grad():
         for p in model.parameters():
             p.mul_(2.0)
@@ -26,7 +29,8 @@ def sharp_model(model_type, seed=0):
 
 
 @pytest.mark.parametrize("model_type,horizon", [("sogmp", 1), ("sogmp", 6), ("sogmp", 12), ("sogmp++", 6),
-                                                ("sogmp_nemc", 4), ("sogmp+++skip", 6)])
+                                                ("sogmp_nemc", 4), ("sogmp+++skip", 6), ("sogmp+++skip+last", 6),
+                                                ("sogmp+skip+last", 12)])
 def test_fast_rollout_equals_naive_loop(model_type, horizon):
     r, p, v = synthetic_window(2, seed=horizon)
     pred = Predictor(sharp_model(model_type))

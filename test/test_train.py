@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from sogmp_ros.core.models import save_model
 from sogmp_ros.data.dataset import write_dataset
 from sogmp_ros.learn.train import Trainer, TrainConfig, make_batch
 
@@ -179,3 +180,26 @@ def test_ssim_term_is_added_and_sharpens_a_repeated_batch(tiny_dataset, tmp_path
     assert "dssim" not in plain and 0.0 < sharp["dssim"] < 1.0
     assert sharp["loss"] == pytest.approx(sharp["bce"] + 0.01 * sharp["kl"] + 200.0 * sharp["dssim"], rel=1e-4)
     assert s_sharp > s_plain                                  # the term does what it is for
+
+
+def test_skip_last_warm_start_from_a_skip_model_predicts_the_same(tiny_dataset, tmp_path):
+    from sogmp_ros.core.models import load_model
+    from test_pipeline import sharp_model
+    src = tmp_path / "skip.pt"
+    save_model(src, sharp_model("sogmp+++skip").eval(), {})
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "l.ckpt", model_type="sogmp++", init=str(src), skip_last=True),
+                 progress=False)
+    assert tr.model.cfg.skip and tr.model.cfg.skip_last
+    assert tr.model.skip.net[0].weight.shape[1] == 34 and not tr.model.skip.net[0].weight[:, 33].any()
+    grids, m, _ = make_batch(tr.pred, tr.train, np.array([0, 9]))
+    eps = torch.randn((2, 2, 16, 16), generator=torch.Generator().manual_seed(0))
+    base = load_model(src)[0]
+    tr.model.eval()
+    with torch.no_grad():
+        torch.testing.assert_close(tr.model(grids, m, eps=eps)[0], base(grids, m, eps=eps)[0])
+        tr.model.skip.net[0].weight[:, 33] = 1.0                 # now the newest frame matters
+        assert (tr.model(grids, m, eps=eps)[0] - base(grids, m, eps=eps)[0]).abs().max() > 1e-3
+    # a later --init of the skip_last model keeps it without the flag
+    path = tr.export(tmp_path / "last.pt")
+    assert Trainer(cfg(tiny_dataset, tmp_path / "k.ckpt", model_type="sogmp++", init=str(path)),
+                   progress=False).model.cfg.skip_last

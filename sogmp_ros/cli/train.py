@@ -22,6 +22,9 @@ def add_arguments(p):
                         "use another --seed to draw a new data order")
     p.add_argument("--skip", action="store_true",
                    help="add the full-resolution skip head to the network (ours; --init may be a model without one)")
+    p.add_argument("--skip-last", action="store_true",
+                   help="the skip head also reads the newest input frame (ours; implies --skip; --init may be a "
+                        "model without it: the new input starts at zero weight)")
     p.add_argument("--ssim-weight", type=float, default=0.0,
                    help="add W x (1 - SSIM) per window to the loss (ours; sharper maps; default 0: the paper's loss)")
     p.add_argument("--epochs", type=int, default=1)
@@ -71,7 +74,8 @@ def run(args) -> int:
                       max_steps=args.steps, precision=args.precision, device=args.device, seed=args.seed,
                       val_every=args.val_every, val_windows=args.val_windows, ckpt_every=args.ckpt_every,
                       train_split=args.train_split, stride=args.stride, log_dir=args.log_dir,
-                      init=args.init, skip=args.skip, ssim_weight=args.ssim_weight)
+                      init=args.init, skip=args.skip, skip_last=args.skip_last,
+                      ssim_weight=args.ssim_weight)
     try:
         trainer = Trainer(cfg, progress=not args.no_progress)
     except (ValueError, OSError, ModelLoadError) as e:

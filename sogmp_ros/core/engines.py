@@ -84,7 +84,8 @@ def graph_specs(cfg) -> dict[str, dict]:
         "encode": {"inputs": {"h": state, **({"m": ["batch", n, n]} if cfg.use_map else {})},
                    "outputs": {"mu": latent, "logvar": latent}},
         "decode": {"inputs": {"z": latent, **({"h": state} if cfg.skip else {}),
-                              **({"m": ["batch", n, n]} if cfg.skip and cfg.use_map else {})},
+                              **({"m": ["batch", n, n]} if cfg.skip and cfg.use_map else {}),
+                              **({"x": ["batch", n, n]} if cfg.skip_last else {})},
                    "outputs": {"prob": ["batch", n, n]}},
     }
 
@@ -112,14 +113,16 @@ class _Encode(nn.Module):
 
 
 class _Decode(nn.Module):
-    """(z [B,2,16,16], and h, m for a skip head) -> occupancy probabilities [B,X,Y]."""
+    """(z [B,2,16,16], and h, m, x as a skip head reads them) -> occupancy probabilities [B,X,Y]."""
 
     def __init__(self, model):
         super().__init__()
         self.model = model
+        self.names = list(graph_specs(model.cfg)["decode"]["inputs"])          # z, then h, m, x as present
 
-    def forward(self, z, h=None, m=None):
-        return self.model.decode(z, h, m)
+    def forward(self, *tensors):
+        kw = dict(zip(self.names, tensors))
+        return self.model.decode(kw.pop("z"), **kw)
 
 
 _WRAPPERS = {"convlstm_step": _Step, "encode": _Encode, "decode": _Decode}
@@ -202,8 +205,10 @@ def export_onnx(model, out_dir, card: dict | None = None) -> list[Path]:
             "[o_1..o_tau, p_1..p_{k-1}] (x = one frame [B, 1, X, Y]), oldest first",
             "mu, logvar = encode(h[, m]);  z = mu + eps * exp(0.5 * logvar) with eps ~ N(0, I) "
             f"[B, {cfg.latent_channels}, {cfg.latent_size}, {cfg.latent_size}]",
-            "p_k = decode(z" + (", h" + (", m" if cfg.use_map else "") if cfg.skip else "")
-            + ") (occupancy probabilities [B, X, Y]), fed back as the newest frame",
+            "p_k = decode(z" + (", h" + (", m" if cfg.use_map else "") + (", x" if cfg.skip_last else "")
+                                if cfg.skip else "")
+            + ") (occupancy probabilities [B, X, Y]), fed back as the newest frame"
+            + (" (x: the newest frame of the window, [B, X, Y])" if cfg.skip_last else ""),
             "S samples: run S copies in the batch dimension; the prediction is the mean (and std) over them",
         ],
         "card": card or {},
@@ -273,14 +278,17 @@ class GraphEngine:
         mu, logvar = self._call("encode", h, *([] if m is None else [m.reshape(h.shape[0], *h.shape[-2:])]))
         return mu, logvar
 
-    def decode(self, z, h=None, m=None):
-        """z [B,2,16,16] -> occupancy probabilities [B,X,Y]; h [B,hidden,X,Y] and m (SOGMP++) are
-        read by a skip head only (``cfg.skip``), as in the model."""
+    def decode(self, z, h=None, m=None, x=None):
+        """z [B,2,16,16] -> occupancy probabilities [B,X,Y]; h [B,hidden,X,Y], m (SOGMP++) and x (the newest
+        frame, ``cfg.skip_last``) are read by a skip head only (``cfg.skip``), as in the model."""
         if not self.cfg.skip:
             return self._call("decode", z)[0]
-        if h is None or (self.cfg.use_map and m is None):
-            raise ValueError("this model has a skip head (cfg.skip): decode needs h (and m for SOGMP++)")
-        extra = [h] + ([m.reshape(h.shape[0], *h.shape[-2:])] if self.cfg.use_map else [])
+        last = self.cfg.skip_last
+        if h is None or (self.cfg.use_map and m is None) or (last and x is None):
+            raise ValueError("this model has a skip head (cfg.skip): decode needs h (and m for SOGMP++, "
+                             "x with skip_last)")
+        flat = lambda t: t.reshape(h.shape[0], *h.shape[-2:])  # noqa: E731
+        extra = [h] + ([flat(m)] if self.cfg.use_map else []) + ([flat(x)] if last else [])
         return self._call("decode", z, *extra)[0]
 
 

@@ -224,6 +224,7 @@ class Predictor:
                 h, c = model.convlstm_step(obs.grids[:, j:j + 1].repeat(live, 1, 1, 1), (h, c))
             prefix = (h.view(K, B, *h.shape[1:]), c.view(K, B, *c.shape[1:]))                # row k*B+b
             preds = []                                                                          # p_1 .. [B*S, X, Y]
+            last_obs = obs.grids[:, -1].repeat_interleave(S, 0)                                # [B*S, X, Y]
             for k in range(n):
                 if k < tau:
                     state = (prefix[0][k].repeat_interleave(S, 0), prefix[1][k].repeat_interleave(S, 0))
@@ -235,7 +236,8 @@ class Predictor:
                     state = model.convlstm_step(p.unsqueeze(1), state)
                 mu, logvar = model.encode(state[0], m_s)
                 z = mu + eps[k].reshape(B * S, *LATENT_SHAPE) * torch.exp(0.5 * logvar)
-                preds.append(model.decode(z, state[0], m_s).float())
+                newest = preds[-1] if preds else last_obs                                       # the window's last frame
+                preds.append(model.decode(z, state[0], m_s, newest).float())
         if return_steps:
             return torch.stack(preds, 0).view(n, B, S, X, Y).transpose(0, 1)
         return preds[-1].view(B, S, X, Y)
@@ -264,7 +266,7 @@ class Predictor:
                 h, _ = model.convlstm(window)
                 mu, logvar = model.encode(h, m_s)
                 z = mu + eps[k].reshape(B * S, *LATENT_SHAPE) * torch.exp(0.5 * logvar)
-                p = model.decode(z, h, m_s).float()
+                p = model.decode(z, h, m_s, window[:, -1]).float()
                 window = torch.cat([window[:, 1:], p.unsqueeze(1)], 1)
         return p.view(B, S, *p.shape[-2:])
 

@@ -62,6 +62,7 @@ class TrainConfig:
     log_dir: str | None = None                   # TensorBoard + CSV logs (default: next to out)
     init: str | None = None                      # warm start: weights of a shipped model (fresh optimizer)
     skip: bool = False                           # add the full-resolution skip head (ModelConfig.skip)
+    skip_last: bool = False                      # ... reading the newest frame too (ModelConfig.skip_last)
     ssim_weight: float = 0.0                     # + ssim_weight * (1 - SSIM) per window (module docstring)
 
 
@@ -168,8 +169,11 @@ class Trainer:
             raise ValueError(f"batch size {cfg.batch_size} is not divisible by the {self.world} ranks")
         torch.manual_seed(cfg.seed)                                  # same initial weights on every rank
         # a warm start from a model with the skip head keeps it (--skip adds one to a model without)
-        skip = cfg.skip or bool(cfg.init and getattr(self._init_config(cfg.init), "skip", False))
-        self.model = SOGMP(ModelConfig(model_type=cfg.model_type, beta=cfg.beta, skip=skip)).to(self.device)
+        src = self._init_config(cfg.init) if cfg.init else None
+        skip_last = cfg.skip_last or bool(src is not None and src.skip_last)
+        skip = cfg.skip or skip_last or bool(src is not None and src.skip)
+        self.model = SOGMP(ModelConfig(model_type=cfg.model_type, beta=cfg.beta, skip=skip,
+                                       skip_last=skip_last)).to(self.device)
         if self.device.type == "cpu":   # oneDNN convolutions are ~1.4x faster in NHWC (measured, bf16)
             self.model = self.model.to(memory_format=torch.channels_last)
         self.pred = Predictor(self.model, device=self.device, precision="fp32")  # data path in fp32
@@ -268,11 +272,18 @@ class Trainer:
         from ..core.models import load_model
         src, card = load_model(path, expected_type=self.cfg.model_type)
         mine = self.model.cfg
-        adds_skip = mine.skip and not src.cfg.skip and replace(src.cfg, skip=True, skip_channels=mine.skip_channels) == mine
-        if src.cfg != mine and not adds_skip:
+        adds_skip = mine.skip and not src.cfg.skip and replace(
+            src.cfg, skip=True, skip_channels=mine.skip_channels, skip_last=mine.skip_last) == mine
+        adds_last = (mine.skip_last and src.cfg.skip and not src.cfg.skip_last
+                     and replace(src.cfg, skip_last=True) == mine)
+        if src.cfg != mine and not adds_skip and not adds_last:
             raise ValueError(f"{path}: model config {src.cfg} differs from the one trained here {mine}")
+        state = src.state_dict()
+        if adds_last:   # the head's first conv gets a zero-weight input channel for x: same predictions
+            w = state["skip.net.0.weight"]
+            state["skip.net.0.weight"] = torch.cat([w, torch.zeros_like(w[:, :1])], 1)
         # a model without a skip head can seed one with it: the head starts at zero (same predictions)
-        missing, unexpected = self.model.load_state_dict(src.state_dict(), strict=not adds_skip)
+        missing, unexpected = self.model.load_state_dict(state, strict=not adds_skip)
         if unexpected or any(not k.startswith("skip.") for k in missing):
             raise ValueError(f"{path}: weights do not fit this model (missing {missing[:3]}, unexpected {unexpected[:3]})")
         return card

@@ -39,7 +39,10 @@ adds per-cell logits from the ConvLSTM state itself:
                                               (C_in = 32, or 33 with SOGMP++'s map m), 4,913 params
 
 Its last layer starts at zero, so a model warm-started from the authors' network predicts exactly
-what that network did until training moves it. The samples still differ only through z.
+what that network did until training moves it. The samples still differ only through z. With
+``skip_last`` the head also reads the newest frame x the ConvLSTM has consumed (the last observed
+grid, or in a rollout the fed-back prediction): cat[h, m, x], C_in + 1 channels, so it can keep the last
+scan's thin structure instead of recovering it from h (a warm start gives the new channel zero weights).
 - The decoder can return logits so training uses BCE-with-logits (numerically safe, fp32 under
   autocast); the sigmoid is applied outside the Sequential.
 
@@ -82,12 +85,15 @@ class ModelConfig:
     beta: float = 0.01             # KL weight of the loss
     skip: bool = False             # full-resolution skip head (ours, see the module docstring)
     skip_channels: int = 16        # its hidden channels
+    skip_last: bool = False        # the skip head also reads the newest input frame (ours, module docstring)
     use_map: bool = field(init=False)
     compensate: bool = field(init=False)
 
     def __post_init__(self):
         if self.model_type not in MODEL_TYPES:
             raise ValueError(f"unknown model_type {self.model_type!r}; expected one of {MODEL_TYPES}")
+        if self.skip_last and not self.skip:
+            raise ValueError("skip_last needs the skip head (skip=True)")
         if self.grid_size % 4 != 0:
             raise ValueError(f"grid_size must be divisible by 4 (two stride-2 stages), got {self.grid_size}")
         self.use_map = self.model_type == "sogmp++"
@@ -262,7 +268,8 @@ class SOGMP(nn.Module):
         self.cell = ConvLSTMCell(1, cfg.hidden, cfg.kernel_size)
         self.encoder = Encoder(cfg.hidden + (1 if cfg.use_map else 0), cfg)
         self.decoder = Decoder(cfg)
-        self.skip = SkipHead(cfg.hidden + (1 if cfg.use_map else 0), cfg.skip_channels) if cfg.skip else None
+        self.skip = (SkipHead(cfg.hidden + (1 if cfg.use_map else 0) + (1 if cfg.skip_last else 0), cfg.skip_channels)
+                     if cfg.skip else None)
 
     # ---- recurrent part -------------------------------------------------------------------
     def init_state(self, batch: int, device=None, dtype=None):
@@ -315,14 +322,22 @@ class SOGMP(nn.Module):
             raise ValueError(f"model_type {self.cfg.model_type!r} takes no local map m; pass m=None")
         return h
 
-    def decode(self, z, h=None, m=None, return_logits: bool = False):
+    def decode(self, z, h=None, m=None, x=None, return_logits: bool = False):
         """z [B,2,16,16] -> occupancy probability (or logits) [B,H,W]. ``h`` (the ConvLSTM state z was
-        encoded from) and ``m`` are read by the skip head only: required with ``cfg.skip``, else unused."""
+        encoded from) and ``m`` are read by the skip head only: required with ``cfg.skip``, else unused;
+        ``x`` [B,H,W], the newest frame the state has seen, only with ``cfg.skip_last``."""
         logits = self.decoder(z).squeeze(1)                       # [B,H,W]
         if self.skip is not None:
             if h is None:
                 raise ValueError("this model has a skip head (cfg.skip): decode needs the ConvLSTM state h")
-            logits = logits + self.skip(self._features(h, m)).squeeze(1)
+            f = self._features(h, m)                              # [B,hidden(+1),H,W]
+            if self.cfg.skip_last:
+                if x is None or x.shape[0] != h.shape[0] or x.shape[-2:] != h.shape[-2:]:
+                    raise ValueError(f"this skip head reads the newest frame (cfg.skip_last): decode needs x "
+                                     f"[{h.shape[0]},{h.shape[-2]},{h.shape[-1]}], got "
+                                     f"{None if x is None else list(x.shape)}")
+                f = torch.cat([f, x.reshape(h.shape[0], 1, *h.shape[-2:]).to(f.dtype)], dim=1)
+            logits = logits + self.skip(f).squeeze(1)
         return logits if return_logits else torch.sigmoid(logits)
 
     @staticmethod
@@ -340,7 +355,7 @@ class SOGMP(nn.Module):
         h, _ = self.convlstm(frames)
         mu, logvar = self.encode(h, m)
         z = self.reparameterize(mu, logvar, eps)
-        return self.decode(z, h, m, return_logits=return_logits), mu, logvar
+        return self.decode(z, h, m, frames[:, -1], return_logits=return_logits), mu, logvar
 
 
 def num_parameters(model: nn.Module) -> int:
