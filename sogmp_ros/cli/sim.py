@@ -199,7 +199,7 @@ class _Preview:
 
 
 def run(args) -> int:
-    if args.navigate or args.mode or args.trials or args.json:
+    if args.navigate or args.mode or args.trials or args.json or getattr(args, "methods", None) or getattr(args, "densities", None):
         from sogmp_ros.planner.navigate import run_cli
         return run_cli(args)
     if args.out is None and args.bag is None and args.preview is None:

@@ -26,6 +26,18 @@ goals and crowds and use the same planner; only the costmap layers differ (``cos
 
 Figures (paper appendix B.3 metrics): success rate; average time, path length and speed
 (length / time) over the successful trials.
+
+Predictors: ``--model`` (default the packaged sogmp model); in a benchmark also the distilled
+student (deterministic mean/std, reads the local map like SOGMP++) and :class:`TrivialPredictor`
+(``last-frame``: the compensated newest grid as the mean, std 0). Each trial depends only on
+(seed, k), so trials can run in any order or process (``--workers W``, same records).
+
+One cell (``--mode M --peds K``) prints one summary line; ``--methods M [M ...]`` and/or
+``--densities K [K ...]`` run every method at every density on the same trials and print a table
+with Wilson intervals and exact McNemar tests (planner/benchmark.py). The paper's Table 2::
+
+    sogmp sim --navigate --methods dwa dwa_p dwa_pu dwa_p:last-frame dwa_pu:student \\
+        --densities 35 45 --trials 100 --workers 2 --seed 0 --json docs/nav/table2.json
 """
 from __future__ import annotations
 
@@ -83,6 +95,37 @@ def load_predictor(model_path=None, device: str = "cpu", log=print, precision: s
         warnings.simplefilter("ignore")
         model, _card = load_model(model_path)   # ModelLoadError: one line naming the file
     return Predictor(model, device=device, precision=precision), str(model_path)
+
+
+class TrivialPredictor:
+    """A trivial predictor with the :class:`~sogmp_ros.core.pipeline.Predictor` API the loop uses
+    (``predict``, ``grid``, ``model.cfg.history``): ``last-frame`` takes the newest observed grid,
+    compensated into the frame of t + horizon exactly like a model's inputs, as the predicted mean,
+    with std 0 (``local-map`` / ``last-or-map``: see :func:`~sogmp_ros.core.pipeline.trivial_grid`)."""
+
+    def __init__(self, name: str = "last-frame", history: int = 10, device: str = "cpu"):
+        from types import SimpleNamespace
+
+        import torch
+
+        from ..core.pipeline import TRIVIAL_GRIDS, Predictor
+
+        if name not in TRIVIAL_GRIDS:
+            raise ValueError(f"unknown trivial predictor {name!r}: expected one of {', '.join(TRIVIAL_GRIDS)}")
+        self.name = name
+        self.model = torch.nn.Module()   # no weights: carries the observation settings only
+        self.model.cfg = SimpleNamespace(history=history, use_map=False, compensate=True)
+        self.base = Predictor(self.model, device=device)
+        self.grid = self.base.grid
+
+    def predict(self, ranges, layout, poses, velocities, horizon: int = 6, num_samples: int = 8, generator=None):
+        import torch
+
+        from ..core.pipeline import Prediction, trivial_grid
+
+        obs = self.base.observe(ranges, layout, poses, velocities, horizon, with_map=self.name != "last-frame")
+        mean = trivial_grid(self.name, obs.grids[:, -1], obs.local_map).float()
+        return Prediction(samples=mean[:, None], mean=mean, std=torch.zeros_like(mean), observation=obs)
 
 
 class PredictionRunner:
@@ -187,6 +230,7 @@ class NavigationConfig:
     horizon: int = 6                      # prediction steps (0.6 s, the paper's setting)
     prediction_timeout: float = 1.0       # s, older grids are ignored
     model_path: str | None = None
+    trivial: str | None = None            # a trivial predictor (TrivialPredictor) instead of a model
     device: str = "cpu"
     precision: str = "fp32"               # fp32 | bf16 (CPU with AMX: ~1.6x faster here)
 
@@ -222,49 +266,69 @@ def pick_goal(scenario, start_xy: np.ndarray, rng: np.random.Generator, goal_dis
     return nodes[-1].copy(), np.vstack([start_xy[None], nodes])
 
 
-def run_trials(cfg: NavigationConfig, planner_cfg: DWAConfig | None = None, costmap_cfg: CostmapConfig | None = None,
-               progress: bool = False, log=print, predictor=None) -> dict:
-    """Run ``cfg.trials`` seeded trials in one mode -> summary dict (figures + per-trial records).
-
-    ``predictor``: a ready :class:`~sogmp_ros.core.pipeline.Predictor` (or anything with its
-    ``predict``/``grid``/``model`` API) instead of loading ``cfg.model_path``."""
-    from ..core.scan import ScanLayout
-    from ..sim.robot import wrap_angle
-    from ..sim.runner import Simulation
-
+def check_config(cfg: NavigationConfig) -> None:
+    """ValueError (one line) for settings no trial can run with."""
     check_mode(cfg.mode)
     if cfg.trials < 1:
         raise ValueError(f"trials must be >= 1, got {cfg.trials}")
     if cfg.predict_every * 0.1 > cfg.prediction_timeout + 1e-9:
         raise ValueError(f"predict_every {cfg.predict_every} frames is longer than the prediction timeout "
                          f"{cfg.prediction_timeout} s: every grid would be stale before the next one")
-    if planner_cfg is None or costmap_cfg is None:
-        p, c, _ = load_planner_config()
-        planner_cfg, costmap_cfg = planner_cfg or p, costmap_cfg or c
-    sim = Simulation(cfg.scenario, seed=cfg.seed, num_peds=cfg.num_peds)
-    lid = sim.lidar
-    layout = ScanLayout.from_fields(lid.angle_min, lid.angle_increment, lid.num_beams, lid.range_min, lid.range_max)
-    runner, model_note = None, "none (mode dwa)"
-    history = 10
-    if MODES[cfg.mode]:
-        if predictor is None:
-            predictor, model_note = load_predictor(cfg.model_path, cfg.device, log=log, precision=cfg.precision)
-        else:
-            model_note = f"given ({type(predictor).__name__})"
-        history = int(getattr(predictor.model.cfg, "history", 10) or 10)
-        runner = PredictionRunner(predictor, layout, history=history, horizon=cfg.horizon, samples=cfg.samples,
-                                  predict_every=cfg.predict_every, seed=cfg.seed)
-    ctrl = PlannerController(cfg.mode, planner_cfg, costmap_cfg, runner, clock=lambda: sim.time,
-                             prediction_timeout=cfg.prediction_timeout)
-    sim.controller = ctrl
-    max_steps = int(round(cfg.time_limit / sim.dt))
-    results: list[TrialResult] = []
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=cfg.trials, desc=f"navigate {cfg.mode}", unit="trial", dynamic_ncols=True, file=sys.stderr)
-    for k in range(cfg.trials):
-        sim.reset(episode=k, length=max_steps + history + 10, start_time=0.0)
+
+
+def make_predictor(cfg: NavigationConfig, log=print):
+    """The predictor a cell's config names -> (predictor, description): ``cfg.trivial`` (a
+    :class:`TrivialPredictor`) or the model file ``cfg.model_path`` (:func:`load_predictor`)."""
+    if cfg.trivial:
+        return TrivialPredictor(cfg.trivial, device=cfg.device), f"trivial ({cfg.trivial})"
+    return load_predictor(cfg.model_path, cfg.device, log=log, precision=cfg.precision)
+
+
+class TrialRunner:
+    """One cell (mode, predictor, crowd density): the simulator, predictor and controller are built
+    once; :meth:`run` plays trial k, which depends only on (seed, k), not on the trials run before.
+
+    ``predictor``: a ready :class:`~sogmp_ros.core.pipeline.Predictor` (or anything with its
+    ``predict``/``grid``/``model`` API) instead of :func:`make_predictor`."""
+
+    def __init__(self, cfg: NavigationConfig, planner_cfg: DWAConfig | None = None,
+                 costmap_cfg: CostmapConfig | None = None, log=print, predictor=None):
+        from ..core.scan import ScanLayout
+        from ..sim.runner import Simulation
+
+        check_config(cfg)
+        if planner_cfg is None or costmap_cfg is None:
+            p, c, _ = load_planner_config()
+            planner_cfg, costmap_cfg = planner_cfg or p, costmap_cfg or c
+        self.cfg, self.planner_cfg, self.costmap_cfg = cfg, planner_cfg, costmap_cfg
+        self.sim = sim = Simulation(cfg.scenario, seed=cfg.seed, num_peds=cfg.num_peds)
+        lid = sim.lidar
+        layout = ScanLayout.from_fields(lid.angle_min, lid.angle_increment, lid.num_beams, lid.range_min,
+                                        lid.range_max)
+        self.runner, self.model_note, self.history = None, "none (mode dwa)", 10
+        if MODES[cfg.mode]:
+            if predictor is None:
+                predictor, self.model_note = make_predictor(cfg, log)
+            else:
+                self.model_note = f"given ({type(predictor).__name__})"
+            self.history = int(getattr(predictor.model.cfg, "history", 10) or 10)
+            self.runner = PredictionRunner(predictor, layout, history=self.history, horizon=cfg.horizon,
+                                           samples=cfg.samples, predict_every=cfg.predict_every, seed=cfg.seed)
+        self.ctrl = PlannerController(cfg.mode, planner_cfg, costmap_cfg, self.runner, clock=lambda: sim.time,
+                                      prediction_timeout=cfg.prediction_timeout)
+        sim.controller = self.ctrl
+        self.max_steps = int(round(cfg.time_limit / sim.dt))
+
+    @property
+    def num_peds(self) -> int:
+        return self.sim.num_peds
+
+    def run(self, k: int) -> TrialResult:
+        """Trial k: simulator episode k, a seeded goal, ``history`` frames standing still, then drive."""
+        from ..sim.robot import wrap_angle
+
+        sim, ctrl, runner, cfg = self.sim, self.ctrl, self.runner, self.cfg
+        sim.reset(episode=k, length=self.max_steps + self.history + 10, start_time=0.0)
         rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, k, 1]))
         start = sim.robot.pose[:2].copy()
         goal, path = pick_goal(sim.scenario, start, rng, cfg.goal_distance)
@@ -275,37 +339,36 @@ def run_trials(cfg: NavigationConfig, planner_cfg: DWAConfig | None = None, cost
             runner.reset()
         ctrl.set_goal(goal, path)
         ctrl.hold = True
-        for _ in range(history):          # stand still while the predictor's window fills
+        for _ in range(self.history):     # stand still while the predictor's window fills
             sim.step()
         ctrl.hold = False
-        length, outcome, steps = 0.0, "timeout", max_steps
-        for i in range(max_steps):
+        length, outcome, steps = 0.0, "timeout", self.max_steps
+        for i in range(self.max_steps):
             prev = sim.robot.pose[:2].copy()
             sim.step()
             length += float(np.hypot(*(sim.robot.pose[:2] - prev)))
             if sim.collided:
                 outcome, steps = "collision", i + 1
                 break
-            if np.hypot(*(sim.robot.pose[:2] - goal)) < planner_cfg.xy_goal_tolerance:
+            if np.hypot(*(sim.robot.pose[:2] - goal)) < self.planner_cfg.xy_goal_tolerance:
                 outcome, steps = "success", i + 1
                 break
         t = steps * sim.dt
-        results.append(TrialResult(k, outcome == "success", outcome, round(t, 3), round(length, 4),
-                                   round(length / t if t > 0 else 0.0, 4), start.round(4).tolist(),
-                                   goal.round(4).tolist(), dict(ctrl.statuses),
-                                   runner.calls if runner is not None else 0))
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(success=f"{sum(r.success for r in results)}/{len(results)}")
-    if bar is not None:
-        bar.close()
+        return TrialResult(k, outcome == "success", outcome, round(t, 3), round(length, 4),
+                           round(length / t if t > 0 else 0.0, 4), start.round(4).tolist(), goal.round(4).tolist(),
+                           dict(ctrl.statuses), runner.calls if runner is not None else 0)
+
+
+def summarize_trials(cfg: NavigationConfig, results: list[TrialResult], num_peds: int, model_note: str,
+                     planner_cfg: DWAConfig, costmap_cfg: CostmapConfig) -> dict:
+    """One cell's trials -> the summary dict of :func:`run_trials` (figures + per-trial records)."""
     ok = [r for r in results if r.success]
 
     def avg(xs):
         return round(float(np.mean(xs)), 4) if xs else None
 
     return {
-        "mode": cfg.mode, "scenario": cfg.scenario, "peds": sim.num_peds, "trials": cfg.trials, "seed": cfg.seed,
+        "mode": cfg.mode, "scenario": cfg.scenario, "peds": num_peds, "trials": len(results), "seed": cfg.seed,
         "success_rate": round(len(ok) / len(results), 4),
         "average_time_s": avg([r.time for r in ok]),
         "average_length_m": avg([r.length for r in ok]),
@@ -317,6 +380,28 @@ def run_trials(cfg: NavigationConfig, planner_cfg: DWAConfig | None = None, cost
         "planner": asdict(planner_cfg), "costmap": asdict(costmap_cfg),
         "per_trial": [asdict(r) for r in results],
     }
+
+
+def run_trials(cfg: NavigationConfig, planner_cfg: DWAConfig | None = None, costmap_cfg: CostmapConfig | None = None,
+               progress: bool = False, log=print, predictor=None) -> dict:
+    """Run ``cfg.trials`` seeded trials in one mode -> summary dict (figures + per-trial records).
+
+    ``predictor``: a ready :class:`~sogmp_ros.core.pipeline.Predictor` (or anything with its
+    ``predict``/``grid``/``model`` API) instead of loading ``cfg.model_path``."""
+    cell = TrialRunner(cfg, planner_cfg, costmap_cfg, log=log, predictor=predictor)
+    results: list[TrialResult] = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=cfg.trials, desc=f"navigate {cfg.mode}", unit="trial", dynamic_ncols=True, file=sys.stderr)
+    for k in range(cfg.trials):
+        results.append(cell.run(k))
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(success=f"{sum(r.success for r in results)}/{len(results)}")
+    if bar is not None:
+        bar.close()
+    return summarize_trials(cfg, results, cell.num_peds, cell.model_note, cell.planner_cfg, cell.costmap_cfg)
 
 
 def format_summary(s: dict) -> str:
@@ -331,7 +416,8 @@ def format_summary(s: dict) -> str:
 
 # ------------------------------------------------------------------------------------------------ CLI
 def add_navigate_arguments(g) -> None:
-    """The ``sogmp sim --navigate`` flags (``--scenario``, ``--seed`` and ``--peds`` are the sim's own)."""
+    """The ``sogmp sim --navigate`` flags (``--scenario``, ``--seed``, ``--peds`` and ``--workers`` are
+    the sim's own)."""
     from pathlib import Path
 
     g.add_argument("--navigate", action="store_true",
@@ -340,8 +426,18 @@ def add_navigate_arguments(g) -> None:
     g.add_argument("--mode", choices=tuple(MODES), default=None,
                    help="planner costmap layers: dwa (observed), dwa_p (+ prediction), dwa_pu (+ prediction and "
                         "uncertainty; default)")
+    g.add_argument("--methods", nargs="+", action="extend", default=None, metavar="M",
+                   help="benchmark several methods on the same trials (instead of --mode): dwa, dwa_p, dwa_pu "
+                        "or MODE:PREDICTOR, PREDICTOR = last-frame, student, a packaged model name or a model "
+                        "file; prints a table with Wilson intervals and McNemar tests")
+    g.add_argument("--densities", type=int, nargs="+", action="extend", default=None, metavar="K",
+                   help="crowd sizes to benchmark, each on the same trials (instead of --peds K)")
+    g.add_argument("--mcnemar", nargs=2, action="append", default=None, metavar=("A", "B"),
+                   help="also test method A against B (exact McNemar; dwa_pu vs dwa is always tested when "
+                        "both run); repeatable")
     g.add_argument("--trials", type=int, default=None, help="number of trials (default 10)")
-    g.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the figures and per-trial records")
+    g.add_argument("--json", type=Path, default=None, metavar="FILE",
+                   help="write the figures and per-trial records")
     g.add_argument("--model", default=None, metavar="PATH",
                    help="SOGMP model file for dwa_p/dwa_pu (default: the packaged sogmp model; random weights "
                         "with a warning when there is none)")
@@ -359,21 +455,45 @@ def add_navigate_arguments(g) -> None:
                    help="planner parameters (default: config/planner.yaml)")
 
 
+def _benchmark_plan(args):
+    """--mode/--methods, --peds/--densities, --mcnemar -> (methods, densities, pairs, is a benchmark);
+    ValueError (one line) for a bad combination, method or predictor."""
+    from .benchmark import parse_methods
+
+    methods_flag = getattr(args, "methods", None)
+    densities_flag = getattr(args, "densities", None)
+    pairs = [tuple(p) for p in (getattr(args, "mcnemar", None) or [])]
+    if methods_flag and args.mode:
+        raise ValueError("give --mode M or --methods M [M ...], not both")
+    if densities_flag and args.peds is not None:
+        raise ValueError("give --peds K or --densities K [K ...], not both")
+    methods = parse_methods(methods_flag or [args.mode or "dwa_pu"], args.model)
+    densities = densities_flag or [args.peds]
+    bad = next((d for d in densities if d is not None and d < 0), None)
+    if bad is not None:
+        raise ValueError(f"--peds/--densities must be >= 0, got {bad}")
+    if len(set(densities)) < len(densities):
+        raise ValueError(f"--densities repeats a value: {' '.join(map(str, densities))}")
+    labels = [m.label for m in methods]
+    for a, b in pairs:
+        if a == b or a not in labels or b not in labels:
+            raise ValueError(f"--mcnemar {a} {b}: needs two different methods of --methods ({' '.join(labels)})")
+    return methods, densities, pairs, bool(methods_flag or densities_flag or pairs)
+
+
 def run_cli(args) -> int:
     """``sogmp sim --navigate ...`` -> exit code."""
-    import json
+    from . import benchmark
 
     def error(msg: str, code: int = 2) -> int:
         print(f"sogmp sim: error: {msg}", file=sys.stderr)
         return code
 
     if not args.navigate:
-        return error("--mode/--trials/--json are navigation flags: add --navigate")
+        return error("--mode/--methods/--trials/--json are navigation flags: add --navigate")
     trials = 10 if args.trials is None else args.trials
     if trials < 1:
         return error(f"--trials must be >= 1, got {trials}")
-    if args.peds is not None and args.peds < 0:
-        return error(f"--peds must be >= 0, got {args.peds}")
     if args.predict_every < 1 or args.samples < 1:
         return error("--predict-every and --samples must be >= 1")
     if not (args.time_limit > 0 and math.isfinite(args.time_limit)):
@@ -382,24 +502,36 @@ def run_cli(args) -> int:
     if not 0 < lo <= hi:
         return error(f"--goal-distance needs 0 < MIN <= MAX, got {lo} {hi}")
     try:
+        methods, densities, pairs, is_benchmark = _benchmark_plan(args)
+    except ValueError as e:
+        return error(str(e))
+    try:
         planner_cfg, costmap_cfg, _ = load_planner_config(args.planner_config)
     except ValueError as e:
         return error(str(e), 1)
-    cfg = NavigationConfig(mode=args.mode or "dwa_pu", scenario=args.scenario, num_peds=args.peds, trials=trials,
-                           seed=args.seed, time_limit=args.time_limit, goal_distance=(lo, hi),
-                           predict_every=args.predict_every, samples=args.samples, model_path=args.model,
-                           precision=args.precision)
+    base = NavigationConfig(scenario=args.scenario, trials=trials, seed=args.seed, time_limit=args.time_limit,
+                            goal_distance=(lo, hi), predict_every=args.predict_every, samples=args.samples,
+                            precision=args.precision)
+    workers = getattr(args, "workers", 1) or 1
+    log = (lambda m: print(m, file=sys.stderr))
     from ..core.models import ModelLoadError
     try:
-        summary = run_trials(cfg, planner_cfg, costmap_cfg, progress=True,
-                             log=lambda m: print(m, file=sys.stderr))
+        if is_benchmark:
+            doc = benchmark.run_benchmark(methods, densities, base, planner_cfg, costmap_cfg, workers=workers,
+                                          pairs=pairs, progress=True, log=log)
+            text = benchmark.format_table(doc)
+        else:
+            cfg = methods[0].config(base, densities[0])
+            cell = benchmark.run_cells([cfg], planner_cfg, costmap_cfg, workers, progress=True, log=log,
+                                       desc=f"navigate {cfg.mode}")[0]
+            doc = summarize_trials(cfg, cell["results"], cell["peds"], cell["model"], planner_cfg, costmap_cfg)
+            text = format_summary(doc)
     except ModelLoadError as e:
         return error(str(e), 1)
     except ValueError as e:
         return error(str(e))
-    print(format_summary(summary))
+    print(text)
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(summary, indent=1) + "\n")
+        benchmark.write_json(args.json, doc)
         print(f"json: {args.json}")
     return 0
