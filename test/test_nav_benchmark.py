@@ -61,6 +61,8 @@ def test_table_rows_and_mcnemar_from_records():
     assert (dwa["time_s"], dwa["length_m"], dwa["speed_mps"]) == (8.0, 4.0, 0.5)   # the successful trial only
     assert pu["time_s"] == 12.0 and pu["length_m"] == 6.0 and pu["success_rate"] == 1.0
     assert dwa["wilson_95"] == pytest.approx(B.wilson_interval(1, 3), abs=1e-4)
+    assert B.default_pairs(["dwa", "dwa_pu:student", "dwa_p"]) == [("dwa_pu:student", "dwa")]
+    assert B.default_pairs(["dwa_pu", "dwa_p"]) == []
     tests = B.mcnemar_tests(records, B.default_pairs(["dwa", "dwa_pu"]))
     assert len(tests) == 1                                     # 45 peds: dwa_pu did not run there
     assert tests[0]["density"] == 35 and (tests[0]["only_a"], tests[0]["only_b"]) == (2, 0)

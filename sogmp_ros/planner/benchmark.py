@@ -164,8 +164,10 @@ def mcnemar_tests(records: list[dict], pairs) -> list[dict]:
 
 
 def default_pairs(labels, extra=()) -> list[tuple[str, str]]:
-    """dwa_pu vs dwa when both run, then the asked pairs (no repeats, in either order)."""
-    pairs = [DEFAULT_MCNEMAR] if all(x in labels for x in DEFAULT_MCNEMAR) else []
+    """Every dwa_pu method (``dwa_pu`` or ``dwa_pu:PREDICTOR``) vs dwa when dwa runs, then the asked pairs
+    (no repeats, in either order)."""
+    pu, base = DEFAULT_MCNEMAR
+    pairs = [(x, base) for x in labels if base in labels and x.split(":")[0] == pu]
     for a, b in extra:
         if (a, b) not in pairs and (b, a) not in pairs:
             pairs.append((a, b))
