@@ -433,8 +433,8 @@ def add_navigate_arguments(g) -> None:
     g.add_argument("--densities", type=int, nargs="+", action="extend", default=None, metavar="K",
                    help="crowd sizes to benchmark, each on the same trials (instead of --peds K)")
     g.add_argument("--mcnemar", nargs=2, action="append", default=None, metavar=("A", "B"),
-                   help="also test method A against B (exact McNemar; dwa_pu vs dwa is always tested when "
-                        "both run); repeatable")
+                   help="also test method A against B (exact McNemar; every dwa_pu method is tested against "
+                        "dwa when dwa runs); repeatable")
     g.add_argument("--trials", type=int, default=None, help="number of trials (default 10)")
     g.add_argument("--json", type=Path, default=None, metavar="FILE",
                    help="write the figures and per-trial records")
