@@ -16,7 +16,7 @@ from sogmp_ros.cli.main import build_parser, main as cli_main
 from sogmp_ros.core.engines import (ENGINES, ONNX_OPSET, EngineError, EngineUnavailable, graph_specs,
                                     make_engine)
 from sogmp_ros.core.models import load_model, save_model
-from sogmp_ros.core.pipeline import Predictor
+from sogmp_ros.core.pipeline import Observation, Predictor
 from sogmp_ros.core.scan import HOKUYO_UTM30LX as L
 from test_pipeline import sharp_model as _sharp_model
 
@@ -101,12 +101,16 @@ def reference(models):
 
 @pytest.mark.parametrize("model_type", ["sogmp", "sogmp++", "sogmp+++skip", "sogmp+++skip+last"])
 @pytest.mark.parametrize("name,precision", CASES)
-def test_rollout_matches_torch(models, reference, model_type, name, precision):
+@pytest.mark.parametrize("fused", [True, False], ids=["fused", "per-step"])
+def test_rollout_matches_torch(models, reference, model_type, name, precision, fused):
     engine_for(models, model_type, name, precision)          # skips without the package
     ref, obs, eps, want = reference[model_type]
     assert want.std(1).max() > 0.05, "samples must differ for this test to mean anything"
     pred = Predictor(models[model_type], precision=precision, engine=name)
+    assert pred.engine.fused                                  # the default: the whole rollout as one graph
+    pred.engine.fused = fused
     got = pred.rollout(obs, 5, 3, eps)
+    assert bool(pred.engine._rollouts) == fused               # the fused graph is built only when used
     assert got.shape == (2, 3, 64, 64) and torch.isfinite(got).all()
     err = (got - want).abs()
     if precision == "fp32":
@@ -115,6 +119,37 @@ def test_rollout_matches_torch(models, reference, model_type, name, precision):
         assert (naive - ref.rollout(obs, 2, 1, eps[:2, :, :1])).abs().max() < FP32_ATOL
     else:
         assert err.max() < 0.1 and err.mean() < 0.01, (err.max(), err.mean())
+
+
+@pytest.mark.parametrize("model_type", ["sogmp+++skip"])
+def test_fused_graph_past_the_window_every_step_and_any_batch(models, model_type):
+    """A horizon longer than the window (steps k > tau see only predictions), every step returned, and
+    one graph per (tau, steps, samples) that takes any batch size."""
+    engine_for(models, model_type, "onnxruntime", "fp32")
+    model = models[model_type]
+    ref, pred = Predictor(model), Predictor(model, engine="onnxruntime")
+    r, p, v = synthetic_window(3, seed=5)
+    obs = ref.observe(r, L, p, v, 6)
+    obs.grids = obs.grids[:, -4:]                                # tau = 4 < 6 steps
+    eps = ref.draw_noise(3, 6, 2, torch.Generator().manual_seed(2))
+    want = ref.rollout(obs, 6, 2, eps, return_steps=True)      # [B, n, S, X, Y]
+    got = pred.rollout(obs, 6, 2, eps, return_steps=True)
+    assert got.shape == want.shape == (3, 6, 2, 64, 64)
+    assert (got - want).abs().max() < FP32_ATOL
+    assert (want[:, 5] - want[:, 3]).abs().max() > 0.05          # the steps differ: a real comparison
+    one = Observation(grids=obs.grids[1:2], local_map=None if obs.local_map is None else obs.local_map[1:2],
+                      reference=obs.reference[1:2])
+    got1 = pred.rollout(one, 6, 2, eps[:, 1:2])
+    assert (got1 - want[1:2, -1]).abs().max() < FP32_ATOL
+    assert list(pred.engine._rollouts) == [(4, 6, 2)]           # the batch-3 graph served batch 1
+
+
+def test_warm_up_builds_the_fused_graph_for_the_job(models):
+    engine_for(models, "sogmp++", "openvino", "fp32")
+    pred = Predictor(models["sogmp++"], engine="openvino")
+    assert not pred.engine._rollouts
+    pred.warm_up(horizon=4, num_samples=3)
+    assert list(pred.engine._rollouts) == [(10, 4, 3)]
 
 
 def test_torch_engine_is_the_model_and_compile_is_torch_only(models):

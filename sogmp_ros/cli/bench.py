@@ -154,9 +154,12 @@ def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino"))
       batch, the ConvLSTM re-run over the whole window at every step; ``Predictor.rollout_authors``);
     - ``per-sample <precision>``: the same, one sample at a time (``rollout_naive``);
     - ``fast <engine>/<precision>``: the exact fast rollout (``Predictor.rollout``) on each engine:
-      torch eager, torch with the gate arithmetic compiled (``compiled``), onnxruntime, openvino;
-    - ``fast skip-head torch/<precision>`` (SOGMP++ only): the fast rollout of the network with the
-      full-resolution skip head (``ModelConfig.skip``), what the skip costs;
+      torch eager, torch with the gate arithmetic compiled (``compiled``), onnxruntime, openvino (the
+      graph engines run the whole rollout as one fused graph);
+    - ``fast per-step <engine>/<precision>``: the same on the three per-step graphs (one call per
+      ConvLSTM step, encode and decode: what the graph engines did before the fused graph);
+    - ``fast skip-head <engine>/<precision>`` (SOGMP++ only): the fast rollout of the network with the
+      full-resolution skip head (``ModelConfig.skip``, the shipped model's network) on torch and openvino;
     - ``student <engine>/<precision>`` (SOGMP++ only): the distilled one-pass student
       (core/models/student.py) doing the same job: not exact, it predicts the mean and std directly.
 
@@ -190,6 +193,9 @@ def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino"))
                 try:
                     preds[f"{engine}/{precision}"] = Predictor(copy.deepcopy(model), precision=precision,
                                                                device="cpu", engine=engine)
+                    stepwise = Predictor(copy.deepcopy(model), precision=precision, device="cpu", engine=engine)
+                    stepwise.engine.fused = False          # the three per-step graphs, one call per step
+                    preds[f"per-step {engine}/{precision}"] = stepwise
                 except EngineError as e:
                     out["errors"][engine] = str(e)
 
@@ -200,6 +206,12 @@ def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino"))
             skip = SOGMP(ModelConfig(model_type=mtype, skip=True))
             for precision in ("fp32", "bf16"):
                 preds[f"skip-head torch/{precision}"] = Predictor(skip, precision=precision, device="cpu")
+                if "openvino" in engines:
+                    try:
+                        preds[f"skip-head openvino/{precision}"] = Predictor(copy.deepcopy(skip), precision=precision,
+                                                                             device="cpu", engine="openvino")
+                    except EngineError as e:
+                        out["errors"]["openvino"] = str(e)
                 students[f"torch/{precision}"] = Predictor(student, precision=precision, device="cpu")
                 sc = Predictor(copy.deepcopy(student), precision=precision, device="cpu", compile=True)
                 if sc.compiled:

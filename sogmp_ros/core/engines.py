@@ -59,7 +59,7 @@ ENGINES = ("torch", "onnxruntime", "openvino")
 ONNX_OPSET = 17
 GRAPH_FORMAT = "sogmp_ros/onnx/1"
 PACKAGES = {"onnxruntime": ("onnx", "onnxruntime"), "openvino": ("onnx", "openvino")}  # engine -> pip packages
-_CACHE_SIZE = 4                                                         # models whose graphs stay in memory
+_CACHE_SIZE = 8                                                         # models whose graphs stay in memory
 _GRAPHS: OrderedDict[str, dict[str, bytes]] = OrderedDict()             # fingerprint -> {graph: ONNX bytes}
 
 
@@ -125,6 +125,52 @@ class _Decode(nn.Module):
         return self.model.decode(kw.pop("z"), **kw)
 
 
+class _Rollout(nn.Module):
+    """(grids [B,tau,X,Y], m [B,X,Y] for SOGMP++, eps [n,B,S,2,16,16]) -> samples [n,B,S,X,Y]: the whole
+    exact rollout (``pipeline.exact_rollout``) unrolled for one (tau, n, S), traced into one graph."""
+
+    def __init__(self, model):
+        super().__init__()
+        self.model = model
+
+    def forward(self, grids, *rest):
+        from .pipeline import exact_rollout     # pipeline imports this module
+        m, eps = (rest[0], rest[1]) if self.model.cfg.use_map else (None, rest[0])
+        hidden = self.model.cfg.hidden
+        zeros = lambda ref: (torch.zeros_like(ref).unsqueeze(1).repeat(1, hidden, 1, 1),) * 2  # noqa: E731
+        return exact_rollout(self.model, grids, m, eps, zeros)
+
+
+def rollout_spec(cfg, tau: int, steps: int, samples: int) -> dict:
+    """Inputs and outputs of the fused rollout graph for ``tau`` observed frames, ``steps`` steps and
+    ``samples`` samples (fixed by the graph); the batch dimension is dynamic (dimension 0 of grids / m,
+    1 of eps and samples)."""
+    n, L = cfg.grid_size, cfg.latent_size
+    return {"inputs": {"grids": ["batch", tau, n, n], **({"m": ["batch", n, n]} if cfg.use_map else {}),
+                       "eps": [steps, "batch", samples, cfg.latent_channels, L, L]},
+            "outputs": {"samples": [steps, "batch", samples, n, n]}}
+
+
+def _export_rollout(model, tau: int, steps: int, samples: int) -> bytes:
+    """The fused rollout graph of ``model`` (eval mode) for (tau, steps, samples) -> ONNX bytes."""
+    spec = rollout_spec(model.cfg, tau, steps, samples)
+    w = next(model.parameters())
+    dummy = tuple(torch.zeros([2 if d == "batch" else d for d in s], device=w.device) for s in spec["inputs"].values())
+    axes = {k: {s.index("batch"): "batch"} for k, s in {**spec["inputs"], **spec["outputs"]}.items()}
+    buf = io.BytesIO()
+    was_training = model.training
+    try:
+        with warnings.catch_warnings(), torch.no_grad():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            warnings.simplefilter("ignore", torch.jit.TracerWarning)
+            torch.onnx.export(_Rollout(model).eval(), dummy, buf, dynamo=False, opset_version=ONNX_OPSET,
+                              input_names=list(spec["inputs"]), output_names=list(spec["outputs"]),
+                              dynamic_axes=axes)
+    finally:
+        model.train(was_training)
+    return buf.getvalue()
+
+
 _WRAPPERS = {"convlstm_step": _Step, "encode": _Encode, "decode": _Decode}
 
 
@@ -169,6 +215,19 @@ def onnx_graphs(model) -> dict[str, bytes]:
     while len(_GRAPHS) > _CACHE_SIZE:
         _GRAPHS.popitem(last=False)
     return graphs
+
+
+def rollout_graph(model, tau: int, steps: int, samples: int) -> bytes:
+    """The fused rollout graph of ``model`` for (tau, steps, samples) as ONNX bytes, exported once per
+    set of weights and shape (cached in memory with the per-step graphs)."""
+    _require("onnx", "exporting the ONNX graphs")
+    key = f"{fingerprint(model)}/rollout/{tau}/{steps}/{samples}"
+    if key not in _GRAPHS:
+        _GRAPHS[key] = {"rollout": _export_rollout(model, tau, steps, samples)}
+        while len(_GRAPHS) > _CACHE_SIZE:
+            _GRAPHS.popitem(last=False)
+    _GRAPHS.move_to_end(key)
+    return _GRAPHS[key]["rollout"]
 
 
 def export_onnx(model, out_dir, card: dict | None = None) -> list[Path]:
@@ -233,22 +292,47 @@ def _to_numpy(t: torch.Tensor) -> np.ndarray:
 
 
 class GraphEngine:
-    """The model interface the rollout uses, over the three exported graphs; subclasses provide
-    ``_run(graph, inputs) -> list of numpy arrays`` (outputs in the order of ``graph_specs``)."""
+    """The model interface the rollout uses, over the exported graphs; subclasses provide
+    ``_load(onnx_bytes) -> run(inputs: {name: array}) -> list of numpy arrays`` (outputs in the order of
+    the graph's spec).
+
+    ``fused`` (default): ``Predictor.rollout`` runs the whole exact rollout as one graph
+    (:meth:`fused_rollout`), exported and compiled on first use for each (tau, steps, samples) and kept;
+    the three per-step graphs still serve ``rollout_naive`` / ``rollout_authors`` and ``fused=False``."""
 
     name = ""
 
-    def __init__(self, model, device: torch.device):
+    def __init__(self, model, device: torch.device, fused: bool = True):
         self.cfg = model.cfg
         self.device = device
+        self.fused = fused
         self.specs = graph_specs(model.cfg)
+        self._model = model                                      # exported from again for a new rollout shape
+        self._graphs = {g: self._load(data) for g, data in onnx_graphs(model).items()}
+        self._rollouts: dict[tuple[int, int, int], object] = {}
 
-    def _run(self, graph: str, inputs: dict[str, np.ndarray]) -> list[np.ndarray] | tuple[np.ndarray, ...]:
+    def _load(self, data: bytes):
         raise NotImplementedError
+
+    def _run(self, graph: str, inputs: dict[str, np.ndarray]):
+        return self._graphs[graph](inputs)
 
     def _call(self, graph: str, *tensors) -> list[torch.Tensor]:
         arrays = dict(zip(self.specs[graph]["inputs"], map(_to_numpy, tensors)))
         return [torch.from_numpy(a).to(self.device) for a in self._run(graph, arrays)]
+
+    def fused_rollout(self, grids, m, eps) -> torch.Tensor:
+        """grids [B,tau,X,Y], m [B,X,Y] (SOGMP++) or None, eps [n,B,S,2,16,16] -> samples [n,B,S,X,Y]:
+        ``pipeline.exact_rollout`` as one graph call (same draws, same result)."""
+        if self.cfg.use_map and m is None:
+            raise ValueError(f"model_type {self.cfg.model_type!r} needs the local map m ([B,X,Y]), got None")
+        key = (grids.shape[1], eps.shape[0], eps.shape[2])
+        run = self._rollouts.get(key)
+        if run is None:
+            run = self._rollouts[key] = self._load(rollout_graph(self._model, *key))
+        names = list(rollout_spec(self.cfg, *key)["inputs"])
+        arrays = dict(zip(names, map(_to_numpy, [grids] + ([m] if self.cfg.use_map else []) + [eps])))
+        return torch.from_numpy(run(arrays)[0]).to(self.device)
 
     def init_state(self, batch: int, device=None, dtype=None):
         """Zero (h, c), each [B, hidden, X, Y], fp32 NCHW: the graphs' layout and precision (``dtype``
@@ -298,22 +382,21 @@ class OnnxRuntimeEngine(GraphEngine):
 
     name = "onnxruntime"
 
-    def __init__(self, model, device: torch.device):
-        super().__init__(model, device)
+    def __init__(self, model, device: torch.device, fused: bool = True):
         ort = _require("onnxruntime", f"engine {self.name!r}")
-        providers = ["CPUExecutionProvider"]
+        self.ort, self.providers = ort, ["CPUExecutionProvider"]
         if device.type == "cuda":
             gpu = [p for p in ("TensorrtExecutionProvider", "CUDAExecutionProvider")
                    if p in ort.get_available_providers()]
             if not gpu:
                 raise EngineUnavailable("engine 'onnxruntime' on cuda needs an onnxruntime with the CUDA provider: "
                                         "pip install onnxruntime-gpu")
-            providers = gpu + providers
-        self.sessions = {g: ort.InferenceSession(data, providers=providers) for g, data in onnx_graphs(model).items()}
-        self.providers = self.sessions["decode"].get_providers()
+            self.providers = gpu + self.providers
+        super().__init__(model, device, fused)
 
-    def _run(self, graph, inputs):
-        return self.sessions[graph].run(None, inputs)
+    def _load(self, data):
+        session = self.ort.InferenceSession(data, providers=self.providers)
+        return lambda inputs: session.run(None, inputs)
 
 
 class OpenVinoEngine(GraphEngine):
@@ -322,19 +405,19 @@ class OpenVinoEngine(GraphEngine):
     name = "openvino"
     HINTS = {"fp32": "f32", "bf16": "bf16"}
 
-    def __init__(self, model, device: torch.device, precision: str):
-        super().__init__(model, device)
+    def __init__(self, model, device: torch.device, precision: str, fused: bool = True):
         ov = _require("openvino", f"engine {self.name!r}")
-        core = ov.Core()
-        cfg = {"INFERENCE_PRECISION_HINT": self.HINTS[precision]}
-        self.compiled = {g: core.compile_model(core.read_model(data), "CPU", cfg)
-                         for g, data in onnx_graphs(model).items()}
+        self.core = ov.Core()
+        self.config = {"INFERENCE_PRECISION_HINT": self.HINTS[precision], "PERFORMANCE_HINT": "LATENCY"}
+        super().__init__(model, device, fused)
 
-    def _run(self, graph, inputs):
-        return self.compiled[graph](inputs).to_tuple()   # outputs copied out of the request (share_outputs=False)
+    def _load(self, data):
+        compiled = self.core.compile_model(self.core.read_model(data), "CPU", self.config)
+        return lambda inputs: compiled(inputs).to_tuple()   # outputs copied out of the request
 
 
-def make_engine(name: str, model, precision: str = "fp32", device: str | torch.device = "cpu"):
+def make_engine(name: str, model, precision: str = "fp32", device: str | torch.device = "cpu",
+                fused: bool = True):
     """The engine ``name`` (see ENGINES) for ``model`` (in eval mode, on ``device``): the model itself
     for "torch", else a :class:`GraphEngine` over its exported graphs. Raises EngineError for an
     unknown name or a precision / device the engine does not run, EngineUnavailable (a subclass)
@@ -353,5 +436,5 @@ def make_engine(name: str, model, precision: str = "fp32", device: str | torch.d
     for pkg in PACKAGES[name]:                    # before any export work
         _require(pkg, f"engine {name!r}")
     if name == "onnxruntime":
-        return OnnxRuntimeEngine(model, device)
-    return OpenVinoEngine(model, device, precision)
+        return OnnxRuntimeEngine(model, device, fused)
+    return OpenVinoEngine(model, device, precision, fused)

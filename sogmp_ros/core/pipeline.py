@@ -94,6 +94,46 @@ def autocast_context(device: torch.device, precision: str):
     return torch.autocast(device.type, dtype=dtype)
 
 
+def exact_rollout(model, grids: torch.Tensor, local_map: torch.Tensor | None, eps: torch.Tensor, zero_state):
+    """The exact fast rollout (speed-ups 1-3 of the module docstring) as a function of tensors only, so
+    that the torch engine runs it and ``core/engines.py`` traces it into one graph.
+
+    ``model``: anything with ``convlstm_step`` / ``encode`` / ``decode`` (the model or an engine);
+    grids [B, tau, X, Y], local_map [B, X, Y] (SOGMP++) or None, eps [n, B, S, 2, 16, 16] (all draws);
+    ``zero_state(ref)`` -> a zero (h, c) with ref.shape[0] rows. -> probabilities [n, B, S, X, Y], fp32,
+    all in the frame of t + n."""
+    n, S = eps.shape[0], eps.shape[2]
+    tau, X, Y = grids.shape[1], grids.shape[2], grids.shape[3]
+    m_s = None if local_map is None else local_map.repeat_interleave(S, 0)                 # [B*S, X, Y]
+    # observed prefixes o_k .. o_tau for k = 1 .. min(n, tau), all in one pass of tau steps:
+    # prefix k joins the batch (zero state) at frame k, so step j runs only the live ones
+    K = min(n, tau)
+    h = c = None                                                                            # [live*B,hid,X,Y]
+    for j in range(tau):
+        if j < K:
+            h0, c0 = zero_state(grids[:, 0])
+            h, c = (h0, c0) if h is None else (torch.cat([h, h0]), torch.cat([c, c0]))
+        live = min(j + 1, K)
+        h, c = model.convlstm_step(grids[:, j:j + 1].repeat(live, 1, 1, 1), (h, c))
+    prefix = (h.reshape(K, -1, *h.shape[1:]), c.reshape(K, -1, *c.shape[1:]))                # row k*B+b
+    preds = []                                                                              # p_1 .. [B*S, X, Y]
+    last_obs = grids[:, -1].repeat_interleave(S, 0)                                        # [B*S, X, Y]
+    for k in range(n):
+        if k < tau:
+            state = (prefix[0][k].repeat_interleave(S, 0), prefix[1][k].repeat_interleave(S, 0))
+            todo = preds
+        else:                                                                               # window: predictions only
+            state = zero_state(last_obs)
+            todo = preds[k - tau:]
+        for p in todo:
+            state = model.convlstm_step(p.unsqueeze(1), state)
+        mu, logvar = model.encode(state[0], m_s)
+        z = mu + eps[k].reshape(-1, *LATENT_SHAPE) * torch.exp(0.5 * logvar)
+        newest = preds[-1] if preds else last_obs                                           # the window's last frame
+        preds.append(model.decode(z, state[0], m_s, newest).float())
+    return torch.stack(preds, 0).reshape(n, -1, S, X, Y)
+
+
 class Predictor:
     """SOGMP / SOGMP++ multi-sample prediction at horizon n from raw scans and odometry.
 
@@ -152,6 +192,18 @@ class Predictor:
         self.compiled = True
         return True
 
+    def warm_up(self, horizon: int, num_samples: int, batch: int = 1) -> float:
+        """One rollout of zero inputs with the shapes a job will use, so that a graph engine exports and
+        compiles its fused rollout graph (seconds) now, at start-up, and not on the first scan. -> seconds."""
+        import time
+        t0 = time.perf_counter()
+        X, Y = self.grid.shape
+        obs = Observation(grids=torch.zeros((batch, self.history, X, Y), device=self.device),
+                          local_map=torch.zeros((batch, X, Y), device=self.device) if self.use_map else None,
+                          reference=torch.zeros((batch, 3), device=self.device))
+        self.rollout_stats(obs, horizon, num_samples, generator=torch.Generator().manual_seed(0))
+        return time.perf_counter() - t0
+
     # ---------------------------------------------------------------- inputs
     def observe(self, ranges: torch.Tensor, layout: ScanLayout, poses: torch.Tensor, velocities: torch.Tensor,
                 horizon: int, with_map: bool | None = None) -> Observation:
@@ -206,41 +258,15 @@ class Predictor:
                 generator: torch.Generator | None = None, return_steps: bool = False) -> torch.Tensor:
         """Fast exact rollout -> samples [B, S, X, Y] at step ``horizon``
         (``return_steps``: every step, [B, n, S, X, Y], all in the frame of t + horizon)."""
-        model, tau = self.engine, obs.grids.shape[1]
-        B, S, n = obs.grids.shape[0], num_samples, horizon
-        X, Y = self.grid.shape
-        eps = self.draw_noise(B, n, S, generator) if eps is None else eps
-        m_s = None if obs.local_map is None else obs.local_map.repeat_interleave(S, 0)       # [B*S, X, Y]
-        with autocast_context(self.device, self.precision):
-            # observed prefixes o_k .. o_tau for k = 1 .. min(n, tau), all in one pass of tau steps:
-            # prefix k joins the batch (zero state) at frame k, so step j runs only the live ones
-            K = min(n, tau)
-            h = c = None                                                                        # [live*B,hid,X,Y]
-            for j in range(tau):
-                if j < K:
-                    h0, c0 = model.init_state(B, self.device, torch.float32)
-                    h, c = (h0, c0) if h is None else (torch.cat([h, h0]), torch.cat([c, c0]))
-                live = min(j + 1, K)
-                h, c = model.convlstm_step(obs.grids[:, j:j + 1].repeat(live, 1, 1, 1), (h, c))
-            prefix = (h.view(K, B, *h.shape[1:]), c.view(K, B, *c.shape[1:]))                # row k*B+b
-            preds = []                                                                          # p_1 .. [B*S, X, Y]
-            last_obs = obs.grids[:, -1].repeat_interleave(S, 0)                                # [B*S, X, Y]
-            for k in range(n):
-                if k < tau:
-                    state = (prefix[0][k].repeat_interleave(S, 0), prefix[1][k].repeat_interleave(S, 0))
-                    todo = preds
-                else:                                                                           # window: predictions only
-                    state = model.init_state(B * S, self.device, torch.float32)
-                    todo = preds[k - tau:]
-                for p in todo:
-                    state = model.convlstm_step(p.unsqueeze(1), state)
-                mu, logvar = model.encode(state[0], m_s)
-                z = mu + eps[k].reshape(B * S, *LATENT_SHAPE) * torch.exp(0.5 * logvar)
-                newest = preds[-1] if preds else last_obs                                       # the window's last frame
-                preds.append(model.decode(z, state[0], m_s, newest).float())
-        if return_steps:
-            return torch.stack(preds, 0).view(n, B, S, X, Y).transpose(0, 1)
-        return preds[-1].view(B, S, X, Y)
+        model, B = self.engine, obs.grids.shape[0]
+        eps = self.draw_noise(B, horizon, num_samples, generator) if eps is None else eps
+        if getattr(model, "fused", False):              # an engine running the whole rollout as one graph
+            p = model.fused_rollout(obs.grids, obs.local_map, eps)                             # [n, B, S, X, Y]
+        else:
+            zeros = lambda ref: model.init_state(ref.shape[0], self.device, torch.float32)    # noqa: E731
+            with autocast_context(self.device, self.precision):
+                p = exact_rollout(model, obs.grids, obs.local_map, eps, zeros)
+        return p.transpose(0, 1) if return_steps else p[-1]
 
     @torch.no_grad()
     def rollout_naive(self, obs: Observation, horizon: int, num_samples: int, eps: torch.Tensor | None = None,

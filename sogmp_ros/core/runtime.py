@@ -142,9 +142,9 @@ def prepare_predictor(c: dict, warn, cuda_available: bool | None = None) -> Prep
     from ..paths import packaged_model
     from .engines import ENGINES, EngineError
     from .grid import DEFAULT_GRID
-    from .models import MODEL_TYPES, STUDENT_TYPES, load_model
+    from .models import BASELINE_TYPES, MODEL_TYPES, STUDENT_TYPES, load_model
     from .pipeline import Predictor
-    model_types = (*MODEL_TYPES, *STUDENT_TYPES)
+    model_types = (*MODEL_TYPES, *STUDENT_TYPES, *BASELINE_TYPES)
     if c["model_type"] not in model_types:
         raise StartupError(f"parameter model_type={c['model_type']!r}: expected one of {', '.join(model_types)}")
     if c["engine"] not in ENGINES:
@@ -161,6 +161,8 @@ def prepare_predictor(c: dict, warn, cuda_available: bool | None = None) -> Prep
     try:
         predictor = Predictor(model, DEFAULT_GRID, history=c["history"], dt=c["dt"], device=dev, precision=prec,
                               compile=c["compile"], engine=c["engine"])
+        if c["engine"] != "torch":   # export + compile the fused rollout graph now, not on the first scan
+            predictor.warm_up(c["horizon"], c["num_samples"])
     except EngineError as e:   # unknown / unusable engine, missing package: one line
         raise StartupError(f"parameter engine={c['engine']!r}: {e}") from None
     costmap_cfg = None
