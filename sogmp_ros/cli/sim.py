@@ -9,6 +9,7 @@ Examples::
     sogmp sim --scenario office --profile random --robot random --frames 40000 --out data/office_mix --workers 2
 
     sogmp sim --navigate --mode dwa_pu --peds 35 --trials 10 --seed 0 --json nav.json
+    sogmp sim --navigate --methods dwa_pu:student --peds 35 --trial 75 --gif trial75.gif   # one trial, drawn
 
 ``--navigate`` runs closed-loop planner trials instead (see sogmp_ros/planner/navigate.py).
 
@@ -199,7 +200,8 @@ class _Preview:
 
 
 def run(args) -> int:
-    if args.navigate or args.mode or args.trials or args.json or getattr(args, "methods", None) or getattr(args, "densities", None):
+    if (args.navigate or args.mode or args.trials or args.json or getattr(args, "methods", None)
+            or getattr(args, "densities", None) or getattr(args, "gif", None)):
         from sogmp_ros.planner.navigate import run_cli
         return run_cli(args)
     if args.out is None and args.bag is None and args.preview is None:

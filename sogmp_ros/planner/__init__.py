@@ -4,6 +4,8 @@
   inflation), prediction and uncertainty layers (Gaussian costs from the SOGMP mean / std grids).
 - :mod:`.dwa`      the Dynamic Window Approach (Fox, Burgard, Thrun 1997) over that costmap.
 - :mod:`.navigate` closed loop in the crowd simulator (``sogmp sim --navigate``).
+- :mod:`.benchmark` several methods x crowd densities on paired trials (paper Table 2).
+- :mod:`.render`   one trial recorded and drawn as an animated GIF (``sogmp sim --navigate --gif``).
 
 Modes: ``dwa`` (observed obstacles only), ``dwa_p`` (+ prediction), ``dwa_pu`` (+ prediction and
 uncertainty); they differ only in the costmap layers.

@@ -38,6 +38,9 @@ with Wilson intervals and exact McNemar tests (planner/benchmark.py). The paper'
 
     sogmp sim --navigate --methods dwa dwa_p dwa_pu dwa_p:last-frame dwa_pu:student \\
         --densities 35 45 --trials 100 --workers 2 --seed 0 --json docs/nav/table2.json
+
+``--gif FILE --trial K`` (one method, one density) records trial K and draws it with the path of the
+same paired trial under ``--gif-compare`` (default dwa): planner/render.py.
 """
 from __future__ import annotations
 
@@ -193,6 +196,7 @@ class PlannerController:
         self.path = None
         self.hold = True
         self.last: DWAResult | None = None
+        self.grids: tuple = (None, None)  # the (mean, std) grids the last cycle's costmap used
         self.statuses: dict = {}
 
     def set_goal(self, goal, path=None) -> None:
@@ -210,6 +214,7 @@ class PlannerController:
         mean = std = None
         if self.runner is not None and now - self.runner.stamp <= self.prediction_timeout + 1e-9:
             mean, std = self.runner.mean, self.runner.std
+        self.grids = (mean, std)
         cm = self.builder.build(pose, ranges, angles, mean, std)
         self.last = self.planner.plan(pose, velocity, cm, self.goal, now, self.path)
         self.statuses[self.last.status] = self.statuses.get(self.last.status, 0) + 1
@@ -323,8 +328,12 @@ class TrialRunner:
     def num_peds(self) -> int:
         return self.sim.num_peds
 
-    def run(self, k: int) -> TrialResult:
-        """Trial k: simulator episode k, a seeded goal, ``history`` frames standing still, then drive."""
+    def run(self, k: int, observer=None) -> TrialResult:
+        """Trial k: simulator episode k, a seeded goal, ``history`` frames standing still, then drive.
+
+        ``observer(i, frame, runner)``, if given, is called after every driving step i (0-based) with
+        the simulator's :class:`~sogmp_ros.sim.runner.Frame` of that step (the state the controller
+        planned from) and this runner; it must only read (planner/render.py records trials with it)."""
         from ..sim.robot import wrap_angle
 
         sim, ctrl, runner, cfg = self.sim, self.ctrl, self.runner, self.cfg
@@ -345,7 +354,9 @@ class TrialRunner:
         length, outcome, steps = 0.0, "timeout", self.max_steps
         for i in range(self.max_steps):
             prev = sim.robot.pose[:2].copy()
-            sim.step()
+            frame = sim.step()
+            if observer is not None:
+                observer(i, frame, self)
             length += float(np.hypot(*(sim.robot.pose[:2] - prev)))
             if sim.collided:
                 outcome, steps = "collision", i + 1
@@ -453,6 +464,15 @@ def add_navigate_arguments(g) -> None:
                    help="start-goal distance along the roadmap in m (default 4 7)")
     g.add_argument("--planner-config", default=None, metavar="YAML",
                    help="planner parameters (default: config/planner.yaml)")
+    g.add_argument("--gif", type=Path, default=None, metavar="FILE",
+                   help="record one trial (--trial K) of one method (--mode M or --methods M) at one density and "
+                        "render it as an animated GIF (planner/render.py), with --gif-compare's path of the same "
+                        "paired trial")
+    g.add_argument("--trial", type=int, default=0, metavar="K", help="the trial --gif records (default 0)")
+    g.add_argument("--gif-compare", default="dwa", metavar="M",
+                   help="method whose path of the same trial the GIF also draws (default dwa; 'none': no other)")
+    g.add_argument("--gif-every", type=int, default=2, metavar="N", help="GIF frame every N steps (default 2)")
+    g.add_argument("--gif-dpi", type=int, default=72, metavar="DPI", help="GIF resolution (default 72)")
 
 
 def _benchmark_plan(args):
@@ -515,6 +535,13 @@ def run_cli(args) -> int:
     workers = getattr(args, "workers", 1) or 1
     log = (lambda m: print(m, file=sys.stderr))
     from ..core.models import ModelLoadError
+    if getattr(args, "gif", None) is not None:
+        try:
+            return _gif_cli(args, methods, densities, base, planner_cfg, costmap_cfg, log, error)
+        except ModelLoadError as e:
+            return error(str(e), 1)
+        except ValueError as e:
+            return error(str(e))
     try:
         if is_benchmark:
             doc = benchmark.run_benchmark(methods, densities, base, planner_cfg, costmap_cfg, workers=workers,
@@ -534,4 +561,28 @@ def run_cli(args) -> int:
     if args.json is not None:
         benchmark.write_json(args.json, doc)
         print(f"json: {args.json}")
+    return 0
+
+
+def _gif_cli(args, methods, densities, base, planner_cfg, costmap_cfg, log, error) -> int:
+    """``--gif FILE --trial K``: record trial K of the one method (and of --gif-compare), render the GIF."""
+    from .benchmark import parse_method
+    from .render import record_trial, render_gif
+
+    if len(methods) != 1 or len(densities) != 1:
+        return error("--gif records one method at one density: give one --mode/--methods and one --peds/--densities")
+    if args.trial < 0 or args.gif_every < 1 or args.gif_dpi < 10:
+        return error(f"--gif needs --trial >= 0, --gif-every >= 1 and --gif-dpi >= 10 (got {args.trial}, "
+                     f"{args.gif_every}, {args.gif_dpi})")
+    method, peds = methods[0], densities[0]
+    other = None if args.gif_compare in (None, "none", method.label) else parse_method(args.gif_compare, args.model)
+    rec = record_trial(method.config(base, peds), args.trial, planner_cfg, costmap_cfg, label=method.label, log=log)
+    print(f"{method.label}, {rec.peds} peds, trial {args.trial} (seed {base.seed}): {rec.result.outcome} at "
+          f"{rec.result.time:.1f} s, {rec.result.length:.2f} m")
+    cmp = None
+    if other is not None:
+        cmp = record_trial(other.config(base, peds), args.trial, planner_cfg, costmap_cfg, label=other.label, log=log)
+        print(f"{other.label}, same trial: {cmp.result.outcome} at {cmp.result.time:.1f} s, {cmp.result.length:.2f} m")
+    out = render_gif(rec, args.gif, compare=cmp, every=args.gif_every, dpi=args.gif_dpi)
+    print(f"gif: {out} ({out.stat().st_size / 1e6:.2f} MB)")
     return 0
