@@ -4,7 +4,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-MODEL_FILES = {"sogmp": "sogmp.pt", "sogmp++": "sogmp_pp.pt", "sogmp_nemc": "sogmp_nemc.pt", "sogmp_student": "sogmp_student.pt"}
+MODEL_FILES = {"sogmp": "sogmp.pt", "sogmp++": "sogmp_pp.pt", "sogmp_nemc": "sogmp_nemc.pt", "sogmp_student": "sogmp_student.pt",
+               "convlstm": "convlstm.pt", "phydnet": "phydnet.pt", "deeptracking": "deeptracking.pt"}   # baselines
 _SOURCE_ROOT = Path(__file__).resolve().parents[1]
 
 

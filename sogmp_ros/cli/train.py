@@ -1,5 +1,6 @@
-"""`sogmp train`: train SOGMP / SOGMP++ / SOGMP_NEMC on dataset directories (resumable), or distil a
-SOGMP++ into the one-pass student (``--model sogmp_student --teacher MODEL.pt``, learn/distill.py)."""
+"""`sogmp train`: train SOGMP / SOGMP++ / SOGMP_NEMC or the paper's baselines (ConvLSTM, PhyDNet,
+DeepTracking) on dataset directories (resumable), or distil a SOGMP++ into the one-pass student
+(``--model sogmp_student --teacher MODEL.pt``, learn/distill.py)."""
 from __future__ import annotations
 
 import sys
@@ -13,7 +14,10 @@ def add_arguments(p):
                    help="sampling weight of each --data entry, in order (default: by size); e.g. "
                         "--data sim --weight 3 --data mine --weight 1 draws 1 window in 4 from mine")
     p.add_argument("--val", default=None, help="dataset directory whose val split validates (default: first --data)")
-    p.add_argument("--model", default="sogmp", choices=["sogmp", "sogmp++", "sogmp_nemc", "sogmp_student"])
+    p.add_argument("--model", default="sogmp",
+                   choices=["sogmp", "sogmp++", "sogmp_nemc", "sogmp_student", "convlstm", "phydnet", "deeptracking"],
+                   help="network; convlstm / phydnet / deeptracking: the paper's deterministic baselines "
+                        "(core/models/baselines.py), trained on the same windows with the one-step BCE")
     p.add_argument("--out", required=True, help="training checkpoint path (CKPT); CKPT_best.ckpt keeps the best")
     p.add_argument("--resume", action="store_true", help="continue exactly from --out if it exists")
     p.add_argument("--export", default=None, help="after training write the shipped fp16 model (+ .json card)")

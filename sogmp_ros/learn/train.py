@@ -1,4 +1,5 @@
-"""Training SOGMP / SOGMP++ / SOGMP_NEMC (paper section 2.6, appendix B).
+"""Training SOGMP / SOGMP++ / SOGMP_NEMC (paper section 2.6, appendix B), and the paper's learned baselines
+ConvLSTM / PhyDNet / DeepTracking (``model_type`` in BASELINE_TYPES, core/models/baselines.py).
 
 A training sample is a 20-frame window (10 observed + 10 future). The inputs go through the same
 ``Predictor.observe`` as the live node (compensation into the frame predicted at t+1, grids, and
@@ -7,6 +8,11 @@ t+1 with its own odometry pose, in that frame (``Predictor.targets``). Loss: BCE
 mean over the batch, + beta KL (beta = 0.01). Optional, ours (``ssim_weight`` > 0, off by default): +
 ssim_weight x (1 - SSIM(p, target)) averaged over the batch (the metric of core/metrics.py, eq. 16), a
 sharpness term: BCE alone rewards a blurred but calibrated map, which SSIM scores below a sharp last scan.
+
+The baselines train on the same windows, inputs and t+1 targets (``make_batch``), one step, teacher-forced:
+loss = the same BCE (no KL: they are deterministic) + PhyDNet's moment regulariser
+(``baselines.baseline_loss``); the optional SSIM term applies to them too. ``--skip`` / ``--skip-last``
+are SOGMP heads and are refused for them; ``--init`` takes a model of the same type and config.
 
 Exact resume: the checkpoint holds model, optimizer, step, the position in the epoch's permutation
 (the permutation is a function of (seed, epoch)) and the torch RNG state that draws the VAE noise.
@@ -27,7 +33,8 @@ import numpy as np
 import torch
 
 from ..core.metrics import ssim
-from ..core.models import SOGMP, ModelConfig, loss_fn, num_parameters, save_model
+from ..core.models import (BASELINE_TYPES, SOGMP, ModelConfig, baseline_loss, build_model, loss_fn,
+                           num_parameters, save_model)
 from ..core.pipeline import Predictor, autocast_context
 from ..core.scan import ScanLayout
 from ..data.dataset import DatasetError, WindowIndex, load_dataset
@@ -168,12 +175,18 @@ class Trainer:
         if cfg.batch_size % self.world:
             raise ValueError(f"batch size {cfg.batch_size} is not divisible by the {self.world} ranks")
         torch.manual_seed(cfg.seed)                                  # same initial weights on every rank
-        # a warm start from a model with the skip head keeps it (--skip adds one to a model without)
-        src = self._init_config(cfg.init) if cfg.init else None
-        skip_last = cfg.skip_last or bool(src is not None and src.skip_last)
-        skip = cfg.skip or skip_last or bool(src is not None and src.skip)
-        self.model = SOGMP(ModelConfig(model_type=cfg.model_type, beta=cfg.beta, skip=skip,
-                                       skip_last=skip_last)).to(self.device)
+        self.baseline = cfg.model_type in BASELINE_TYPES
+        if self.baseline:
+            if cfg.skip or cfg.skip_last:
+                raise ValueError(f"--skip / --skip-last are SOGMP heads; model {cfg.model_type!r} has none")
+            self.model = build_model({"model_type": cfg.model_type}).to(self.device)
+        else:
+            # a warm start from a model with the skip head keeps it (--skip adds one to a model without)
+            src = self._init_config(cfg.init) if cfg.init else None
+            skip_last = cfg.skip_last or bool(src is not None and src.skip_last)
+            skip = cfg.skip or skip_last or bool(src is not None and src.skip)
+            self.model = SOGMP(ModelConfig(model_type=cfg.model_type, beta=cfg.beta, skip=skip,
+                                           skip_last=skip_last)).to(self.device)
         if self.device.type == "cpu":   # oneDNN convolutions are ~1.4x faster in NHWC (measured, bf16)
             self.model = self.model.to(memory_format=torch.channels_last)
         self.pred = Predictor(self.model, device=self.device, precision="fp32")  # data path in fp32
@@ -272,6 +285,11 @@ class Trainer:
         from ..core.models import load_model
         src, card = load_model(path, expected_type=self.cfg.model_type)
         mine = self.model.cfg
+        if self.baseline:
+            if src.cfg != mine:
+                raise ValueError(f"{path}: model config {src.cfg} differs from the one trained here {mine}")
+            self.model.load_state_dict(src.state_dict(), strict=True)
+            return card
         adds_skip = mine.skip and not src.cfg.skip and replace(
             src.cfg, skip=True, skip_channels=mine.skip_channels, skip_last=mine.skip_last) == mine
         adds_last = (mine.skip_last and src.cfg.skip and not src.cfg.skip_last
@@ -310,7 +328,9 @@ class Trainer:
         new = not self._csv.exists()
         with self._csv.open("a", newline="") as f:
             w = csv.DictWriter(f, fieldnames=["kind", "step", "epoch", "loss", "bce", "kl", "windows_per_s", "lr",
-                                              *(["dssim"] if self.cfg.ssim_weight else [])], extrasaction="ignore")
+                                              *(["dssim"] if self.cfg.ssim_weight else []),
+                                              *(["moment"] if self.cfg.model_type == "phydnet" else [])],
+                               extrasaction="ignore")
             if new:
                 w.writeheader()
             w.writerow(row)
@@ -329,9 +349,16 @@ class Trainer:
             group["lr"] = lr
         grids, m, target = make_batch(self.pred, self.train, mine)
         self.net.train()
-        with autocast_context(self.device, cfg.precision):
-            logits, mu, logvar = self.net(grids, m, return_logits=True)
-        loss, bce, kl = loss_fn(logits, target, mu, logvar, cfg.beta, from_logits=True)
+        if self.baseline:                                   # one step, teacher-forced (module docstring)
+            with autocast_context(self.device, cfg.precision):
+                logits = self.net(grids, m, return_logits=True)
+            loss, bce, terms = baseline_loss(self.model, logits, target)
+            parts = {k: float(v.detach()) for k, v in terms.items()}       # PhyDNet: the moment loss
+        else:
+            with autocast_context(self.device, cfg.precision):
+                logits, mu, logvar = self.net(grids, m, return_logits=True)
+            loss, bce, kl = loss_fn(logits, target, mu, logvar, cfg.beta, from_logits=True)
+            parts = {"kl": float(kl.detach())}
         extra = {}
         if cfg.ssim_weight:
             with torch.autocast(device_type=self.device.type, enabled=False):
@@ -343,7 +370,7 @@ class Trainer:
         if cfg.grad_clip:
             torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)
         self.opt.step()
-        return {"loss": float(loss.detach()), "bce": float(bce.detach()), "kl": float(kl.detach()), "lr": lr, **extra}
+        return {"loss": float(loss.detach()), "bce": float(bce.detach()), **parts, "lr": lr, **extra}
 
     @torch.no_grad()
     def validate(self) -> dict | None:
@@ -353,6 +380,8 @@ class Trainer:
         idx = np.linspace(0, len(self.val) - 1, n).round().astype(np.int64)
         g = torch.Generator().manual_seed(12345)                       # same noise every validation
         self.model.eval()
+        if self.baseline:
+            return self._validate_baseline(idx)
         tot = {"loss": 0.0, "bce": 0.0, "kl": 0.0}
         for s in range(0, n, 64):
             chunk = idx[s:s + 64]
@@ -366,6 +395,19 @@ class Trainer:
             for k, v in zip(("loss", "bce", "kl"), (loss, bce, kl)):
                 tot[k] += float(v) * len(chunk)
         return {k: v / n for k, v in tot.items()}
+
+    def _validate_baseline(self, idx: np.ndarray) -> dict:
+        """The baselines' validation: their training loss (deterministic, no noise) on the same windows."""
+        tot = {}
+        for s in range(0, len(idx), 64):
+            chunk = idx[s:s + 64]
+            grids, m, target = make_batch(self.pred, self.val, chunk)
+            with autocast_context(self.device, self.cfg.precision):
+                logits = self.model(grids, m, return_logits=True)
+            loss, bce, terms = baseline_loss(self.model, logits, target)
+            for k, v in {"loss": loss, "bce": bce, **terms}.items():
+                tot[k] = tot.get(k, 0.0) + float(v) * len(chunk)
+        return {k: v / len(idx) for k, v in tot.items()}
 
     def _validate_and_keep_best(self):
         v = self.validate()
@@ -395,7 +437,7 @@ class Trainer:
                 self.step += 1
                 w0 += B
                 bar.update(1)
-                bar.set_postfix(loss=f"{last['loss']:.1f}", kl=f"{last['kl']:.1f}")
+                bar.set_postfix(loss=f"{last['loss']:.1f}", **({"kl": f"{last['kl']:.1f}"} if "kl" in last else {}))
                 if self.step % 20 == 0:
                     dt = time.perf_counter() - t0
                     self._log("train", {**last, "windows_per_s": w0 / dt})
@@ -424,7 +466,11 @@ class Trainer:
                          "epochs_completed": self.epoch, "windows_seen": self.step * self.cfg.batch_size,
                          "batch_size": self.cfg.batch_size, "lr": self.cfg.lr,
                          "lr_final": self.cfg.lr_final, "decay_start": self.cfg.decay_start,
-                         "weight_decay": self.cfg.weight_decay, "beta": self.cfg.beta,
+                         "weight_decay": self.cfg.weight_decay,
+                         **({"loss": "one-step teacher-forced BCE (summed over cells)"
+                                     + (f" + {self.model.cfg.moment_weight} x moment loss"
+                                        if self.cfg.model_type == "phydnet" else "")}
+                            if self.baseline else {"beta": self.cfg.beta}),
                          **({"ssim_weight": self.cfg.ssim_weight} if self.cfg.ssim_weight else {}),
                          "precision": self.cfg.precision, "seed": self.cfg.seed},
             **({"init": {"path": str(self.cfg.init), "training": self.init_card.get("training"),

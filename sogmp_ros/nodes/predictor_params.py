@@ -2,7 +2,8 @@
 (``nodes/common.declare_read_only``); defaults also in config/predictor.yaml:
 
 ``model_type`` (sogmp | sogmp++ | sogmp_nemc | sogmp_student: the distilled one-pass predictor of
-mean and std, core/models/student.py, which ignores ``num_samples``), ``model_path`` (empty: packaged model), ``num_samples`` 8 (1..256),
+mean and std, core/models/student.py, which ignores ``num_samples`` | convlstm | phydnet | deeptracking:
+the paper's deterministic baselines, std 0), ``model_path`` (empty: packaged model), ``num_samples`` 8 (1..256),
 ``horizon`` 6 (1..50), ``history`` 10 (1..100), ``dt`` 0.1 (0.01..2.0 s), ``device`` (auto | cpu | cuda),
 ``precision`` (fp32 | bf16 | fp16), ``compile`` false (torch.compile the gate arithmetic at start-up),
 ``engine`` (torch | onnxruntime | openvino: what runs the network, see core/engines.py; an engine that
@@ -27,7 +28,7 @@ from .common import float_range, int_range
 def predictor_parameters() -> list:
     """[(name, default, description, descriptor fields)] of the predictor node."""
     return [  # name, default, description, extra descriptor fields
-        ("model_type", "sogmp++", "model architecture: sogmp | sogmp++ | sogmp_nemc | sogmp_student (distilled: one pass per step, num_samples unused)", {"additional_constraints": "sogmp, sogmp++, sogmp_nemc, sogmp_student"}),
+        ("model_type", "sogmp++", "model architecture: sogmp | sogmp++ | sogmp_nemc | sogmp_student (distilled: one pass per step, num_samples unused) | convlstm | phydnet | deeptracking (the paper's deterministic baselines: std 0, num_samples unused)", {"additional_constraints": "sogmp, sogmp++, sogmp_nemc, sogmp_student, convlstm, phydnet, deeptracking"}),
         ("model_path", "", "model file (.pt); empty: the packaged model for model_type", {}),
         ("num_samples", 8, "future grids sampled per prediction (mean and std over them)", int_range(1, 256)),
         ("horizon", 6, "prediction horizon in steps of dt (6 x 0.1 s = 0.6 s ahead)", int_range(1, 50)),

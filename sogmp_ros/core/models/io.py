@@ -22,6 +22,23 @@ import torch
 from .sogmp import (AUTHORS_PARAMETER_COUNTS, PAPER_PARAMETER_COUNTS, SOGMP, ModelConfig,
                     num_parameters)
 from .student import STUDENT_TYPES, SOGMPStudent, StudentConfig
+from .baselines import BASELINE_PARAMETER_COUNTS, BASELINE_TYPES, PAPER_BASELINE_PARAMETER_COUNTS
+from .convlstm import ConvLSTMBaseline, ConvLSTMConfig
+from .deeptracking import DeepTrackingBaseline, DeepTrackingConfig
+from .phydnet import PhyDNetBaseline, PhyDNetConfig
+
+# the paper's learned baselines: model_type -> (network, config)
+BASELINES = {"convlstm": (ConvLSTMBaseline, ConvLSTMConfig), "phydnet": (PhyDNetBaseline, PhyDNetConfig),
+             "deeptracking": (DeepTrackingBaseline, DeepTrackingConfig)}
+_BASELINE_NOTES = {
+    "convlstm": "ConvLSTM encoder-forecaster (Shi et al. 2015), written from that paper "
+                "(sogmp_ros/core/models/convlstm.py); widths 128-128-64 chosen near the SOGMP paper's Table 1",
+    "phydnet": "PhyDNet, PhyCell + ConvLSTM (Le Guen & Thome 2020), written from that paper "
+               "(sogmp_ros/core/models/phydnet.py); widths chosen near the SOGMP paper's Table 1",
+    "deeptracking": "DeepTracking recurrent belief tracker (Ondruska & Posner 2016) with gated (GRU-form) "
+                    "recurrences, written from that paper (sogmp_ros/core/models/deeptracking.py); widths "
+                    "chosen near the SOGMP paper's Table 1",
+}
 
 FORMAT = "sogmp_ros/1"
 
@@ -47,6 +64,9 @@ def build_model(config: dict):
     """A fresh network for a stored config dict (the type picks the module); ValueError if invalid."""
     if config.get("model_type") in STUDENT_TYPES:
         return SOGMPStudent(StudentConfig.from_dict(config))
+    if config.get("model_type") in BASELINES:
+        net, conf = BASELINES[config["model_type"]]
+        return net(conf.from_dict(config))
     return SOGMP(ModelConfig.from_dict(config))
 
 
@@ -56,6 +76,12 @@ def _architecture(model) -> dict:
         return {"model_type": t, "parameters": num_parameters(model),
                 "note": "distilled SOGMP++ student (ours, sogmp_ros/core/models/student.py): "
                         "one pass per step predicts the teacher's sample mean and std"}
+    if t in BASELINE_TYPES:
+        return {"model_type": t, "parameters": num_parameters(model),
+                "package_parameters": BASELINE_PARAMETER_COUNTS[t],
+                "paper_table_parameters": PAPER_BASELINE_PARAMETER_COUNTS[t],
+                "note": _BASELINE_NOTES[t] + "; deterministic: one prediction per step (std 0), the predicted "
+                        "grid fed back; takes no local map"}
     return {
         "model_type": t,
         "parameters": num_parameters(model),
