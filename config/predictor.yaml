@@ -11,7 +11,7 @@ sogmp_predictor:
     device: "auto"            # auto | cpu | cuda
     precision: "fp32"         # fp32 | bf16 | fp16
     compile: false            # torch.compile the ConvLSTM gates at start-up (one-off compile; ~1.3x with bf16 on CPU)
-    engine: "torch"           # torch | onnxruntime (fp32) | openvino (CPU, fp32 | bf16); needs pip packages onnx + onnxruntime / openvino
+    engine: "auto"            # auto (openvino on the CPU if installed, else torch) | torch | onnxruntime (fp32) | openvino (CPU, fp32 | bf16); pip packages onnx + onnxruntime / openvino
     seed: -1                  # >= 0: seeded sampling (replay and node agree)
     publish_debug: false      # also publish prediction/input and prediction/local_map
     # prediction/costmap: the prediction for a nav2 costmap (config/nav2_local_costmap.yaml): axis-aligned

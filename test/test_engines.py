@@ -152,6 +152,22 @@ def test_warm_up_builds_the_fused_graph_for_the_job(models):
     assert list(pred.engine._rollouts) == [(10, 4, 3)]
 
 
+def test_auto_engine_picks_openvino_for_the_sampler_on_the_cpu_only(models, monkeypatch):
+    from sogmp_ros.core.engines import auto_engine
+    from sogmp_ros.core.models import SOGMPStudent
+    assert auto_engine("cuda", "fp16", "sogmp++")[0] == "torch"
+    assert auto_engine("cpu", "fp32", "sogmp_student")[0] == "torch"
+    assert Predictor(SOGMPStudent(), engine="auto").engine_name == "torch"       # the student runs on torch
+    pytest.importorskip("onnx")
+    pytest.importorskip("openvino")
+    for prec in ("fp32", "bf16"):
+        assert auto_engine("cpu", prec, "sogmp++") == ("openvino", "auto: openvino fused rollout on the CPU")
+    assert Predictor(models["sogmp"], engine="auto").engine_name == "openvino"
+    monkeypatch.setitem(sys.modules, "openvino", None)
+    name, note = auto_engine("cpu", "fp32", "sogmp++")
+    assert name == "torch" and "pip install onnx openvino" in note
+
+
 def test_torch_engine_is_the_model_and_compile_is_torch_only(models):
     pred = Predictor(models["sogmp"])
     assert pred.engine is pred.model and pred.engine_name == "torch"
@@ -226,7 +242,7 @@ def test_replay_and_eval_take_an_engine(tmp_path):
     for verb in ("replay", "eval"):
         p = build_parser(verb)
         base = ["replay", "bag", "--out", "o"] if verb == "replay" else ["eval", "--out", "o"]
-        assert p.parse_args(base).engine == "torch"
+        assert p.parse_args(base).engine == "auto"               # as the node
         assert p.parse_args(base + ["--engine", "openvino"]).engine == "openvino"
     assert resolve("last-frame", engine="nope").predictor.engine_name == "torch"   # trivial: never rolls out
     pytest.importorskip("onnx")
@@ -246,13 +262,20 @@ def test_node_takes_an_engine_and_stops_with_one_line_for_an_unusable_one(tmp_pa
     ctx = Context()
     rclpy.init(context=ctx)
     try:
-        for engine, phrase in (("nope", "expected one of torch, onnxruntime, openvino"),
+        for engine, phrase in (("nope", "expected one of auto, torch, onnxruntime, openvino"),
                                ("openvino", "needs the openvino package: pip install openvino")):
             with pytest.raises(StartupError) as e:
                 PredictorNode(context=ctx, parameter_overrides=[Parameter("model_path", value=str(path)),
                                                                 Parameter("engine", value=engine)])
             msg = str(e.value)
             assert msg.startswith(f"parameter engine={engine!r}") and phrase in msg and "\n" not in msg, msg
+        node = PredictorNode(context=ctx, parameter_overrides=[Parameter("model_path", value=str(path)),
+                                                               Parameter("engine", value="auto")])
+        try:   # openvino "missing": auto falls back to torch and says how to get the faster engine
+            assert node.predictor.engine_name == "torch" and "pip install onnx openvino" in node.device_note
+        finally:
+            node.close()
+            node.destroy_node()
         pytest.importorskip("onnx")
         pytest.importorskip("onnxruntime")
         node = PredictorNode(context=ctx, parameter_overrides=[Parameter("model_path", value=str(path)),

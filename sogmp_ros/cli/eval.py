@@ -17,8 +17,8 @@ def add_arguments(p):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu")
     p.add_argument("--precision", default="fp32", choices=["fp32", "bf16", "fp16"])
-    p.add_argument("--engine", default="torch", choices=["torch", "onnxruntime", "openvino"],
-                   help="what runs the network: torch (default), onnxruntime (fp32) or openvino (CPU, fp32 / bf16)")
+    p.add_argument("--engine", default="auto", choices=["auto", "torch", "onnxruntime", "openvino"],
+                   help="what runs the network: auto (default, as the node: openvino on the CPU for the sampling models when installed, else torch), torch, onnxruntime (fp32) or openvino (CPU, fp32 / bf16; the whole rollout as one graph)")
     p.add_argument("--frames", default="shared", choices=["shared", "per-horizon"],
                    help="shared: one rollout to the last horizon (default); per-horizon: one rollout per horizon")
     p.add_argument("--out", required=True, help="directory for metrics.csv, metrics.json, metrics.png")

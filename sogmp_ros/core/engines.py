@@ -298,7 +298,8 @@ class GraphEngine:
 
     ``fused`` (default): ``Predictor.rollout`` runs the whole exact rollout as one graph
     (:meth:`fused_rollout`), exported and compiled on first use for each (tau, steps, samples) and kept;
-    the three per-step graphs still serve ``rollout_naive`` / ``rollout_authors`` and ``fused=False``."""
+    the three per-step graphs serve ``rollout_naive`` / ``rollout_authors`` and ``fused=False``, loaded
+    on first use (at once with ``fused=False``)."""
 
     name = ""
 
@@ -308,13 +309,22 @@ class GraphEngine:
         self.fused = fused
         self.specs = graph_specs(model.cfg)
         self._model = model                                      # exported from again for a new rollout shape
-        self._graphs = {g: self._load(data) for g, data in onnx_graphs(model).items()}
+        self._graphs: dict[str, object] = {}                     # the per-step graphs, loaded on first use
         self._rollouts: dict[tuple[int, int, int], object] = {}
+        if not fused:
+            self._load_step_graphs()
 
-    def _load(self, data: bytes):
+    def _load_step_graphs(self):
+        if not self._graphs:
+            self._graphs = {g: self._load(data) for g, data in onnx_graphs(self._model).items()}
+
+    def _load(self, data: bytes, static: bool = False):
+        """-> run(inputs); ``static``: the engine may specialise the graph to each new set of input shapes
+        (OpenVINO does: its kernels for static shapes are faster, 264 -> 166 ms for the fused rollout)."""
         raise NotImplementedError
 
     def _run(self, graph: str, inputs: dict[str, np.ndarray]):
+        self._load_step_graphs()
         return self._graphs[graph](inputs)
 
     def _call(self, graph: str, *tensors) -> list[torch.Tensor]:
@@ -329,7 +339,7 @@ class GraphEngine:
         key = (grids.shape[1], eps.shape[0], eps.shape[2])
         run = self._rollouts.get(key)
         if run is None:
-            run = self._rollouts[key] = self._load(rollout_graph(self._model, *key))
+            run = self._rollouts[key] = self._load(rollout_graph(self._model, *key), static=True)
         names = list(rollout_spec(self.cfg, *key)["inputs"])
         arrays = dict(zip(names, map(_to_numpy, [grids] + ([m] if self.cfg.use_map else []) + [eps])))
         return torch.from_numpy(run(arrays)[0]).to(self.device)
@@ -394,7 +404,7 @@ class OnnxRuntimeEngine(GraphEngine):
             self.providers = gpu + self.providers
         super().__init__(model, device, fused)
 
-    def _load(self, data):
+    def _load(self, data, static=False):
         session = self.ort.InferenceSession(data, providers=self.providers)
         return lambda inputs: session.run(None, inputs)
 
@@ -411,9 +421,39 @@ class OpenVinoEngine(GraphEngine):
         self.config = {"INFERENCE_PRECISION_HINT": self.HINTS[precision], "PERFORMANCE_HINT": "LATENCY"}
         super().__init__(model, device, fused)
 
-    def _load(self, data):
-        compiled = self.core.compile_model(self.core.read_model(data), "CPU", self.config)
-        return lambda inputs: compiled(inputs).to_tuple()   # outputs copied out of the request
+    def _load(self, data, static=False):
+        if not static:
+            compiled = self.core.compile_model(self.core.read_model(data), "CPU", self.config)
+            return lambda inputs: compiled(inputs).to_tuple()   # outputs copied out of the request
+        per_shape = {}                                       # input shapes -> graph compiled for them
+
+        def run(inputs):
+            shapes = tuple(a.shape for a in inputs.values())
+            if shapes not in per_shape:
+                graph = self.core.read_model(data)
+                graph.reshape({k: list(a.shape) for k, a in inputs.items()})
+                per_shape[shapes] = self.core.compile_model(graph, "CPU", self.config)
+            return per_shape[shapes](inputs).to_tuple()
+        return run
+
+
+def auto_engine(device_type: str, precision: str, model_type: str) -> tuple[str, str]:
+    """What ``engine: auto`` runs -> (engine, note): OpenVINO's fused rollout graph for a sampling model on
+    the CPU at fp32 / bf16 when its packages are installed (the fastest exact engine measured on the
+    development CPU, docs/performance.md), torch otherwise (CUDA, the one-pass student and the
+    deterministic baselines, or OpenVINO missing)."""
+    if device_type != "cpu":
+        return "torch", f"auto: torch on {device_type}"
+    if model_type not in ("sogmp", "sogmp++", "sogmp_nemc"):
+        return "torch", f"auto: torch for model_type {model_type}"
+    if precision not in OpenVinoEngine.HINTS:
+        return "torch", f"auto: torch for precision {precision}"
+    try:
+        for pkg in PACKAGES["openvino"]:
+            _require(pkg, "engine 'auto'")
+    except EngineUnavailable:
+        return "torch", "auto: torch (pip install onnx openvino for the faster openvino engine)"
+    return "openvino", "auto: openvino fused rollout on the CPU"
 
 
 def make_engine(name: str, model, precision: str = "fp32", device: str | torch.device = "cpu",

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import torch
 
 from .conversion import points_to_grid
-from .engines import EngineError, make_engine
+from .engines import EngineError, auto_engine, make_engine
 from .grid import DEFAULT_GRID, GridSpec
 from .mapping import MapperConfig, local_map
 from .motion import compensate
@@ -138,7 +138,8 @@ class Predictor:
     """SOGMP / SOGMP++ multi-sample prediction at horizon n from raw scans and odometry.
 
     ``engine``: what runs the network in the rollouts: "torch" (the model), "onnxruntime" or
-    "openvino" (its exported graphs, see core/engines.py; EngineError if unavailable)."""
+    "openvino" (its exported graphs, see core/engines.py; EngineError if unavailable), or "auto"
+    (``engines.auto_engine``: openvino on the CPU for the sampling models when installed, else torch)."""
 
     def __init__(self, model: torch.nn.Module, grid: GridSpec = DEFAULT_GRID, mapper: MapperConfig = MapperConfig(),
                  history: int = 10, dt: float = 0.1, device: str | torch.device = "cpu", precision: str = "fp32",
@@ -151,13 +152,15 @@ class Predictor:
         self.use_map = bool(getattr(cfg, "use_map", False))
         # the distilled student (core/models/student.py) predicts mean and std itself: no sampling
         self.deterministic = bool(getattr(model, "deterministic_stats", False))
-        if self.deterministic and engine != "torch":
+        if self.deterministic and engine not in ("torch", "auto"):
             raise EngineError(f"engine {engine!r} runs the sampling models' graphs; the student runs on engine 'torch'")
         self.compensate = bool(getattr(cfg, "compensate", True))
         self.grid, self.mapper, self.history, self.dt = grid, mapper, history, dt
         self.precision = precision
         autocast_context(self.device, precision)  # validate early
         # what the rollouts run: the model itself ("torch") or its exported graphs (core/engines.py)
+        if engine == "auto":            # openvino's fused graph on the CPU when installed, else torch
+            engine, _ = auto_engine(self.device.type, precision, getattr(cfg, "model_type", ""))
         self.engine_name = engine
         self.engine = make_engine(engine, self.model, precision, self.device)
         self.compiled = False

@@ -37,7 +37,7 @@ def choose_device(device: str, precision: str, cuda_available: bool, engine: str
     if device == "cpu" and precision == "fp16":
         raise StartupError("parameter precision='fp16' needs CUDA; use fp32 or bf16 with device: cpu")
     if device == "auto":
-        if cuda_available and engine == "torch":
+        if cuda_available and engine in ("torch", "auto"):
             return "cuda", ("bf16" if precision == "bf16" else "fp16"), "auto: CUDA available"
         why = f"auto: engine {engine} on the CPU" if cuda_available else "auto: no CUDA device"
         if precision == "fp16":
@@ -140,17 +140,21 @@ def prepare_predictor(c: dict, warn, cuda_available: bool | None = None) -> Prep
     import torch
 
     from ..paths import packaged_model
-    from .engines import ENGINES, EngineError
+    from .engines import ENGINES, EngineError, auto_engine
     from .grid import DEFAULT_GRID
     from .models import BASELINE_TYPES, MODEL_TYPES, STUDENT_TYPES, load_model
     from .pipeline import Predictor
     model_types = (*MODEL_TYPES, *STUDENT_TYPES, *BASELINE_TYPES)
     if c["model_type"] not in model_types:
         raise StartupError(f"parameter model_type={c['model_type']!r}: expected one of {', '.join(model_types)}")
-    if c["engine"] not in ENGINES:
-        raise StartupError(f"parameter engine={c['engine']!r}: expected one of {', '.join(ENGINES)}")
+    if c["engine"] not in ("auto", *ENGINES):
+        raise StartupError(f"parameter engine={c['engine']!r}: expected one of auto, {', '.join(ENGINES)}")
     cuda = torch.cuda.is_available() if cuda_available is None else cuda_available
     dev, prec, note = choose_device(c["device"], c["precision"], cuda, c["engine"])
+    engine = c["engine"]
+    if engine == "auto":
+        engine, why = auto_engine(dev, prec, c["model_type"])
+        note = f"{note}; engine {why}"
     path = c["model_path"] or str(packaged_model(c["model_type"]))
     with warnings.catch_warnings():   # torch's unpickler warns about some corrupt files: the error says it
         warnings.simplefilter("ignore")
@@ -160,8 +164,8 @@ def prepare_predictor(c: dict, warn, cuda_available: bool | None = None) -> Prep
         warn(f"parameter history={c['history']} but {path} was trained with history={trained}")
     try:
         predictor = Predictor(model, DEFAULT_GRID, history=c["history"], dt=c["dt"], device=dev, precision=prec,
-                              compile=c["compile"], engine=c["engine"])
-        if c["engine"] != "torch":   # export + compile the fused rollout graph now, not on the first scan
+                              compile=c["compile"], engine=engine)
+        if engine != "torch":   # export + compile the fused rollout graph now, not on the first scan
             predictor.warm_up(c["horizon"], c["num_samples"])
     except EngineError as e:   # unknown / unusable engine, missing package: one line
         raise StartupError(f"parameter engine={c['engine']!r}: {e}") from None
@@ -178,6 +182,6 @@ def prepare_predictor(c: dict, warn, cuda_available: bool | None = None) -> Prep
             raise StartupError(f"prediction/costmap parameters: {e}") from None
     if c["compile"] and not predictor.compiled:
         warn(f"parameter compile=true but the gates are not compiled, running eager: {predictor.compile_error}")
-    engine = "" if c["engine"] == "torch" else f" {c['engine']}"
     return Prepared(predictor, card, path, costmap_cfg,
-                    f"{dev} {prec}{engine}{' compiled' if predictor.compiled else ''} ({note})")
+                    f"{dev} {prec}{'' if engine == 'torch' else ' ' + engine}"
+                    f"{' compiled' if predictor.compiled else ''} ({note})")

@@ -6,8 +6,10 @@ mean and std, core/models/student.py, which ignores ``num_samples`` | convlstm |
 the paper's deterministic baselines, std 0), ``model_path`` (empty: packaged model), ``num_samples`` 8 (1..256),
 ``horizon`` 6 (1..50), ``history`` 10 (1..100), ``dt`` 0.1 (0.01..2.0 s), ``device`` (auto | cpu | cuda),
 ``precision`` (fp32 | bf16 | fp16), ``compile`` false (torch.compile the gate arithmetic at start-up),
-``engine`` (torch | onnxruntime | openvino: what runs the network, see core/engines.py; an engine that
-cannot run, e.g. its package is missing, stops the start-up with one line),
+``engine`` (auto | torch | onnxruntime | openvino: what runs the network, see core/engines.py; ``auto``,
+the default, is openvino's fused rollout graph for the sampling models on the CPU when ``onnx`` and
+``openvino`` are installed (the fastest exact engine measured, docs/performance.md), else torch; a
+named engine that cannot run, e.g. its package is missing, stops the start-up with one line),
 ``seed`` -1 (>= 0: seeded by (seed, newest scan stamp)),
 ``publish_debug`` false;
 ``publish_costmap`` true (``prediction/costmap``: the prediction resampled axis-aligned into the
@@ -37,7 +39,7 @@ def predictor_parameters() -> list:
         ("device", "auto", "auto (CUDA with fp16 if available, else CPU) | cpu | cuda", {"additional_constraints": "auto, cpu, cuda"}),
         ("precision", "fp32", "fp32 | bf16 (CPU with AMX, or CUDA) | fp16 (CUDA)", {"additional_constraints": "fp32, bf16, fp16"}),
         ("compile", False, "fuse the ConvLSTM gate arithmetic with torch.compile at start-up (compiles once, tens of seconds on a small CPU; faster inference, mostly with bf16)", {}),
-        ("engine", "torch", "what runs the network: torch | onnxruntime (fp32) | openvino (CPU, fp32 or bf16); the graphs are exported from the model file at start-up", {"additional_constraints": "torch, onnxruntime, openvino"}),
+        ("engine", "auto", "what runs the network: auto (openvino on the CPU for the sampling models when installed, else torch) | torch | onnxruntime (fp32) | openvino (CPU, fp32 or bf16); graph engines export the model file at start-up", {"additional_constraints": "auto, torch, onnxruntime, openvino"}),
         ("seed", -1, ">= 0: sampling seeded by (seed, newest scan stamp), so replay and node agree; -1: unseeded", int_range(-1, 2**62)),
         ("publish_debug", False, "also publish prediction/input and prediction/local_map", {}),
         ("publish_costmap", True, "publish prediction/costmap: the prediction as graded costs 0..98 in an axis-aligned odometry-frame grid for a nav2 StaticLayer", {}),
