@@ -268,9 +268,11 @@ def run(args) -> int:
             print("sogmp bench: no --bag given and the demo bag data/demo_jackal.bag is missing", file=sys.stderr)
             return 2
         report["node"] = [bench_node(bag, args.scan_topic, args.odom_topic, model_type=m, precision=prec,
-                                     compile=comp, loops=args.loops)
+                                     compile=comp, loops=args.loops, engine=eng)
                           for m in ("sogmp", "sogmp++")
-                          for prec, comp in (("fp32", False), ("bf16", False), ("bf16", True))]
+                          for prec, comp, eng in (("fp32", False, "torch"), ("bf16", False, "torch"),
+                                                  ("bf16", True, "torch"), ("fp32", False, "auto"),
+                                                  ("bf16", False, "auto"))]
         report["node_bag"] = str(bag)
     if "soak" in what:
         from ..paths import demo_bag

@@ -52,12 +52,13 @@ def spinning_predictor(params: dict, namespace: str = NAMESPACE, io_name: str = 
 
 
 def bench_node(bag, scan_topic: str, odom_topic: str, model_type: str = "sogmp++", precision: str = "fp32",
-               compile: bool = False, loops: int = 2, num_samples: int = 8, horizon: int = 6) -> dict:
+               compile: bool = False, loops: int = 2, num_samples: int = 8, horizon: int = 6,
+               engine: str = "torch") -> dict:
     """Play ``bag`` ``loops`` times into a fresh predictor node; returns its ``stats()`` + settings."""
     from .play import play
 
     params = {"model_type": model_type, "precision": precision, "compile": compile, "device": "cpu",
-              "num_samples": num_samples, "horizon": horizon}
+              "num_samples": num_samples, "horizon": horizon, "engine": engine}
     t0 = time.perf_counter()
     with spinning_predictor(params) as (node, io):
         startup_s = time.perf_counter() - t0
@@ -66,5 +67,5 @@ def bench_node(bag, scan_topic: str, odom_topic: str, model_type: str = "sogmp++
              out_odom=f"{NAMESPACE}/odom", node=io)
         time.sleep(0.5)                                     # let the last window finish
         stats = node.stats()
-    return {**params, "startup_s": round(startup_s, 1), "compiled": compiled,
+    return {**params, "startup_s": round(startup_s, 1), "compiled": compiled, "engine_used": node.predictor.engine_name,
             **{k: (round(v, 1) if isinstance(v, float) else v) for k, v in stats.items()}}
