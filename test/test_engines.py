@@ -237,6 +237,27 @@ def test_export_cli_writes_graphs_onnxruntime_runs(tmp_path, capsys):
         assert err.startswith("sogmp export: ") and str(target) in err and "\n" not in err
 
 
+def test_export_cli_writes_the_fused_rollout_graph(tmp_path, capsys):
+    pytest.importorskip("onnx")
+    ort = pytest.importorskip("onnxruntime")
+    path = save_model(tmp_path / "s.pt", sharp_model("sogmp", seed=4), {})
+    out = tmp_path / "onnx"
+    assert cli_main(["export", str(path), "--out", str(out), "--rollout", "3", "2"]) == 0
+    entry = json.loads((out / "sogmp_onnx.json").read_text())["rollout_graph"]
+    assert entry["file"] == "rollout_t10_n3_s2.onnx" and (entry["steps"], entry["samples"]) == (3, 2)
+    model, _ = load_model(path)
+    ref = Predictor(model)
+    r, p, v = synthetic_window(1, seed=6)
+    obs = ref.observe(r, L, p, v, 3)
+    eps = ref.draw_noise(1, 3, 2, torch.Generator().manual_seed(3))
+    want = ref.rollout(obs, 3, 2, eps, return_steps=True).transpose(0, 1)        # [n, B, S, X, Y]
+    sess = ort.InferenceSession(str(out / entry["file"]), providers=["CPUExecutionProvider"])
+    got, = sess.run(None, {"grids": obs.grids.numpy(), "eps": eps.numpy()})
+    assert got.shape == tuple(want.shape) and (torch.from_numpy(got) - want).abs().max() < FP32_ATOL
+    assert cli_main(["export", str(path), "--out", str(out), "--rollout", "0", "2"]) == 2
+    assert "steps >= 1" in capsys.readouterr().err
+
+
 def test_replay_and_eval_take_an_engine(tmp_path):
     from sogmp_ros.learn.evaluate import resolve
     for verb in ("replay", "eval"):

@@ -230,7 +230,7 @@ def rollout_graph(model, tau: int, steps: int, samples: int) -> bytes:
     return _GRAPHS[key]["rollout"]
 
 
-def export_onnx(model, out_dir, card: dict | None = None) -> list[Path]:
+def export_onnx(model, out_dir, card: dict | None = None, rollout: tuple[int, int] | None = None) -> list[Path]:
     """Write ``convlstm_step.onnx``, ``encode.onnx``, ``decode.onnx`` and ``sogmp_onnx.json`` (inputs,
     outputs, shapes, opset, how to run the rollout, the model card) into ``out_dir``; -> the paths."""
     if getattr(model, "deterministic_stats", False):
@@ -272,6 +272,21 @@ def export_onnx(model, out_dir, card: dict | None = None) -> list[Path]:
         ],
         "card": card or {},
     }
+    if rollout is not None:      # the fused rollout for one (steps, samples): one call per prediction
+        steps, samples = rollout
+        if steps < 1 or samples < 1:
+            raise EngineError(f"rollout needs steps >= 1 and samples >= 1, got {steps}, {samples}")
+        name = f"rollout_t{cfg.history}_n{steps}_s{samples}.onnx"
+        files.append(out / name)
+        files[-1].write_bytes(rollout_graph(model, cfg.history, steps, samples))
+        spec = rollout_spec(cfg, cfg.history, steps, samples)
+        desc["rollout_graph"] = {
+            "file": name, "tau": cfg.history, "steps": steps, "samples": samples,
+            "inputs": {k: {"shape": v, "dtype": "float32"} for k, v in spec["inputs"].items()},
+            "outputs": {k: {"shape": v, "dtype": "float32"} for k, v in spec["outputs"].items()},
+            "use": "the whole exact rollout in one call (what the onnxruntime / openvino engines run): grids = the "
+                   "compensated window oldest first, eps = every draw N(0, I); samples[k] is step k + 1 for every "
+                   "sample; the prediction is the mean (and std) of samples[-1] over the sample axis"}
     files.append(out / "sogmp_onnx.json")
     files[-1].write_text(json.dumps(desc, indent=2) + "\n")
     return files
