@@ -91,3 +91,6 @@ def test_cli_gif(tmp_path, capsys):
     bad = parser.parse_args(["--navigate", "--methods", "dwa", "dwa_p:last-frame", "--gif", str(out)])
     assert sim.run(bad) == 2
     assert "one method at one density" in capsys.readouterr().err
+    bad = parser.parse_args(["--navigate", "--methods", "dwa", "--gif", str(out), "--json", str(tmp_path / "t.json")])
+    assert sim.run(bad) == 2
+    assert "writes no --json" in capsys.readouterr().err and not (tmp_path / "t.json").exists()

@@ -571,6 +571,8 @@ def _gif_cli(args, methods, densities, base, planner_cfg, costmap_cfg, log, erro
 
     if len(methods) != 1 or len(densities) != 1:
         return error("--gif records one method at one density: give one --mode/--methods and one --peds/--densities")
+    if args.json is not None:
+        return error("--gif records one trial and writes no --json: run the benchmark without --gif for the JSON")
     if args.trial < 0 or args.gif_every < 1 or args.gif_dpi < 10:
         return error(f"--gif needs --trial >= 0, --gif-every >= 1 and --gif-dpi >= 10 (got {args.trial}, "
                      f"{args.gif_every}, {args.gif_dpi})")
