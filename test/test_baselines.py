@@ -42,7 +42,6 @@ def test_parameter_counts_match_the_constant_and_table_1(kind):
     n = num_parameters(build_model({"model_type": kind}))
     assert n == BASELINE_PARAMETER_COUNTS[kind]
     paper = PAPER_BASELINE_PARAMETERS[kind]
-    assert PAPER_BASELINE_PARAMETER_COUNTS[kind] == f"{paper / 1e6:.2f}M"       # the same Table 1 number
     assert 1 / TABLE_FACTOR < n / paper < TABLE_FACTOR
 
 

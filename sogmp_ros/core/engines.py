@@ -335,7 +335,7 @@ class GraphEngine:
 
     def _load(self, data: bytes, static: bool = False):
         """-> run(inputs); ``static``: the engine may specialise the graph to each new set of input shapes
-        (OpenVINO does: its kernels for static shapes are faster, 264 -> 166 ms for the fused rollout)."""
+        (OpenVINO does: its kernels for static shapes are faster, docs/experiments/ov_static_shapes.py)."""
         raise NotImplementedError
 
     def _run(self, graph: str, inputs: dict[str, np.ndarray]):
