@@ -309,3 +309,29 @@ def test_node_takes_an_engine_and_stops_with_one_line_for_an_unusable_one(tmp_pa
             node.destroy_node()
     finally:
         rclpy.shutdown(context=ctx)
+
+
+def test_export_form_of_the_cell_is_the_same_step(models):
+    """The graphs are traced with ``ConvLSTMCell.split_gates`` (one conv per gate, the weights sliced):
+    it computes the same step as the one-conv cell, and the tracing context restores the flag."""
+    from sogmp_ros.core.engines import _export_form
+    model = models["sogmp++"]
+    x, state, _, _ = step_inputs(3)
+    with torch.no_grad():
+        want = model.convlstm_step(x, state)
+        with _export_form(model):
+            assert model.cell.split_gates
+            got = model.convlstm_step(x, state)
+    assert not model.cell.split_gates
+    for g, w in zip(got, want):
+        assert (g - w).abs().max() < 1e-5
+
+
+def test_exported_step_graph_has_no_gate_split(models):
+    """The exported step graph holds four gate convolutions and no Split of the gate tensor (what
+    OpenVINO ran with a slow reference kernel in bf16)."""
+    onnx = pytest.importorskip("onnx")
+    from sogmp_ros.core.engines import onnx_graphs
+    graph = onnx.load_from_string(onnx_graphs(models["sogmp"])["convlstm_step"]).graph
+    ops = [n.op_type for n in graph.node]
+    assert ops.count("Conv") == 4 and "Split" not in ops and "Slice" not in ops, ops

@@ -42,6 +42,7 @@ wrapped with ``torch.from_numpy`` (no copy) and moved to the predictor's device.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib
 import io
@@ -160,7 +161,7 @@ def _export_rollout(model, tau: int, steps: int, samples: int) -> bytes:
     buf = io.BytesIO()
     was_training = model.training
     try:
-        with warnings.catch_warnings(), torch.no_grad():
+        with warnings.catch_warnings(), torch.no_grad(), _export_form(model):
             warnings.simplefilter("ignore", DeprecationWarning)
             warnings.simplefilter("ignore", torch.jit.TracerWarning)
             torch.onnx.export(_Rollout(model).eval(), dummy, buf, dynamo=False, opset_version=ONNX_OPSET,
@@ -172,6 +173,20 @@ def _export_rollout(model, tau: int, steps: int, samples: int) -> bytes:
 
 
 _WRAPPERS = {"convlstm_step": _Step, "encode": _Encode, "decode": _Decode}
+
+
+@contextlib.contextmanager
+def _export_form(model):
+    """Trace the ConvLSTM cells in their export form (``ConvLSTMCell.split_gates``: one conv per gate,
+    same weights and values; 2.1x faster in OpenVINO bf16, measured), restored afterwards."""
+    cells = [m for m in model.modules() if hasattr(m, "split_gates")]
+    try:
+        for m in cells:
+            m.split_gates = True
+        yield
+    finally:
+        for m in cells:
+            m.split_gates = False
 
 
 def fingerprint(model) -> str:
@@ -189,7 +204,7 @@ def _export(model, graph: str, spec: dict) -> bytes:
     dummy = tuple(torch.zeros([2, *s[1:]], device=w.device) for s in spec["inputs"].values())  # batch 2
     names = [*spec["inputs"], *spec["outputs"]]
     buf = io.BytesIO()
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _export_form(model):
         warnings.simplefilter("ignore", DeprecationWarning)     # the TorchScript exporter's notice
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
         torch.onnx.export(_WRAPPERS[graph](model).eval(), dummy, buf, dynamo=False, opset_version=ONNX_OPSET,

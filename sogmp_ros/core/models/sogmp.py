@@ -150,6 +150,10 @@ class ConvLSTMCell(nn.Module):
         self.hidden = hidden
         self.conv = nn.Conv2d(in_channels + hidden, 4 * hidden, kernel_size, padding=kernel_size // 2)
         self._pointwise = lstm_pointwise
+        # export form (core/engines.py sets it while tracing): one conv per gate, the same weights
+        # sliced, so no graph engine has to split the 4*hid gate tensor (OpenVINO splits it with a
+        # reference kernel in bf16: 18 % of the fused rollout, measured, docs/performance.md)
+        self.split_gates = False
 
     def compile_pointwise(self) -> None:
         """Fuse the gate arithmetic with ``torch.compile`` (inference speed-up; same math, fp32
@@ -166,7 +170,14 @@ class ConvLSTMCell(nn.Module):
         # Under bf16/fp16 autocast the conv runs in low precision and h is kept in that precision;
         # the gate arithmetic and the cell memory c stay in fp32 (elementwise bf16 ops are slower
         # than fp32 on CPU, measured, and c accumulates over the sequence). Plain fp32 otherwise.
-        gates = self.conv(torch.cat([x.to(h.dtype), h], dim=1))   # [B,4*hid,H,W]
+        inp = torch.cat([x.to(h.dtype), h], dim=1)                # [B,C+hid,H,W]
+        if self.split_gates:
+            w, b, hd = self.conv.weight, self.conv.bias, self.hidden
+            i, f, o, g = (F.conv2d(inp, w[k * hd:(k + 1) * hd], b[k * hd:(k + 1) * hd], padding=self.conv.padding)
+                          for k in range(4))                       # [B,hid,H,W] each
+            c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+            return torch.sigmoid(o) * torch.tanh(c), c
+        gates = self.conv(inp)                                    # [B,4*hid,H,W]
         fmt = torch.channels_last if gates.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
         return self._pointwise(gates, c.contiguous(memory_format=fmt), self.hidden)   # one layout throughout
 
