@@ -1,4 +1,5 @@
-"""`sogmp eval`: WMSE / SSIM / OSPA / entropy per horizon for models and the trivial predictors."""
+"""`sogmp eval`: WMSE / SSIM / OSPA / entropy per horizon for models and the trivial predictors; with
+``--entropy N`` the paper's Fig. 4 instead (learn/uncertainty.py): entropy vs samples and vs objects."""
 from __future__ import annotations
 
 import sys
@@ -28,6 +29,11 @@ def add_arguments(p):
                         "1/2), then --merge the N output directories; the merged table equals the unsharded run")
     p.add_argument("--resume", action="store_true",
                    help="keep finished chunks in OUT/eval_state.npz and continue from it when run again")
+    p.add_argument("--entropy", type=int, default=0, metavar="N",
+                   help="instead of the per-horizon metrics: the uncertainty study of the paper's Fig. 4 with up to N "
+                        "samples (entropy vs 1, 2, 4, ..., N samples and vs the number of objects with all N) at "
+                        "step --entropy-horizon, written to OUT/entropy.json, .csv, .png; sampling models only")
+    p.add_argument("--entropy-horizon", type=int, default=5, help="the prediction step of --entropy (default 5)")
     p.add_argument("--merge", nargs="+", action="extend", default=None, metavar="DIR",
                    help="instead of evaluating: merge the DIRs into --out: shards of one run (per_window.npz), "
                         "or runs of other models under the same protocol")
@@ -39,6 +45,8 @@ def run(args) -> int:
     from ..data.dataset import DatasetError
     from ..learn.evaluate import evaluate, load_per_window, merge_results, merge_shards, write_outputs
     from pathlib import Path
+    if args.entropy:
+        return _entropy(args)
     if args.merge:
         import json
         try:
@@ -75,5 +83,34 @@ def run(args) -> int:
         cells = "  ".join(f"h{h + 1}: WMSE {ms['wmse']['mean'][h]:.4f} SSIM {ms['ssim']['mean'][h]:.3f} "
                           f"OSPA {ms['ospa']['mean'][h]:.2f}" for h in hs)
         print(f"  {name:>24}  {cells}")
+    print("wrote " + ", ".join(map(str, files)))
+    return 0
+
+
+def _entropy(args) -> int:
+    from ..core.engines import EngineError
+    from ..core.models import ModelLoadError
+    from ..data.dataset import DatasetError
+    from ..learn.uncertainty import entropy_study, entropy_table, write_entropy_outputs
+    if not args.data or not args.model:
+        print("sogmp eval --entropy: --data and --model are required", file=sys.stderr)
+        return 2
+    if args.merge or args.resume or args.shard != "0/1":
+        print("sogmp eval --entropy: runs in one piece; --merge, --resume and --shard are for the per-horizon metrics",
+              file=sys.stderr)
+        return 2
+    if args.entropy < 1 or args.entropy_horizon < 1:
+        print(f"sogmp eval --entropy: need N >= 1 samples and --entropy-horizon >= 1, got {args.entropy} and "
+              f"{args.entropy_horizon}", file=sys.stderr)
+        return 2
+    try:
+        res = entropy_study(args.data, args.model, args.entropy_horizon, args.entropy, args.max_windows, args.split,
+                            args.batch, args.seed, args.engine, args.precision, progress=not args.no_progress,
+                            device=args.device)
+    except (ModelLoadError, EngineError, DatasetError, ValueError) as e:
+        print(f"sogmp eval --entropy: {e}", file=sys.stderr)
+        return 2
+    files = write_entropy_outputs(res, args.out)
+    print("\n".join(entropy_table(res)))
     print("wrote " + ", ".join(map(str, files)))
     return 0
