@@ -8,6 +8,11 @@
   bf16, alternating in rounds; ratios at the same precision and against fp32.
 - ``training``: windows/s of a full training step (input pipeline, forward, loss, backward, Adam),
   fp32 vs bf16 autocast, batch 16, SOGMP and SOGMP++.
+- ``models``: the paper's Table 1 ("Inference Speed and Model Size"): per model type (SOGMP, SOGMP++,
+  SOGMP_NEMC, the distilled student, the baselines ConvLSTM, PhyDNet, DeepTracking) its parameter count
+  (of the built model, next to the paper's figure) and the FPS of one next-grid prediction (horizon 1,
+  one sample, batch 1) on torch fp32 / bf16, openvino fp32 / bf16 (sampling models) and, with a GPU,
+  torch cuda fp32 / fp16; random seeded weights; a markdown table is printed after the JSON.
 - ``node``: the live predictor node over DDS fed a bag at its recorded timing (the shipped demo
   bag by default): latency, compute time and publish rate for SOGMP / SOGMP++ in fp32, bf16 and
   bf16 with compiled gates (``sogmp_ros/tools/node_bench.py``).
@@ -24,12 +29,21 @@ from pathlib import Path
 import torch
 
 from ..core.mapping import map_logodds, map_logodds_reference
+from ..core.models.baselines import BASELINE_TYPES
+from ..core.models.sogmp import MODEL_TYPES
+from ..core.models.student import STUDENT_TYPES
 from ..core.motion import compensate
 from ..core.scan import HOKUYO_UTM30LX
 
+# `--what models`: every model type of the package, in Table 1's order (ours, then the baselines)
+MODELS_BENCH_TYPES = MODEL_TYPES + STUDENT_TYPES + BASELINE_TYPES
+
 
 def add_arguments(p):
-    p.add_argument("--what", default="mapping,prediction", help="comma list: mapping, prediction, training, node, soak")
+    p.add_argument("--what", default="mapping,prediction",
+                   help="comma list: mapping, prediction, training, models, node, soak")
+    p.add_argument("--model-types", default=None,
+                   help="models: comma list of model types (default: all, " + ", ".join(MODELS_BENCH_TYPES) + ")")
     p.add_argument("--bag", default=None, help="node: bag to play into the node (default: the shipped demo bag)")
     p.add_argument("--scan-topic", default="/velodyne_2dscan", help="node: scan topic in --bag")
     p.add_argument("--odom-topic", default="/jackal_velocity_controller/odom", help="node: odometry topic in --bag")
@@ -248,6 +262,152 @@ def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino"))
     return out
 
 
+def paper_parameters(model_type: str) -> int | None:
+    """The parameter count the SOGMP paper's Table 1 quotes for ``model_type`` (SOGMP 8.84M, SOGMP++
+    8.85M, the baselines'), None for the types it does not list (SOGMP_NEMC, our student)."""
+    from ..core.models import PAPER_BASELINE_PARAMETERS, PAPER_PARAMETER_COUNTS
+    if model_type in PAPER_BASELINE_PARAMETERS:
+        return int(round(PAPER_BASELINE_PARAMETERS[model_type]))
+    if model_type in PAPER_PARAMETER_COUNTS:                       # printed as "8.84M"
+        return int(round(float(PAPER_PARAMETER_COUNTS[model_type].rstrip("M")) * 1e6))
+    return None
+
+
+def build_bench_model(model_type: str, seed: int = 0):
+    """A fresh network of ``model_type`` at its default config with seeded random weights."""
+    from ..core.models import build_model
+    torch.manual_seed(seed)
+    return build_model({"model_type": model_type})
+
+
+def model_variants(sampling: bool, engines=("torch", "openvino"), cuda: bool | None = None):
+    """The variants ``bench_models`` times for one model -> ([(name, engine, device, precision)],
+    {name: why skipped}). ``cuda`` None: when torch sees a GPU."""
+    import importlib.util
+    variants, skipped = [], {}
+    if "torch" in engines:
+        variants += [("torch/fp32", "torch", "cpu", "fp32"), ("torch/bf16", "torch", "cpu", "bf16")]
+    if sampling and "openvino" in engines:
+        missing = [m for m in ("onnx", "openvino") if importlib.util.find_spec(m) is None]
+        for precision in ("fp32", "bf16"):
+            if missing:
+                skipped[f"openvino/{precision}"] = f"not installed: {', '.join(missing)}"
+            else:
+                variants.append((f"openvino/{precision}", "openvino", "cpu", precision))
+    cuda = torch.cuda.is_available() if cuda is None else cuda
+    for precision in ("fp32", "fp16"):
+        if "torch" in engines and cuda:
+            variants.append((f"cuda/{precision}", "torch", "cuda", precision))
+        elif "torch" in engines:
+            skipped[f"cuda/{precision}"] = "no CUDA device"
+    return variants, skipped
+
+
+def _fmt_count(n) -> str:
+    return "-" if n is None else f"{n / 1e6:.2f}M"
+
+
+def models_table(res: dict) -> str:
+    """The markdown table of ``bench_models``' result: model, parameters, paper parameters, FPS per variant."""
+    types = [t for t in res.get("types", []) if t in res]
+    cols = []
+    for t in types:
+        for k in list(res[t]["variants"]) + list(res[t]["errors"]) + list(res[t]["skipped"]):
+            if k not in cols:
+                cols.append(k)
+    lines = ["| model | parameters | paper (Table 1) | " + " | ".join(f"FPS {c}" for c in cols) + " |",
+             "|---|---:|---:|" + "---:|" * len(cols)]
+    for t in types:
+        e = res[t]
+        cells = []
+        for c in cols:
+            if c in e["variants"]:
+                cells.append(f"{e['variants'][c]['fps']:.1f}")
+            else:
+                cells.append("error" if c in e["errors"] else "-")
+        counts = f"{e['parameters']:,} ({_fmt_count(e['parameters'])}) | {_fmt_count(e['paper_parameters'])}"
+        lines.append(f"| {t} | {counts} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def bench_models(repeats: int, types=None, engines=("torch", "openvino"), cuda: bool | None = None,
+                 warmup: int = 2) -> dict:
+    """Table 1 of the paper: per model type, its parameter count and the inference speed of one
+    prediction of the next grid (horizon 1, one sample, batch 1) from one observed window of 10 frames.
+
+    The timed part is the network's: the ``Predictor``'s rollout call (``rollout`` for the sampling
+    models: the window's ConvLSTM pass, encode, one draw, decode; ``rollout_stats`` for the deterministic
+    student and baselines) on an observation built once beforehand (compensation, grids and SOGMP++'s
+    local map are not timed). FPS = 1000 / median ms. Random weights, seeded (speed does not depend on
+    them). Variants (``model_variants``): torch fp32 / bf16 autocast on the CPU; openvino fp32 / bf16 (its
+    fused rollout graph) for the sampling models when onnx and openvino are installed; torch fp32 /
+    fp16 autocast on CUDA when there is a GPU. Per model, the variants are timed once per round, rounds
+    alternating them, after ``warmup`` untimed calls each (the graph engines compile on the first: with
+    ``warmup=0`` that lands in the first timed round).
+    A variant that fails to build or run goes into the model's ``errors``; one not run here, with the
+    reason, into ``skipped``."""
+    import copy
+
+    from ..core.models import num_parameters
+    from ..core.pipeline import Predictor
+    L = HOKUYO_UTM30LX
+    types = tuple(MODELS_BENCH_TYPES if types is None else types)
+    unknown = [t for t in types if t not in MODELS_BENCH_TYPES]
+    if unknown:
+        raise ValueError(f"unknown model type(s) {unknown}; expected some of {MODELS_BENCH_TYPES}")
+    r, p, v = synthetic_window(1)
+    out = {}
+    for mtype in types:
+        model = build_bench_model(mtype)
+        sampling = not getattr(model, "deterministic_stats", False)
+        entry = {"parameters": num_parameters(model), "paper_parameters": paper_parameters(mtype),
+                 "variants": {}, "errors": {}}
+        variants, entry["skipped"] = model_variants(sampling, engines, cuda)
+        jobs = {}
+        for name, engine, device, precision in variants:
+            try:
+                net = model if (engine, device) == ("torch", "cpu") else copy.deepcopy(model)
+                pred = Predictor(net, precision=precision, device=device, engine=engine)
+                obs = pred.observe(r, L, p, v, horizon=1)
+                sync = torch.cuda.synchronize if pred.device.type == "cuda" else (lambda: None)
+                if sampling:
+                    eps = pred.draw_noise(1, 1, 1, torch.Generator().manual_seed(0))
+
+                    def fn(pred=pred, obs=obs, eps=eps, sync=sync):
+                        pred.rollout(obs, 1, 1, eps=eps)
+                        sync()
+                else:
+                    def fn(pred=pred, obs=obs, sync=sync):
+                        pred.rollout_stats(obs, 1, 1)
+                        sync()
+                for _ in range(warmup):
+                    fn()
+                jobs[name] = fn
+            except Exception as e:  # noqa: BLE001 - one variant's failure is reported, the rest run
+                entry["errors"][name] = " ".join(f"{type(e).__name__}: {e}".split())[:300]
+        times = {k: [] for k in jobs}
+        for _ in range(repeats):
+            for k, fn in list(jobs.items()):
+                try:
+                    t0 = time.perf_counter()
+                    fn()
+                    times[k].append((time.perf_counter() - t0) * 1e3)
+                except Exception as e:  # noqa: BLE001
+                    entry["errors"][k] = " ".join(f"{type(e).__name__}: {e}".split())[:300]
+                    del jobs[k]
+        for k in jobs:
+            ms = statistics.median(times[k])
+            entry["variants"][k] = {"ms": round(ms, 2), "fps": round(1e3 / ms, 2)}
+        out[mtype] = entry
+    out["types"] = list(types)
+    out["rounds"] = repeats
+    out["threads"] = torch.get_num_threads()
+    out["job"] = ("one prediction of the next grid (horizon 1, 1 sample, batch 1) from a 10-frame window: the "
+                  "Predictor's rollout call on an observation built beforehand; fps = 1000 / median ms")
+    out["table"] = models_table(out)
+    return out
+
+
 def run(args) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -260,6 +420,14 @@ def run(args) -> int:
         report["prediction"] = bench_prediction(max(3, args.repeats // 2))
     if "training" in what:
         report["training"] = bench_training(max(3, args.repeats // 2))
+    if "models" in what:
+        types = None if not args.model_types else [t.strip() for t in args.model_types.split(",") if t.strip()]
+        unknown = [t for t in types or () if t not in MODELS_BENCH_TYPES]
+        if unknown:
+            print(f"sogmp bench: unknown --model-types {', '.join(unknown)}; expected some of "
+                  f"{', '.join(MODELS_BENCH_TYPES)}", file=sys.stderr)
+            return 2
+        report["models"] = bench_models(args.repeats, types=types)
     if "node" in what:
         from ..paths import demo_bag
         from ..tools.node_bench import bench_node
@@ -288,7 +456,11 @@ def run(args) -> int:
                                            "num_samples": args.samples, "horizon": 6})
     text = json.dumps(report, indent=2)
     print(text)
+    if "models" in report:                    # Table 1 as markdown, after the JSON (also in bench.json)
+        print("\n" + report["models"]["table"])
     if args.out:
         Path(args.out).mkdir(parents=True, exist_ok=True)
         (Path(args.out) / "bench.json").write_text(text + "\n")
+        if "models" in report:
+            (Path(args.out) / "models.md").write_text(report["models"]["table"] + "\n")
     return 0
