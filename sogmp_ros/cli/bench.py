@@ -262,6 +262,55 @@ def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino"))
     return out
 
 
+def bench_prediction_cuda(repeats: int, device: str = "cuda") -> dict:
+    """The node's job of :func:`bench_prediction` on a GPU: the authors' algorithm and the exact fast
+    rollout with torch on ``device`` at fp32 and fp16 (autocast), and the student at fp16, rounds
+    alternating, a ``torch.cuda.synchronize`` after each call; ratios against the authors' algorithm at
+    the same precision on the same GPU (issue 12's GPU target: the fast fp16 job under 20 ms)."""
+    from ..core.models import SOGMP, ModelConfig, SOGMPStudent
+    from ..core.pipeline import Predictor
+    L = HOKUYO_UTM30LX
+    r, p, v = synthetic_window(1)
+    out = {"device": torch.cuda.get_device_name(torch.device(device))}
+    for mtype in ("sogmp", "sogmp++"):
+        torch.manual_seed(0)
+        preds = {f"{precision}": Predictor(SOGMP(ModelConfig(model_type=mtype)), precision=precision, device=device)
+                 for precision in ("fp32", "fp16")}
+        jobs = {}
+        for precision, pr in preds.items():
+            for name, how in ((f"authors {precision}", "authors"), (f"fast {precision}", False)):
+                def fn(pr=pr, how=how):
+                    pr.predict(r, L, p, v, horizon=6, num_samples=8, generator=torch.Generator().manual_seed(0),
+                               naive=how)
+                    torch.cuda.synchronize()
+                jobs[name] = fn
+        if mtype == "sogmp++":
+            torch.manual_seed(0)
+            st = Predictor(SOGMPStudent(), precision="fp16", device=device)
+
+            def student(st=st):
+                st.predict(r, L, p, v, horizon=6, num_samples=8)
+                torch.cuda.synchronize()
+            jobs["student fp16"] = student
+        for fn in jobs.values():
+            fn()
+            fn()
+        times = {k: [] for k in jobs}
+        for _ in range(repeats):
+            for k, fn in jobs.items():
+                t0 = time.perf_counter()
+                fn()
+                times[k].append((time.perf_counter() - t0) * 1e3)
+        res = {}
+        for k, ts in times.items():
+            same = times[f"authors {k.split()[-1]}"]
+            res[k] = {"ms": round(statistics.median(ts), 2),
+                      "vs_authors_same_precision": round(statistics.median(b / t for b, t in zip(same, ts)), 2)}
+        out[mtype] = res
+    out["rounds"] = repeats
+    return out
+
+
 def paper_parameters(model_type: str) -> int | None:
     """The parameter count the SOGMP paper's Table 1 quotes for ``model_type`` (SOGMP 8.84M, SOGMP++
     8.85M, the baselines'), None for the types it does not list (SOGMP_NEMC, our student)."""
@@ -418,6 +467,8 @@ def run(args) -> int:
         report["mapping"] = bench_mapping(args.repeats)
     if "prediction" in what:
         report["prediction"] = bench_prediction(max(3, args.repeats // 2))
+        if torch.cuda.is_available():               # the same job on the GPU (not run on the development machine)
+            report["prediction_cuda"] = bench_prediction_cuda(max(3, args.repeats // 2))
     if "training" in what:
         report["training"] = bench_training(max(3, args.repeats // 2))
     if "models" in what:

@@ -16,7 +16,7 @@ VERBS = {
     "replay": "run the predictor offline over a ROS 1 / ROS 2 bag",
     "extract": "turn bags into a dataset directory (resampled to 10 Hz)",
     "play": "publish a bag's scans and odometry over DDS with original timing",
-    "bench": "speed figures (mapping, prediction, training)",
+    "bench": "speed figures (mapping, prediction, training, node, soak, models: Table 1)",
     "export": "write a model's network as ONNX graphs (ConvLSTM step, encode, decode) for other runtimes",
     "demo": "the README's demo job (what `make demo` runs)",
 }
