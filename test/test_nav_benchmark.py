@@ -194,3 +194,20 @@ def test_a_model_file_that_fails_to_load_is_exit_1(capsys, tmp_path):
     assert sim.run(args) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "bad.pt" in err[0] and not out.exists()
+
+
+def test_the_loop_runs_the_predictor_on_the_engine_it_is_given(tmp_path):
+    """--engine reaches the predictor in the loop (default auto: OpenVINO for a sampling model when
+    installed, as the node), and the cell's model note names the engine used."""
+    import importlib.util
+
+    from sogmp_ros.core.models import SOGMP, ModelConfig, save_model
+    from sogmp_ros.planner.navigate import NavigationConfig, make_predictor
+
+    path = save_model(tmp_path / "m.pt", SOGMP(ModelConfig(model_type="sogmp")), {})
+    pred, note = make_predictor(NavigationConfig(mode="dwa_pu", model_path=str(path), engine="torch"))
+    assert pred.engine_name == "torch" and note == f"{path} (engine torch, fp32)"
+    ov = all(importlib.util.find_spec(m) for m in ("onnx", "openvino"))
+    pred, note = make_predictor(NavigationConfig(mode="dwa_pu", model_path=str(path), precision="bf16"))
+    want = "openvino" if ov else "torch"
+    assert pred.engine_name == want and note.endswith(f"(engine {want}, bf16)")

@@ -448,7 +448,9 @@ class OpenVinoEngine(GraphEngine):
     def __init__(self, model, device: torch.device, precision: str, fused: bool = True):
         ov = _require("openvino", f"engine {self.name!r}")
         self.core = ov.Core()
-        self.config = {"INFERENCE_PRECISION_HINT": self.HINTS[precision], "PERFORMANCE_HINT": "LATENCY"}
+        # as many threads as torch uses (its default: the cores; `--threads` / `--workers` set it)
+        self.config = {"INFERENCE_PRECISION_HINT": self.HINTS[precision], "PERFORMANCE_HINT": "LATENCY",
+                       "INFERENCE_NUM_THREADS": torch.get_num_threads()}
         super().__init__(model, device, fused)
 
     def _load(self, data, static=False):

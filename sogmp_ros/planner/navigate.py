@@ -74,9 +74,11 @@ def load_planner_config(path=None) -> tuple[DWAConfig, CostmapConfig, dict]:
     return DWAConfig.from_dict(params), CostmapConfig.from_dict(params), params
 
 
-def load_predictor(model_path=None, device: str = "cpu", log=print, precision: str = "fp32"):
+def load_predictor(model_path=None, device: str = "cpu", log=print, precision: str = "fp32", engine: str = "auto"):
     """The SOGMP predictor for the loop -> (Predictor, description). ``model_path`` None: the packaged
-    sogmp model if present, else a clear warning and a random-weights model (seeded, deterministic)."""
+    sogmp model if present, else a clear warning and a random-weights model (seeded, deterministic).
+    ``engine``: what runs the rollouts, as the node's parameter (auto: OpenVINO's fused graph for the
+    sampling models on the CPU when installed, else torch)."""
     import torch
 
     from ..core.models import SOGMP, ModelConfig, load_model
@@ -92,12 +94,13 @@ def load_predictor(model_path=None, device: str = "cpu", log=print, precision: s
             torch.manual_seed(0)
             model = SOGMP(ModelConfig(model_type="sogmp"))
             torch.random.set_rng_state(gen_state)
-            return Predictor(model, device=device, precision=precision), "random weights (no packaged model)"
+            return (Predictor(model, device=device, precision=precision, engine=engine),
+                    "random weights (no packaged model)")
         model_path = path
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         model, _card = load_model(model_path)   # ModelLoadError: one line naming the file
-    return Predictor(model, device=device, precision=precision), str(model_path)
+    return Predictor(model, device=device, precision=precision, engine=engine), str(model_path)
 
 
 class TrivialPredictor:
@@ -238,6 +241,7 @@ class NavigationConfig:
     trivial: str | None = None            # a trivial predictor (TrivialPredictor) instead of a model
     device: str = "cpu"
     precision: str = "fp32"               # fp32 | bf16 (CPU with AMX: ~1.6x faster here)
+    engine: str = "auto"                  # the node's engine parameter (core/engines.py)
 
 
 @dataclass
@@ -286,7 +290,8 @@ def make_predictor(cfg: NavigationConfig, log=print):
     :class:`TrivialPredictor`) or the model file ``cfg.model_path`` (:func:`load_predictor`)."""
     if cfg.trivial:
         return TrivialPredictor(cfg.trivial, device=cfg.device), f"trivial ({cfg.trivial})"
-    return load_predictor(cfg.model_path, cfg.device, log=log, precision=cfg.precision)
+    pred, note = load_predictor(cfg.model_path, cfg.device, log=log, precision=cfg.precision, engine=cfg.engine)
+    return pred, f"{note} (engine {pred.engine_name}, {cfg.precision})"
 
 
 class TrialRunner:
@@ -459,6 +464,9 @@ def add_navigate_arguments(g) -> None:
                    help="SOGMP samples per prediction (default 4; the paper uses 8)")
     g.add_argument("--precision", choices=("fp32", "bf16"), default="fp32",
                    help="predictor precision on the CPU (bf16 needs AMX/AVX512-BF16; ~1.6x faster here)")
+    g.add_argument("--engine", choices=("auto", "torch", "onnxruntime", "openvino"), default="auto",
+                   help="what runs the predictor's rollouts, as the node's engine parameter (default auto: "
+                        "OpenVINO's fused graph for the sampling models on the CPU when installed, else torch)")
     g.add_argument("--time-limit", type=float, default=60.0, metavar="SEC", help="seconds per trial (default 60)")
     g.add_argument("--goal-distance", type=float, nargs=2, default=(4.0, 7.0), metavar=("MIN", "MAX"),
                    help="start-goal distance along the roadmap in m (default 4 7)")
@@ -531,7 +539,7 @@ def run_cli(args) -> int:
         return error(str(e), 1)
     base = NavigationConfig(scenario=args.scenario, trials=trials, seed=args.seed, time_limit=args.time_limit,
                             goal_distance=(lo, hi), predict_every=args.predict_every, samples=args.samples,
-                            precision=args.precision)
+                            precision=args.precision, engine=args.engine)
     workers = getattr(args, "workers", 1) or 1
     log = (lambda m: print(m, file=sys.stderr))
     from ..core.models import ModelLoadError
