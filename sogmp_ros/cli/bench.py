@@ -73,6 +73,21 @@ def timeit(fn, repeats: int, warmup: int = 2) -> float:
     return statistics.median(ts)
 
 
+def alternating_rounds(jobs: dict, repeats: int, warmup: int = 1) -> dict:
+    """{name: fn} -> {name: [ms per round]}: ``warmup`` untimed calls of each, then ``repeats`` rounds that
+    time every job once, in turn (this VM's speed drifts within a minute; ratios are taken per round)."""
+    for fn in jobs.values():
+        for _ in range(warmup):
+            fn()
+    times = {k: [] for k in jobs}
+    for _ in range(repeats):
+        for k, fn in jobs.items():
+            t0 = time.perf_counter()
+            fn()
+            times[k].append((time.perf_counter() - t0) * 1e3)
+    return times
+
+
 def synthetic_window(batch: int, seed: int = 0):
     """A robot driving an arc past walls and moving discs: ranges [B, 10, 1080], poses, velocities."""
     g = torch.Generator().manual_seed(seed)
@@ -240,14 +255,7 @@ def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino"))
             jobs[f"per-sample {precision}"] = job(preds[f"torch/{precision}"], True)
         jobs.update({f"fast {k}": job(pr, False) for k, pr in preds.items()})
         jobs.update({f"student {k}": job(pr, False) for k, pr in students.items()})
-        for fn in jobs.values():                                        # warm-up (oneDNN primitives, caches)
-            fn()
-        times = {k: [] for k in jobs}
-        for _ in range(repeats):
-            for k, fn in jobs.items():
-                t0 = time.perf_counter()
-                fn()
-                times[k].append((time.perf_counter() - t0) * 1e3)
+        times = alternating_rounds(jobs, repeats, warmup=1)             # warm-up: oneDNN primitives, caches
         res = {}
         for k, ts in times.items():
             prec = k.rsplit("/", 1)[-1] if "/" in k else k.split()[-1]
@@ -292,15 +300,7 @@ def bench_prediction_cuda(repeats: int, device: str = "cuda") -> dict:
                 st.predict(r, L, p, v, horizon=6, num_samples=8)
                 torch.cuda.synchronize()
             jobs["student fp16"] = student
-        for fn in jobs.values():
-            fn()
-            fn()
-        times = {k: [] for k in jobs}
-        for _ in range(repeats):
-            for k, fn in jobs.items():
-                t0 = time.perf_counter()
-                fn()
-                times[k].append((time.perf_counter() - t0) * 1e3)
+        times = alternating_rounds(jobs, repeats, warmup=2)
         res = {}
         for k, ts in times.items():
             same = times[f"authors {k.split()[-1]}"]
