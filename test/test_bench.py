@@ -127,3 +127,9 @@ def test_bench_models_deeptracking_cuda_variants_and_bad_types():
     assert names[:2] == ["torch/fp32", "torch/bf16"] and not any(n.startswith("cuda") for n in names)
     with pytest.raises(ValueError, match="unknown model type"):
         bench_models(1, types=["nope"])
+
+
+def test_unknown_what_is_an_error(capsys):
+    from sogmp_ros.cli.main import main
+    assert main(["bench", "--what", "mapping,predictoin"]) == 2
+    assert "unknown --what predictoin" in capsys.readouterr().err

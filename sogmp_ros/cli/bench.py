@@ -41,7 +41,7 @@ MODELS_BENCH_TYPES = MODEL_TYPES + STUDENT_TYPES + BASELINE_TYPES
 
 def add_arguments(p):
     p.add_argument("--what", default="mapping,prediction",
-                   help="comma list: mapping, prediction, training, models, node, soak")
+                   help="comma list: mapping, prediction, cuda (the prediction job on the GPU only), training, models, node, soak")
     p.add_argument("--model-types", default=None,
                    help="models: comma list of model types (default: all, " + ", ".join(MODELS_BENCH_TYPES) + ")")
     p.add_argument("--bag", default=None, help="node: bag to play into the node (default: the shipped demo bag)")
@@ -71,6 +71,9 @@ def timeit(fn, repeats: int, warmup: int = 2) -> float:
         fn()
         ts.append((time.perf_counter() - t0) * 1e3)
     return statistics.median(ts)
+
+
+BENCH_WHATS = ("mapping", "prediction", "cuda", "training", "models", "node", "soak")
 
 
 def alternating_rounds(jobs: dict, repeats: int, warmup: int = 1) -> dict:
@@ -461,14 +464,19 @@ def run(args) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     what = [w.strip() for w in args.what.split(",") if w.strip()]
+    unknown = [w for w in what if w not in BENCH_WHATS]
+    if unknown:
+        print(f"sogmp bench: unknown --what {', '.join(unknown)}; expected some of {', '.join(BENCH_WHATS)}",
+              file=sys.stderr)
+        return 2
     report = {"machine": {"cpu": platform.processor() or platform.machine(), "torch": torch.__version__,
                           "threads": torch.get_num_threads()}}
     if "mapping" in what:
         report["mapping"] = bench_mapping(args.repeats)
     if "prediction" in what:
         report["prediction"] = bench_prediction(max(3, args.repeats // 2))
-        if torch.cuda.is_available():               # the same job on the GPU (not run on the development machine)
-            report["prediction_cuda"] = bench_prediction_cuda(max(3, args.repeats // 2))
+    if ("prediction" in what or "cuda" in what) and torch.cuda.is_available():
+        report["prediction_cuda"] = bench_prediction_cuda(max(3, args.repeats // 2))   # the same job on the GPU
     if "training" in what:
         report["training"] = bench_training(max(3, args.repeats // 2))
     if "models" in what:
