@@ -1,0 +1,47 @@
+"""The paper's Fig. 3 claims (section 3.2) checked on one `sogmp eval` directory with paired per-window tests.
+
+For each claim "A better than B on metric m at horizon h": the per-window difference (B - A for WMSE / OSPA,
+A - B for SSIM) over the same windows, its mean and 95 % Student-t CI; "yes" where the CI is above 0, "no" where it
+is below 0, "~" where it contains 0. Models are matched by the start of their eval name (sogmp:, sogmp++:, ...).
+
+    python docs/experiments/fig3_claims.py EVAL_DIR
+"""
+import sys
+
+import numpy as np
+
+from sogmp_ros.core.metrics import mean_ci95
+from sogmp_ros.learn.evaluate import load_per_window
+
+res = load_per_window(sys.argv[1])
+vals = res["_per_window"]["values"]
+
+
+def find(prefix):
+    return next((n for n in vals if n.startswith(prefix)), None)
+
+
+def verdicts(a, b, metric):
+    x, y = vals[a][metric], vals[b][metric]
+    d = (x - y) if metric == "ssim" else (y - x)           # > 0: a better than b
+    m, c = mean_ci95(d, axis=0)
+    return ["yes" if lo > 0 else "no" if hi < 0 else "~" for lo, hi in zip(m - c, m + c)], m
+
+
+S, PP, NE, CL = find("sogmp:"), find("sogmp++:"), find("sogmp_nemc:"), find("convlstm:")
+H = res["horizons"]
+print(f"{res['windows']} windows, {res['samples']} samples; per horizon 1..{H}: yes = better (95 % CI of the paired "
+      f"difference above 0), no = worse, ~ = not distinguishable")
+claims = [("SOGMP better than SOGMP_NEMC", S, NE, ("wmse", "ssim", "ospa")),
+          ("SOGMP++ better than SOGMP_NEMC", PP, NE, ("wmse", "ssim", "ospa")),
+          ("SOGMP better than ConvLSTM", S, CL, ("wmse", "ssim", "ospa")),
+          ("SOGMP++ better than ConvLSTM", PP, CL, ("wmse", "ssim", "ospa")),
+          ("SOGMP++ better than SOGMP", PP, S, ("wmse", "ssim", "ospa"))]
+for text, a, b, metrics in claims:
+    if a is None or b is None:
+        print(f"{text}: not in this evaluation")
+        continue
+    for m in metrics:
+        v, d = verdicts(a, b, m)
+        print(f"{text:32s} {m.upper():5s} " + " ".join(f"h{h + 1}:{x}" for h, x in enumerate(v))
+              + "   mean diff " + " ".join(f"{x:+.3f}" for x in d))
