@@ -188,7 +188,9 @@ def write_entropy_outputs(res: dict, out_dir) -> list[Path]:
             shift = 0.3 * ((i * len(VARIANTS) + j) / max(n_lines - 1, 1) - 0.5)   # keep error bars apart
             right.errorbar(np.array(o["counts"]) + shift, o["mean"], yerr=np.nan_to_num(np.array(o["ci95"])),
                            fmt="o" + style, ms=3, capsize=3, color=line.get_color(), label=label)
-    left.axhline(res["uniform_entropy"], color="k", lw=1, ls=":", label="uniform map (ln 2)")
+    top = max(max(r["samples"][v]["mean"]) for r in res["models"].values() for v in VARIANTS)
+    if top > 0.2 * res["uniform_entropy"]:           # else the line would squash the curves: say it in the title
+        left.axhline(res["uniform_entropy"], color="k", lw=1, ls=":", label="uniform map (ln 2)")
     left.set_xscale("log", base=2)
     left.set_xticks(ks, [str(k) for k in ks])
     counts = sorted({c for r in res["models"].values() for v in VARIANTS for c in r["objects"][v]["counts"]})
@@ -197,7 +199,9 @@ def write_entropy_outputs(res: dict, out_dir) -> list[Path]:
         right.set_xlim(counts[0] - 0.6, counts[-1] + 0.6)
     left.set_xlabel("number of samples")
     right.set_xlabel("number of objects (ground truth)")
-    for ax, title in ((left, "entropy vs samples"), (right, f"entropy vs objects, {res['max_samples']} samples")):
+    left_title = "entropy vs samples" + ("" if top > 0.2 * res["uniform_entropy"] else
+                                         f" (uniform map: ln 2 = {res['uniform_entropy']:.3f}, off the scale)")
+    for ax, title in ((left, left_title), (right, f"entropy vs objects, {res['max_samples']} samples")):
         ax.set_ylabel("entropy (nats)")
         ax.set_title(title)
         ax.grid(alpha=0.3)
