@@ -5,8 +5,9 @@ Run: python docs/experiments/ov_profile.py [MODEL.pt]   (default models/sogmp_pp
 
 Before the graphs were traced with one conv per ConvLSTM gate (``ConvLSTMCell.split_gates``), the gate split ran
 as ``VariadicSplit`` with the reference bf16 kernel, 18 % of the time; with the export form it is gone. Set
-``SPLIT_GATES=0`` to trace the one-conv cell again and see the old profile. The counters slow the run; the
-median printed first is with them on.
+``SPLIT_GATES=0`` to trace the one-conv cell again and see the old profile. The counters slow the run; set
+``PERF_COUNT=0`` to time the graph without them (15 calls, median; no profile then), as docs/performance.md's
+145 -> 100 ms (``SPLIT_GATES=0 PERF_COUNT=0`` vs ``PERF_COUNT=0``, idle machine).
 """
 import collections
 import contextlib
@@ -31,8 +32,9 @@ shapes = {k: [1 if d == "batch" else d for d in s] for k, s in spec["inputs"].it
 core = ov.Core()
 graph = core.read_model(data)
 graph.reshape(shapes)
+counters = os.environ.get("PERF_COUNT", "1") != "0"
 compiled = core.compile_model(graph, "CPU", {"INFERENCE_PRECISION_HINT": "bf16", "PERFORMANCE_HINT": "LATENCY",
-                                             "PERF_COUNT": "YES"})
+                                             **({"PERF_COUNT": "YES"} if counters else {})})
 req = compiled.create_infer_request()
 rng = np.random.default_rng(0)
 inputs = {k: rng.standard_normal(s).astype(np.float32) if k == "eps" else (rng.random(s) > 0.9).astype(np.float32)
@@ -40,11 +42,13 @@ inputs = {k: rng.standard_normal(s).astype(np.float32) if k == "eps" else (rng.r
 for _ in range(3):
     req.infer(inputs)
 times = []
-for _ in range(10):
+for _ in range(10 if counters else 15):
     t0 = time.perf_counter()
     req.infer(inputs)
     times.append(time.perf_counter() - t0)
-print(f"median {1000 * np.median(times):.1f} ms (counters on)")
+print(f"median {1000 * np.median(times):.1f} ms (counters {'on' if counters else 'off'})")
+if not counters:
+    sys.exit(0)
 total, count = collections.defaultdict(float), collections.Counter()
 for p in req.get_profiling_info():
     total[p.node_type, p.exec_type] += p.real_time.total_seconds() * 1000

@@ -76,18 +76,31 @@ def timeit(fn, repeats: int, warmup: int = 2) -> float:
 BENCH_WHATS = ("mapping", "prediction", "cuda", "training", "models", "node", "soak")
 
 
-def alternating_rounds(jobs: dict, repeats: int, warmup: int = 1) -> dict:
+def alternating_rounds(jobs: dict, repeats: int, warmup: int = 1, errors: dict | None = None) -> dict:
     """{name: fn} -> {name: [ms per round]}: ``warmup`` untimed calls of each, then ``repeats`` rounds that
-    time every job once, in turn (this VM's speed drifts within a minute; ratios are taken per round)."""
-    for fn in jobs.values():
-        for _ in range(warmup):
-            fn()
-    times = {k: [] for k in jobs}
+    time every job once, in turn (this VM's speed drifts within a minute; ratios are taken per round).
+    With ``errors`` (a dict), a job that raises is dropped and its error recorded there instead."""
+    def failed(k, e):
+        if errors is None:
+            raise e
+        errors[k] = " ".join(f"{type(e).__name__}: {e}".split())[:300]
+    times = {}
+    for k, fn in jobs.items():
+        try:
+            for _ in range(warmup):
+                fn()
+            times[k] = []
+        except Exception as e:  # noqa: BLE001 - one job's failure is reported, the rest run
+            failed(k, e)
     for _ in range(repeats):
-        for k, fn in jobs.items():
-            t0 = time.perf_counter()
-            fn()
-            times[k].append((time.perf_counter() - t0) * 1e3)
+        for k in list(times):
+            try:
+                t0 = time.perf_counter()
+                jobs[k]()
+                times[k].append((time.perf_counter() - t0) * 1e3)
+            except Exception as e:  # noqa: BLE001
+                failed(k, e)
+                del times[k]
     return times
 
 
@@ -317,12 +330,9 @@ def bench_prediction_cuda(repeats: int, device: str = "cuda") -> dict:
 def paper_parameters(model_type: str) -> int | None:
     """The parameter count the SOGMP paper's Table 1 quotes for ``model_type`` (SOGMP 8.84M, SOGMP++
     8.85M, the baselines'), None for the types it does not list (SOGMP_NEMC, our student)."""
-    from ..core.models import PAPER_BASELINE_PARAMETERS, PAPER_PARAMETER_COUNTS
-    if model_type in PAPER_BASELINE_PARAMETERS:
-        return int(round(PAPER_BASELINE_PARAMETERS[model_type]))
-    if model_type in PAPER_PARAMETER_COUNTS:                       # printed as "8.84M"
-        return int(round(float(PAPER_PARAMETER_COUNTS[model_type].rstrip("M")) * 1e6))
-    return None
+    from ..core.models import PAPER_BASELINE_PARAMETERS, PAPER_PARAMETERS
+    n = {**PAPER_PARAMETERS, **PAPER_BASELINE_PARAMETERS}.get(model_type)
+    return None if n is None else int(round(n))
 
 
 def build_bench_model(model_type: str, seed: int = 0):
@@ -432,22 +442,11 @@ def bench_models(repeats: int, types=None, engines=("torch", "openvino"), cuda: 
                     def fn(pred=pred, obs=obs, sync=sync):
                         pred.rollout_stats(obs, 1, 1)
                         sync()
-                for _ in range(warmup):
-                    fn()
                 jobs[name] = fn
             except Exception as e:  # noqa: BLE001 - one variant's failure is reported, the rest run
                 entry["errors"][name] = " ".join(f"{type(e).__name__}: {e}".split())[:300]
-        times = {k: [] for k in jobs}
-        for _ in range(repeats):
-            for k, fn in list(jobs.items()):
-                try:
-                    t0 = time.perf_counter()
-                    fn()
-                    times[k].append((time.perf_counter() - t0) * 1e3)
-                except Exception as e:  # noqa: BLE001
-                    entry["errors"][k] = " ".join(f"{type(e).__name__}: {e}".split())[:300]
-                    del jobs[k]
-        for k in jobs:
+        times = alternating_rounds(jobs, repeats, warmup, errors=entry["errors"])
+        for k in times:
             ms = statistics.median(times[k])
             entry["variants"][k] = {"ms": round(ms, 2), "fps": round(1e3 / ms, 2)}
         out[mtype] = entry

@@ -178,7 +178,7 @@ _WRAPPERS = {"convlstm_step": _Step, "encode": _Encode, "decode": _Decode}
 @contextlib.contextmanager
 def _export_form(model):
     """Trace the ConvLSTM cells in their export form (``ConvLSTMCell.split_gates``: one conv per gate,
-    same weights and values; 2.1x faster in OpenVINO bf16, measured), restored afterwards."""
+    same weights and values; 1.4-1.5x faster in OpenVINO bf16: docs/experiments/ov_profile.py), restored afterwards."""
     cells = [m for m in model.modules() if hasattr(m, "split_gates")]
     try:
         for m in cells:

@@ -66,6 +66,24 @@ def resolve(name_or_path: str, device="cpu", precision="fp32", engine="torch") -
     return Contender(label, Predictor(model, device=device, precision=precision, engine=engine), False)
 
 
+def select_windows(data, split: str, length: int, max_windows: int = 0, name="dataset"):
+    """The windows of ``length`` frames an evaluation scores -> (WindowIndex, positions): those of ``split``
+    (every window when the dataset has no such split), ``max_windows`` of them evenly spread (deterministic;
+    0: all). ValueError when there is none."""
+    try:
+        win = WindowIndex(data, split=split, length=length)
+    except ValueError:
+        win = WindowIndex(data, split=None, length=length)
+    if len(win) == 0:                     # e.g. a dataset without that split: use every window
+        win = WindowIndex(data, split=None, length=length)
+    if len(win) == 0:
+        raise ValueError(f"{name}: no window of {length} frames")
+    idx = np.arange(len(win))
+    if max_windows and len(idx) > max_windows:   # evenly spread over the split, deterministic
+        idx = np.linspace(0, len(win) - 1, max_windows).round().astype(np.int64)
+    return win, idx
+
+
 def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32, split: str = "test",
              max_windows: int = 0, batch: int = 8, seed: int = 0, device: str = "cpu", precision: str = "fp32",
              progress: bool = True, frames: str = "shared", engine: str = "torch", shard: tuple[int, int] = (0, 1),
@@ -79,20 +97,10 @@ def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32,
     so a run that stopped resumes where it was when started again with the same arguments."""
     from tqdm import tqdm
     data = load_dataset(data_dir)
-    try:
-        win = WindowIndex(data, split=split, length=OBSERVED + horizons)
-    except ValueError:
-        win = WindowIndex(data, split=None, length=OBSERVED + horizons)
-    if len(win) == 0:                     # e.g. a dataset without that split: use every window
-        win = WindowIndex(data, split=None, length=OBSERVED + horizons)
-    if len(win) == 0:
-        raise ValueError(f"{data_dir}: no window of {OBSERVED + horizons} frames")
     k_shard, n_shards = shard
     if not 0 <= k_shard < n_shards:
         raise ValueError(f"shard {k_shard}/{n_shards}: need 0 <= K < N")
-    idx = np.arange(len(win))
-    if max_windows and len(idx) > max_windows:   # evenly spread over the split, deterministic
-        idx = np.linspace(0, len(win) - 1, max_windows).round().astype(np.int64)
+    win, idx = select_windows(data, split, OBSERVED + horizons, max_windows, data_dir)
     layout = ScanLayout.from_meta(data.meta)
     contenders = [resolve(m, device, precision, engine) for m in models]
     out = {"data": str(data_dir), "split": split, "windows": int(len(idx)), "horizons": horizons,

@@ -33,8 +33,8 @@ import torch
 from ..core import metrics as M
 from ..core.pipeline import seeded_generator
 from ..core.scan import ScanLayout
-from ..data.dataset import WindowIndex, load_dataset
-from .evaluate import OBSERVED, resolve
+from ..data.dataset import load_dataset
+from .evaluate import OBSERVED, resolve, select_windows
 
 UNIFORM = math.log(2.0)       # entropy of a uniform map (p = 0.5 everywhere), nats
 MIN_BIN = 3                   # windows an object count needs to be reported
@@ -83,21 +83,6 @@ def by_objects(values, objects, min_bin: int = MIN_BIN) -> dict:
             "mean": [round(float(m), 6) for m, _ in stats], "ci95": [round(float(c), 6) for _, c in stats]}
 
 
-def _windows(data, split, length, windows):
-    try:
-        win = WindowIndex(data, split=split, length=length)
-    except ValueError:
-        win = WindowIndex(data, split=None, length=length)
-    if len(win) == 0:                    # e.g. a dataset without that split: use every window (as evaluate)
-        win = WindowIndex(data, split=None, length=length)
-    if len(win) == 0:
-        raise ValueError(f"no window of {length} frames")
-    idx = np.arange(len(win))
-    if windows and len(idx) > windows:   # evenly spread over the split, deterministic
-        idx = np.linspace(0, len(win) - 1, windows).round().astype(np.int64)
-    return win, idx
-
-
 def entropy_study(data_dir, models: list[str], horizon: int = 5, max_samples: int = 64, windows: int = 0,
                   split: str = "test", batch: int = 8, seed: int = 0, engine: str = "auto", precision: str = "fp32",
                   progress: bool = True, device: str = "cpu", max_rows: int = 256) -> dict:
@@ -116,7 +101,7 @@ def entropy_study(data_dir, models: list[str], horizon: int = 5, max_samples: in
             raise ValueError(f"{given} ({c.name}) is a deterministic predictor: the entropy study needs a sampling "
                              f"model (sogmp, sogmp++, sogmp_nemc)")
     data = load_dataset(data_dir)
-    win, idx = _windows(data, split, OBSERVED + horizon, windows)
+    win, idx = select_windows(data, split, OBSERVED + horizon, windows, data_dir)
     layout = ScanLayout.from_meta(data.meta)
     ks = sample_counts(max_samples)
     W = len(idx)

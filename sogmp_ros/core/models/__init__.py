@@ -4,6 +4,7 @@ from .sogmp import (
     AUTHORS_PARAMETER_COUNTS,
     MODEL_TYPES,
     PAPER_PARAMETER_COUNTS,
+    PAPER_PARAMETERS,
     SOGMP,
     ConvLSTMCell,
     ModelConfig,
@@ -20,7 +21,7 @@ from .phydnet import PhyDNetBaseline, PhyDNetConfig
 from .io import FORMAT, ModelLoadError, build_model, load_model, save_model
 
 __all__ = [
-    "AUTHORS_PARAMETER_COUNTS", "MODEL_TYPES", "PAPER_PARAMETER_COUNTS", "SOGMP", "ConvLSTMCell",
+    "AUTHORS_PARAMETER_COUNTS", "MODEL_TYPES", "PAPER_PARAMETER_COUNTS", "PAPER_PARAMETERS", "SOGMP", "ConvLSTMCell",
     "ModelConfig", "kl_divergence", "loss_fn", "num_parameters",
     "STUDENT_TYPES", "SOGMPStudent", "StudentConfig", "stats_from_logits", "student_loss",
     "BASELINE_PARAMETER_COUNTS", "BASELINE_TYPES", "PAPER_BASELINE_PARAMETER_COUNTS", "PAPER_BASELINE_PARAMETERS",

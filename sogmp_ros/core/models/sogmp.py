@@ -60,7 +60,8 @@ MODEL_TYPES = ("sogmp", "sogmp++", "sogmp_nemc")
 
 # Parameter counts of the authors' public code (TempleRAIL/SOGMP), for the model card and tests.
 AUTHORS_PARAMETER_COUNTS = {"sogmp": 730_245, "sogmp++": 731_269, "sogmp_nemc": 730_245}
-PAPER_PARAMETER_COUNTS = {"sogmp": "8.84M", "sogmp++": "8.85M"}  # paper's table (disagrees with code)
+PAPER_PARAMETERS = {"sogmp": 8.84e6, "sogmp++": 8.85e6}           # paper's table (disagrees with code)
+PAPER_PARAMETER_COUNTS = {k: f"{v / 1e6:.2f}M" for k, v in PAPER_PARAMETERS.items()}  # as printed
 
 
 @dataclass
