@@ -120,6 +120,27 @@ class LatencyLog:
         return out
 
 
+def diagnostic_summary(stats: dict, queues: dict, counts: dict, cfg: dict, last_warning: str,
+                       model_path: str) -> tuple[bool, str, dict]:
+    """The predictor's /diagnostics status from its state, ROS-free -> (ok, message, key -> value).
+
+    ok: predictions are being published (``stats["rate_hz"] > 0``); otherwise the message says how many of the
+    ``cfg["history"]`` frames are buffered and repeats the last warning. ``counts`` are the node's warning and
+    event counters (``windows`` and ``published`` are events, every other key a warning)."""
+    warned = sum(v for k, v in counts.items() if k not in ("windows", "published"))
+    ok = stats["rate_hz"] > 0
+    message = (f"predicting at {stats['rate_hz']:.1f} Hz" if ok else
+               f"no prediction yet: {queues['frames']}/{cfg['history']} frames buffered"
+               + (f"; last warning: {last_warning}" if last_warning else ""))
+    values = {"latency_ms": f"{stats.get('latency_ms', float('nan')):.1f}",
+              "compute_ms": f"{stats.get('compute_ms', float('nan')):.1f}", "rate_hz": f"{stats['rate_hz']:.2f}",
+              "published": stats["published"], "windows": stats["windows"], "dropped_windows": stats["dropped"],
+              "warnings": warned, "last_warning": last_warning, "model": model_path,
+              "model_type": cfg["model_type"], "num_samples": cfg["num_samples"], "horizon": cfg["horizon"], **queues}
+    values.update({f"count.{k}": v for k, v in sorted(counts.items())})
+    return ok, message, values
+
+
 @dataclass
 class Prepared:
     """What the predictor node runs, built from its parameters by :func:`prepare_predictor`."""

@@ -20,8 +20,7 @@ Thin ROS glue around two ROS-free pieces (see ``docs`` / docs/interfaces.md for 
 * A model file that is missing, corrupt or of the other type stops the start-up with one line
   naming the file and what was expected, exit code 1. SIGINT stops it cleanly (exit code 0).
 
-Parameters: ``nodes/predictor_params.py`` (one table with descriptions and ranges; config/predictor.yaml).
-ROS-free parts (device choice, the depth-1 slot, the latency log): ``core/runtime.py``.
+Parameters: ``nodes/predictor_params.py`` (config/predictor.yaml). ROS-free parts: ``core/runtime.py``.
 """
 from __future__ import annotations
 
@@ -33,7 +32,7 @@ from collections import Counter
 import numpy as np
 
 from ..core.runtime import (Job, LatencyLog, LatestSlot, StartupError, choose_device,  # noqa: F401 (re-exported)
-                            prepare_predictor)
+                            diagnostic_summary, prepare_predictor)
 from .common import Throttle, declare_read_only, occupancy_grid_msg, run_node, stamp_to_ns
 from .predictor_params import predictor_parameters
 
@@ -81,7 +80,6 @@ class PredictorNode(_Node):
         self._last_warning = ""
         self._odom_frame = "odom"
         self._last_stats_log = time.monotonic()
-        self._DiagnosticArray = DiagnosticArray
 
         grid_qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -178,7 +176,7 @@ class PredictorNode(_Node):
 
     def _predict_and_publish(self, job: Job) -> None:
         import torch
-
+        from ..core.occgrid import to_grid_message
         from ..core.pipeline import seeded_generator
         c, w = self.cfg, job.window
         gen = seeded_generator(c["seed"], int(w.stamps_ns[-1])) if c["seed"] >= 0 else None
@@ -188,7 +186,6 @@ class PredictorNode(_Node):
         obs = pred.observation
         ref = obs.reference[0].double().cpu().numpy()
         stamp_ns = int(w.stamps_ns[-1])
-        from ..core.occgrid import to_grid_message
         g_mean, g_std = (to_grid_message(v, ref, self.grid, e) for v, e in ((pred.mean[0], "probability"),
                                                                           (pred.std[0], "std")))
         self.pub_mean.publish(occupancy_grid_msg(g_mean, job.frame_id, stamp_ns))
@@ -224,27 +221,14 @@ class PredictorNode(_Node):
                                f"{s['published']} published, {s['dropped']} windows dropped")
 
     def _publish_diagnostics(self) -> None:
-        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-        s, q = self.stats(), self.queue_sizes()
-        st = DiagnosticStatus(name=f"{self.get_name()}: prediction", hardware_id=self.device_note)
-        warned = sum(v for k, v in self.counts.items() if k not in ("windows", "published"))
-        if s["rate_hz"] > 0:
-            st.level, st.message = DiagnosticStatus.OK, f"predicting at {s['rate_hz']:.1f} Hz"
-        else:
-            st.level = DiagnosticStatus.WARN
-            st.message = (f"no prediction yet: {q['frames']}/{self.cfg['history']} frames buffered"
-                          + (f"; last warning: {self._last_warning}" if self._last_warning else ""))
-        values = {"latency_ms": f"{s.get('latency_ms', float('nan')):.1f}",
-                  "compute_ms": f"{s.get('compute_ms', float('nan')):.1f}", "rate_hz": f"{s['rate_hz']:.2f}",
-                  "published": s["published"], "windows": s["windows"], "dropped_windows": s["dropped"],
-                  "warnings": warned, "last_warning": self._last_warning, "model": self.model_path,
-                  "model_type": self.cfg["model_type"], "num_samples": self.cfg["num_samples"],
-                  "horizon": self.cfg["horizon"], **q}
-        values.update({f"count.{k}": v for k, v in sorted(self.counts.items())})
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+        ok, message, values = diagnostic_summary(self.stats(), self.queue_sizes(), self.counts, self.cfg,
+                                                 self._last_warning, self.model_path)
+        st = DiagnosticStatus(name=f"{self.get_name()}: prediction", hardware_id=self.device_note, message=message,
+                              level=DiagnosticStatus.OK if ok else DiagnosticStatus.WARN)
         st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        msg = self._DiagnosticArray()
+        msg = DiagnosticArray(status=[st])
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.status = [st]
         self.pub_diag.publish(msg)
 
     def close(self) -> None:
