@@ -203,3 +203,19 @@ def test_skip_last_warm_start_from_a_skip_model_predicts_the_same(tiny_dataset, 
     path = tr.export(tmp_path / "last.pt")
     assert Trainer(cfg(tiny_dataset, tmp_path / "k.ckpt", model_type="sogmp++", init=str(path)),
                    progress=False).model.cfg.skip_last
+
+
+def test_time_limit_stops_at_a_step_boundary_checkpoints_and_the_card_says_so(tiny_dataset, tmp_path):
+    from sogmp_ros.core.models import load_model
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "t.ckpt", max_steps=10, time_limit=1e-6, val_every=5), progress=False)
+    tr.fit()
+    assert tr.step == 1                                   # the first step already took longer than the limit
+    assert tr.stopped_early == {"reason": "time limit 1e-06 s", "at_step": 1, "of_steps": 10}
+    assert [h["step"] for h in tr.history if h["kind"] == "val"] == [1]   # validated at the stop
+    _, card = load_model(tr.export(tmp_path / "t.pt"))
+    assert card["training"]["steps"] == 1 and card["training"]["stopped_early"]["of_steps"] == 10
+    again = Trainer(cfg(tiny_dataset, tmp_path / "t.ckpt", max_steps=3), progress=False)
+    again.load(tmp_path / "t.ckpt")                       # the stop left a checkpoint that resumes
+    assert again.step == 1
+    again.fit()
+    assert again.step == 3 and again.stopped_early is None

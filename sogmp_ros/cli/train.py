@@ -45,6 +45,9 @@ def add_arguments(p):
     p.add_argument("--val-every", type=int, default=500)
     p.add_argument("--val-windows", type=int, default=512)
     p.add_argument("--ckpt-every", type=int, default=200)
+    p.add_argument("--time-limit", type=float, default=0.0, metavar="SEC",
+                   help="stop cleanly at the first step after SEC seconds of training: checkpoint, then --export "
+                        "(the card records the stop); for bounded sessions. 0: no limit")
     p.add_argument("--train-split", default="train", choices=["train", "all"])
     p.add_argument("--stride", type=int, default=1, help="window stride within an episode")
     p.add_argument("--threads", type=int, default=0, help="torch intra-op threads (0: default)")
@@ -79,7 +82,7 @@ def run(args) -> int:
                       val_every=args.val_every, val_windows=args.val_windows, ckpt_every=args.ckpt_every,
                       train_split=args.train_split, stride=args.stride, log_dir=args.log_dir,
                       init=args.init, skip=args.skip, skip_last=args.skip_last,
-                      ssim_weight=args.ssim_weight)
+                      ssim_weight=args.ssim_weight, time_limit=args.time_limit)
     try:
         trainer = Trainer(cfg, progress=not args.no_progress)
     except (ValueError, OSError, ModelLoadError) as e:

@@ -71,6 +71,7 @@ class TrainConfig:
     skip: bool = False                           # add the full-resolution skip head (ModelConfig.skip)
     skip_last: bool = False                      # ... reading the newest frame too (ModelConfig.skip_last)
     ssim_weight: float = 0.0                     # + ssim_weight * (1 - SSIM) per window (module docstring)
+    time_limit: float = 0.0                      # s of fit(); > 0: stop at the first step boundary past it
 
 
 def describe_source(path, d, split: str | None) -> dict:
@@ -207,6 +208,7 @@ class Trainer:
         except ValueError:
             self.val = None
         self.step, self.epoch, self.pos = 0, 0, 0
+        self.stopped_early: dict | None = None        # set by fit() when the time limit ends it
         self.best_val = math.inf
         self.history: list[dict] = []
         self.progress = progress and self.rank == 0
@@ -428,8 +430,8 @@ class Trainer:
         bar = tqdm(total=total, initial=self.step, disable=not self.progress, desc=f"train {cfg.model_type}",
                    unit="step")
         t0, w0 = time.perf_counter(), 0
-        last = {}
-        while self.step < total:
+        started, last = t0, {}
+        while self.step < total and self.stopped_early is None:
             perm = self.permutation(self.epoch)
             while self.pos + B <= len(perm) and self.step < total:
                 last = self.train_step(perm[self.pos:self.pos + B])
@@ -446,7 +448,16 @@ class Trainer:
                     self._validate_and_keep_best()
                 if cfg.ckpt_every and self.step % cfg.ckpt_every == 0:
                     self.save()
-            if self.pos + B > len(perm):                                # epoch finished
+                if self.step < total and self._out_of_time(started):
+                    self.stopped_early = {"reason": f"time limit {cfg.time_limit:g} s", "at_step": self.step,
+                                          "of_steps": total}
+                    if self.rank == 0:
+                        bar.write(f"time limit {cfg.time_limit:g} s reached: stopping at step {self.step} of {total}"
+                                  f" (the lr schedule assumed {total}); --resume continues")
+                    if cfg.val_every and self.step % cfg.val_every:
+                        self._validate_and_keep_best()            # the card's validation is of these weights
+                    break
+            if self.stopped_early is None and self.pos + B > len(perm):   # epoch finished
                 self.epoch += 1
                 self.pos = 0
                 self._validate_and_keep_best()
@@ -454,6 +465,16 @@ class Trainer:
         bar.close()
         self.save()
         return last
+
+    def _out_of_time(self, started: float) -> bool:
+        """Whether ``time_limit`` has passed since ``started``; every rank takes rank 0's answer, so all stop at
+        the same step."""
+        if self.cfg.time_limit <= 0:
+            return False
+        over = torch.tensor([float(time.perf_counter() - started > self.cfg.time_limit)], device=self.device)
+        if self.world > 1:
+            torch.distributed.broadcast(over, src=0)
+        return bool(over.item())
 
     def export(self, path: str | Path, extra_card: dict | None = None) -> Path:
         """The shipped model: fp16 state dict + JSON model card."""
@@ -472,7 +493,8 @@ class Trainer:
                                         if self.cfg.model_type == "phydnet" else "")}
                             if self.baseline else {"beta": self.cfg.beta}),
                          **({"ssim_weight": self.cfg.ssim_weight} if self.cfg.ssim_weight else {}),
-                         "precision": self.cfg.precision, "seed": self.cfg.seed},
+                         "precision": self.cfg.precision, "seed": self.cfg.seed,
+                         **({"stopped_early": self.stopped_early} if self.stopped_early else {})},
             **({"init": {"path": str(self.cfg.init), "training": self.init_card.get("training"),
                          "best_validation_loss": self.init_card.get("best_validation_loss")}}
                if self.init_card is not None else {}),
