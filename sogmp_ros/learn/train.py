@@ -471,10 +471,12 @@ class Trainer:
         the same step."""
         if self.cfg.time_limit <= 0:
             return False
-        over = torch.tensor([float(time.perf_counter() - started > self.cfg.time_limit)], device=self.device)
-        if self.world > 1:
-            torch.distributed.broadcast(over, src=0)
-        return bool(over.item())
+        over = time.perf_counter() - started > self.cfg.time_limit
+        if self.world > 1:                               # the only case that needs a tensor (and a sync)
+            flag = torch.tensor([float(over)], device=self.device)
+            torch.distributed.broadcast(flag, src=0)
+            over = bool(flag.item())
+        return over
 
     def export(self, path: str | Path, extra_card: dict | None = None) -> Path:
         """The shipped model: fp16 state dict + JSON model card."""
