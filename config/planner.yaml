@@ -47,3 +47,4 @@ sogmp_planner:
     gaussian_amplitude: 200.0 # of 254 (lethal): predicted obstacles are not real obstacles
     gaussian_covariance: 0.25 # m^2
     gaussian_cutoff: 10.0
+    prediction_clearance: 0.0 # m: no Gaussian on predicted cells this close to an observed obstacle (0 = off)

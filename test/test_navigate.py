@@ -50,6 +50,7 @@ def test_same_seed_same_figures(dwa_run):
     for t in s["per_trial"]:
         assert t["outcome"] in ("success", "collision", "timeout")
         assert t["success"] == (t["outcome"] == "success")
+        assert t["collided_with"] in (("wall", "pedestrian") if t["outcome"] == "collision" else ("",))
         assert 0 < t["time"] <= 20.0 and t["length"] >= 0
         assert t["speed"] == pytest.approx(t["length"] / t["time"], abs=1e-3)
         assert t["speed"] <= 0.5 + 1e-6                          # the planner's max_vel_x

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from sogmp_ros.core.occgrid import GridMessage, to_grid_message
 from sogmp_ros.planner import INSCRIBED, LETHAL, CostmapBuilder, CostmapConfig, DWAConfig, DWAPlanner
@@ -178,6 +179,34 @@ def test_modes_differ_only_by_layers():
     assert (out["dwa_pu"].cost >= out["dwa_p"].cost).all() and (out["dwa_pu"].cost > out["dwa_p"].cost).any()
     with pytest.raises(ValueError, match="mode"):
         CostmapBuilder(CostmapConfig(), "dwa_x")
+
+
+def test_prediction_clearance_drops_predicted_cells_at_observed_obstacles_only():
+    # a wall at x = 1.0 m (y -2..-0.5) that the scan sees and the prediction repeats, and a predicted
+    # person at (2.5, 1.0) that the scan does not see
+    pose = [0.0, 0.0, 0.0]
+    r = scan_of(pose, wall(1.0, -2.0, 1.0, -0.5))
+    gx, gy = np.meshgrid((np.arange(64) + 0.5) * 0.1, -3.2 + (np.arange(64) + 0.5) * 0.1, indexing="ij")
+    wall_cells = (np.abs(gx - 1.0) < 0.1) & (gy > -2.0) & (gy < -0.5)        # robot-frame cells x 0.95 / 1.05
+    person = np.hypot(gx - 2.5, gy - 1.0) <= 0.2
+    mean = to_grid_message(np.where(wall_cells | person, 0.9, 0.0), pose)
+    std = to_grid_message(np.where(wall_cells, 0.3, 0.0), pose, encoding="std")
+    off = CostmapBuilder(CostmapConfig(), "dwa_pu").build(pose, r, ANGLES, mean, std)
+    on = CostmapBuilder(CostmapConfig(prediction_clearance=0.15), "dwa_pu").build(pose, r, ANGLES, mean, std)
+    assert np.array_equal(on.layers["observed"], off.layers["observed"])
+    # without clearance the wall's predicted cells carry the full amplitude; with it, none of them do
+    assert off.lookup(1.0, -1.2, "prediction") == 200 and off.lookup(1.0, -1.2, "uncertainty") == 200
+    near = ndimage.distance_transform_edt(on.layers["observed"] < LETHAL) * 0.05 <= 0.15 + 1e-9
+    assert not (on.layers["prediction"][near] == 200).any() and not (on.layers["uncertainty"] == 200).any()
+    # the Gaussian of the dropped wall cells is gone: 0.5 m behind the wall only the (tiny) inflation is left
+    assert off.lookup(1.6, -1.2, "prediction") > 100 and on.lookup(1.6, -1.2, "prediction") == 0
+    # the person, 2.7 m from every observed return, is untouched
+    assert on.lookup(2.5, 1.0, "prediction") == off.lookup(2.5, 1.0, "prediction") == 200
+    assert np.array_equal(on.layers["prediction"][:, 110:], off.layers["prediction"][:, 110:])   # y > 1.5 m
+    # off by default and in config/planner.yaml; negative clearance is a one-line error
+    assert CostmapConfig().prediction_clearance == 0.0
+    with pytest.raises(ValueError, match="prediction_clearance"):
+        CostmapConfig(prediction_clearance=-0.1)
 
 
 # ------------------------------------------------------------------------------------------ DWA behaviour

@@ -193,3 +193,32 @@ def test_reactive_controller_free_distances_and_no_deadlock():
     assert ctl.free_distances(r, cfg.angles).max() < ctl.stop_dist
     assert ctl.compute(np.zeros(3), np.zeros(2), r, cfg.angles, np.array([5.0, 1.0])) == (0.0, TURTLEBOT2.max_w)
     assert ctl.compute(np.zeros(3), np.zeros(2), r, cfg.angles, np.array([5.0, -1.0])) == (0.0, -TURTLEBOT2.max_w)
+
+
+def test_a_refused_move_says_what_it_hit():
+    sim = Simulation("lobby", seed=0, num_peds=1)
+    sim.reset(episode=0)
+    r, body = sim.robot.profile.radius, sim.social.body_radius
+    # a pedestrian touching the front of the disc: moving closer is refused, and it was the pedestrian
+    x, y, th = sim.robot.pose
+    sim.crowd.pos[0] = [x + (r + body - 0.01) * np.cos(th), y + (r + body - 0.01) * np.sin(th)]   # touching
+    sim.crowd.vel[0] = 0.0
+    assert not sim.robot.hits_wall(np.array([x + 0.05 * np.cos(th), y + 0.05 * np.sin(th), th]), sim.scenario)
+    sim.step((0.5, 0.0))
+    assert sim.collided and sim.collided_with == "pedestrian"
+    # facing a wall from 3 cm outside the disc: a wall, then no contact once the robot turns and leaves
+    seg = np.asarray(sim.scenario.lidar_segments[0], float)
+    mid, d = (seg[:2] + seg[2:]) / 2, seg[2:] - seg[:2]
+    n = np.array([-d[1], d[0]]) / np.hypot(*d)
+    for side in (n, -n):
+        p = mid + side * (r + 0.03)
+        pose = np.array([p[0], p[1], np.arctan2(-side[1], -side[0])])
+        if not sim.robot.hits_wall(pose, sim.scenario):
+            break
+    sim.robot.pose = pose
+    sim.crowd.pos[0] = pose[:2] + 5.0 * side          # out of the way
+    hits = [(sim.step((0.5, 0.0)), sim.collided_with)[1] for _ in range(3)]
+    assert "wall" in hits and "pedestrian" not in hits
+    sim.robot.pose = np.array([*(mid + side * 1.0), np.arctan2(side[1], side[0])])   # 1 m off, facing away
+    sim.step((0.3, 0.0))
+    assert not sim.collided and sim.collided_with == ""

@@ -41,6 +41,8 @@ _DESCRIPTIONS = {
     "gaussian_amplitude": "Gaussian cost at a predicted/uncertain cell (0..252, below lethal)",
     "gaussian_covariance": "isotropic variance of the Gaussian cost (m^2)",
     "gaussian_cutoff": "Gaussian costs below this are dropped",
+    "prediction_clearance": "predicted/uncertain cells this close to an observed obstacle get no Gaussian "
+                            "(m; 0 = off, the paper's layers)",
 }
 
 

@@ -40,6 +40,11 @@ Prediction / uncertainty layers (Gaussian, below lethal)
 
     capped at 252 so a predicted obstacle never becomes lethal.
 
+    ``prediction_clearance`` c > 0 (ours; 0 = off, the paper's layer): predicted or uncertain cells within
+    c of an observed obstacle (a lethal cell of the observed layer) are not "occupied". The observed
+    layer already costs those cells, so the Gaussian then lands only on what the prediction adds: where
+    people will be, not the walls and people the robot sees now.
+
 Layers combine by the cell-wise maximum. Modes (``MODES``): ``dwa`` observed only, ``dwa_p`` +
 prediction, ``dwa_pu`` + prediction + uncertainty; nothing else differs between them.
 """
@@ -82,6 +87,8 @@ class CostmapConfig:
     gaussian_amplitude: float = 200.0     # cost at an occupied predicted/uncertain cell (< 253: never lethal)
     gaussian_covariance: float = 0.25     # m^2, isotropic variance of the Gaussian (ProxemicLayer's default)
     gaussian_cutoff: float = 10.0         # Gaussian costs below this are dropped
+    prediction_clearance: float = 0.0     # m: predicted/uncertain cells this close to an observed obstacle get
+                                          # no Gaussian (the observed layer already costs them); 0 = off
 
     def __post_init__(self):
         for f in fields(self):
@@ -95,6 +102,8 @@ class CostmapConfig:
                              f"({self.inflation_radius})")
         if self.gaussian_covariance <= 0 or self.cost_scaling_factor < 0:
             raise ValueError("costmap gaussian_covariance must be > 0 and cost_scaling_factor >= 0")
+        if self.prediction_clearance < 0:
+            raise ValueError(f"prediction_clearance must be >= 0 m, got {self.prediction_clearance}")
         if not 0 <= self.gaussian_amplitude <= MAX_NON_OBSTACLE:
             raise ValueError(f"gaussian_amplitude must be in 0..{MAX_NON_OBSTACLE} (below inscribed/lethal), "
                              f"got {self.gaussian_amplitude}")
@@ -233,6 +242,9 @@ class CostmapBuilder:
 
         want = MODES[self.mode]
         cx = cy = None
+        near = None
+        if cfg.prediction_clearance > 0 and lethal.any() and want:
+            near = ndimage.distance_transform_edt(~lethal) * cfg.resolution <= cfg.prediction_clearance + 1e-9
         for name, msg, enc, thr in (("prediction", mean, "probability", cfg.prediction_threshold),
                                     ("uncertainty", std, "std", cfg.uncertainty_threshold)):
             if name not in want:
@@ -244,6 +256,8 @@ class CostmapBuilder:
                 cx, cy = cm.cell_centers()
             vals = resample_grid(from_grid_message(msg, enc), msg, cx, cy)
             occupied = np.nan_to_num(vals, nan=-1.0) > thr
+            if near is not None:
+                occupied &= ~near
             cm.layers[name] = gaussian_layer(occupied, cfg.resolution, cfg)
 
         cm.cost = np.maximum.reduce([cm.layers[k] for k in cm.layers])

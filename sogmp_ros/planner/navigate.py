@@ -256,6 +256,7 @@ class TrialResult:
     goal: list = field(default_factory=list)
     statuses: dict = field(default_factory=dict)
     predictions: int = 0
+    collided_with: str = ""               # wall | pedestrian for a collision, else ""
 
 
 def pick_goal(scenario, start_xy: np.ndarray, rng: np.random.Generator, goal_distance) -> tuple[np.ndarray, np.ndarray]:
@@ -356,7 +357,7 @@ class TrialRunner:
         for _ in range(self.history):     # stand still while the predictor's window fills
             sim.step()
         ctrl.hold = False
-        length, outcome, steps = 0.0, "timeout", self.max_steps
+        length, outcome, steps, hit = 0.0, "timeout", self.max_steps, ""
         for i in range(self.max_steps):
             prev = sim.robot.pose[:2].copy()
             frame = sim.step()
@@ -364,7 +365,7 @@ class TrialRunner:
                 observer(i, frame, self)
             length += float(np.hypot(*(sim.robot.pose[:2] - prev)))
             if sim.collided:
-                outcome, steps = "collision", i + 1
+                outcome, steps, hit = "collision", i + 1, sim.collided_with
                 break
             if np.hypot(*(sim.robot.pose[:2] - goal)) < self.planner_cfg.xy_goal_tolerance:
                 outcome, steps = "success", i + 1
@@ -372,7 +373,7 @@ class TrialRunner:
         t = steps * sim.dt
         return TrialResult(k, outcome == "success", outcome, round(t, 3), round(length, 4),
                            round(length / t if t > 0 else 0.0, 4), start.round(4).tolist(), goal.round(4).tolist(),
-                           dict(ctrl.statuses), runner.calls if runner is not None else 0)
+                           dict(ctrl.statuses), runner.calls if runner is not None else 0, hit)
 
 
 def summarize_trials(cfg: NavigationConfig, results: list[TrialResult], num_peds: int, model_note: str,
@@ -391,6 +392,7 @@ def summarize_trials(cfg: NavigationConfig, results: list[TrialResult], num_peds
         "average_speed_mps": avg([r.speed for r in ok]),
         "collisions": sum(r.outcome == "collision" for r in results),
         "timeouts": sum(r.outcome == "timeout" for r in results),
+        "collisions_with_pedestrians": sum(r.collided_with == "pedestrian" for r in results),
         "model": model_note, "layers": ["observed", *MODES[cfg.mode]],
         "settings": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()},
         "planner": asdict(planner_cfg), "costmap": asdict(costmap_cfg),

@@ -172,6 +172,7 @@ class Simulation:
             self.crowd.step(h, self.robot.pose, np.zeros(2), r)
         self.time += self.warmup
         self.collided = False
+        self.collided_with = ""
 
     def _ped_circles(self):
         return self.crowd.leg_circles() if self.ped_shape == "legs" else self.crowd.body_circles()
@@ -219,19 +220,19 @@ class Simulation:
         robot = self.robot
         vel = robot.limit(cmd, dt)
         body = self.social.body_radius  # the robot stops at a pedestrian's body disc
-        collided = False
+        collided, what = False, ""
         # walls: checked once per period (the disc moves far less than its diameter in dt, so it
         # cannot pass a wall between two checks); pedestrians: checked at every substep
         if vel[0] != 0 and robot.hits_wall(unicycle_step(robot.pose, vel[0], vel[1], dt), self.scenario):
             vel = np.array([0.0, vel[1]])
-            collided = True
+            collided, what = True, "wall"
         v_cmd, moved = vel[0], 0
         for i in range(n):
             new = unicycle_step(robot.pose, vel[0], vel[1], h)
             if vel[0] != 0 and robot.hits_pedestrian(new, self.crowd.pos, body):
                 vel = np.array([0.0, vel[1]])
                 new = np.array([robot.pose[0], robot.pose[1], float(wrap_angle(robot.pose[2] + vel[1] * h))])
-                collided = True
+                collided, what = True, "pedestrian"
             robot.pose = new
             moved += vel[0] != 0
             th = robot.pose[2]
@@ -241,6 +242,7 @@ class Simulation:
         vel = np.array([v_cmd * moved / n if collided else vel[0], vel[1]])
         robot.vel = vel
         self.collided = collided
+        self.collided_with = what           # "wall" | "pedestrian" | "" (no contact this period)
         self.collisions += int(collided)
         if any(self.odom_bias_drift):
             self.odom_bias = self.odom_bias + self.rng.normal(0.0, 1.0, 2) * np.array(self.odom_bias_drift) * np.sqrt(dt)
