@@ -69,6 +69,15 @@ def test_table_rows_and_mcnemar_from_records():
     assert tests[0]["p_value"] == pytest.approx(0.5)           # 2 * (1/2)^2
     text = B.format_table({"table": rows, "mcnemar": tests, "methods": []})
     assert "| 35 | dwa | 3 | 0.33 (1/3) |" in text and "p = 0.5" in text
+    assert dwa["pedestrian_collisions"] is None and "| 1 | 1 |" in text   # old records: no collision kind
+    # records that say what each collision hit: counted and shown
+    for r in records:
+        r["collided_with"] = "pedestrian" if r["outcome"] == "collision" else ""
+    records.append({**rec("dwa", 35, 3, "collision"), "collided_with": "wall"})
+    dwa = B.table_rows(records)[0]
+    assert (dwa["collisions"], dwa["pedestrian_collisions"]) == (2, 1)
+    assert "| 2 (1 ped) | 1 |" in B.format_table({"table": [{**dwa, "density": 35, "method": "dwa"}],
+                                                   "mcnemar": [], "methods": []})
 
 
 # ------------------------------------------------------------------------------------ the trial loop

@@ -126,9 +126,13 @@ def cell_row(records: list[dict]) -> dict:
         return round(float(np.mean([r[key] for r, s in zip(records, ok) if s])), 4) if k else None
 
     lo, hi = wilson_interval(k, n)
+    # what the collisions hit (records before session 10 do not say: None)
+    known = all("collided_with" in r for r in records)
+    peds = sum(r["collided_with"] == "pedestrian" for r in records) if known else None
     return {"trials": n, "successes": k, "success_rate": round(k / n, 4) if n else None,
             "wilson_95": [round(lo, 4), round(hi, 4)],
-            "collisions": int(np.sum(outcome == "collision")), "timeouts": int(np.sum(outcome == "timeout")),
+            "collisions": int(np.sum(outcome == "collision")), "pedestrian_collisions": peds,
+            "timeouts": int(np.sum(outcome == "timeout")),
             "time_s": mean("time"), "length_m": mean("length"), "speed_mps": mean("speed")}
 
 
@@ -289,10 +293,14 @@ def format_table(bench: dict) -> str:
     def f(x, spec=".2f"):
         return "n/a" if x is None else format(x, spec)
 
+    def hits(r):   # "13" or "13 (12 ped)" when the records say what each collision hit
+        peds = r.get("pedestrian_collisions")
+        return f"{r['collisions']}" if peds is None else f"{r['collisions']} ({peds} ped)"
+
     lines = ["| peds | method | trials | success | 95 % Wilson CI | collisions | timeouts | time [s] | length [m] "
              "| speed [m/s] |", "|---:|---|---:|---:|---|---:|---:|---:|---:|---:|"]
     lines += [f"| {r['density']} | {r['method']} | {r['trials']} | {f(r['success_rate'])} ({r['successes']}/"
-              f"{r['trials']}) | [{f(r['wilson_95'][0])}, {f(r['wilson_95'][1])}] | {r['collisions']} | "
+              f"{r['trials']}) | [{f(r['wilson_95'][0])}, {f(r['wilson_95'][1])}] | {hits(r)} | "
               f"{r['timeouts']} | {f(r['time_s'])} | {f(r['length_m'])} | {f(r['speed_mps'])} |"
               for r in bench["table"]]
     lines += [f"McNemar exact, {t['density']} peds: {t['a']} vs {t['b']}: {t['pairs']} paired trials, "
