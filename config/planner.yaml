@@ -38,7 +38,9 @@ sogmp_planner:
     # --- local costmap (odometry frame, rolling with the robot) ---
     size: 8.0                 # m
     resolution: 0.05          # m/cell
-    robot_radius: 0.2         # m: circular footprint = inscribed radius (Turtlebot2 0.18 m + margin)
+    robot_radius: 0.3         # m: circular footprint = inscribed radius: Turtlebot2 0.18 m + 0.12 m margin,
+                              # because a 2D lidar sees people's legs, not the body around them
+                              # (0.2 until session 10: docs/results.md, "the planner's footprint")
     inflation_radius: 0.55    # m
     cost_scaling_factor: 10.0 # 1/m (costmap_2d's default)
     obstacle_range: 4.0       # m

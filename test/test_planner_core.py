@@ -219,13 +219,13 @@ def test_reaches_a_goal_around_a_static_wall():
     # the disc never touched the wall: distance of the centre to the segment
     x, y = poses[:, 0], poses[:, 1]
     d = np.where(np.abs(y) <= 1.5, np.abs(x - 2.0), np.hypot(x - 2.0, np.abs(y) - 1.5))
-    assert d.min() > 0.2 - 0.05                     # robot radius less the 0.05 m cell discretisation
+    assert d.min() > CostmapConfig().robot_radius - 0.05   # robot radius less the 0.05 m cell discretisation
 
 
 def test_never_picks_a_trajectory_through_a_lethal_cell():
     seg = wall(0.9, -1.0, 0.9, 1.0)                 # wall 0.9 m ahead while driving at 0.5 m/s
     pose = np.zeros(3)
-    cm = CostmapBuilder(CostmapConfig(), "dwa").build(pose, scan_of(pose, seg), ANGLES)
+    cm = CostmapBuilder(CostmapConfig(robot_radius=0.2), "dwa").build(pose, scan_of(pose, seg), ANGLES)
     res = DWAPlanner(DWAConfig()).plan(pose, [0.5, 0.0], cm, [3.0, 0.0], 0.0)
     hits = (cm.lookup(res.trajectories[:, 1:, 0], res.trajectories[:, 1:, 1]) >= INSCRIBED).any(axis=1)
     assert hits.any() and (~hits).any()            # some samples run into the wall, some do not

@@ -78,7 +78,8 @@ class CostmapConfig:
     """Local costmap parameters (defaults in config/planner.yaml)."""
     size: float = 8.0                     # m, side of the square rolling window
     resolution: float = 0.05              # m per cell
-    robot_radius: float = 0.2             # m, circular footprint = inscribed radius
+    robot_radius: float = 0.3             # m, circular footprint = inscribed radius (Turtlebot2 0.18 m + a margin
+                                          # for a person's body around the legs a 2D lidar sees)
     inflation_radius: float = 0.55        # m, inflation ends here
     cost_scaling_factor: float = 10.0     # 1/m, exponential decay of the inflation (costmap_2d's default)
     obstacle_range: float = 4.0           # m, scan returns further away do not mark obstacles
