@@ -44,6 +44,10 @@ def test_mcnemar_exact_by_hand():
     assert B.mcnemar_exact(b, a)["p_value"] == pytest.approx(18 / 256)
     assert B.mcnemar_exact([0] * 5, [1] * 5)["p_value"] == pytest.approx(2 / 32)
     assert B.mcnemar_exact([1, 0, 1], [1, 0, 1])["p_value"] == 1.0          # no discordant pairs
+    # paired difference (1 - 7) / 16 = -0.375, var = (8/16 - 0.375^2) / 16 -> half width 1.96 * 0.1499
+    assert t["difference"] == -0.375
+    assert t["difference_ci95"] == pytest.approx([-0.375 - 0.2937, -0.375 + 0.2937], abs=2e-4)
+    assert B.mcnemar_exact([1, 0, 1], [1, 0, 1])["difference_ci95"] == [0.0, 0.0]
 
 
 def test_table_rows_and_mcnemar_from_records():

@@ -107,13 +107,20 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
 
 def mcnemar_exact(a_success, b_success) -> dict:
     """Exact McNemar test of paired outcomes (bool arrays, trial k of A with trial k of B): the
-    two-sided binomial test (p = 1/2) of the discordant pairs; p = 1 when there are none."""
+    two-sided binomial test (p = 1/2) of the discordant pairs; p = 1 when there are none.
+
+    Also the paired difference of success rates d = (only_a - only_b) / n with its 95 % Wald interval,
+    var(d) = ((only_a + only_b) / n - d^2) / n: what effect sizes the trials rule out."""
     from scipy.stats import binomtest
 
     a, b = np.asarray(a_success, bool), np.asarray(b_success, bool)
     only_a, only_b = int(np.sum(a & ~b)), int(np.sum(~a & b))
     p = binomtest(only_a, only_a + only_b, 0.5).pvalue if only_a + only_b else 1.0
-    return {"pairs": int(a.size), "only_a": only_a, "only_b": only_b, "p_value": float(p)}
+    n = max(int(a.size), 1)
+    d = (only_a - only_b) / n
+    half = 1.959964 * math.sqrt(max((only_a + only_b) / n - d * d, 0.0) / n)
+    return {"pairs": int(a.size), "only_a": only_a, "only_b": only_b, "p_value": float(p),
+            "difference": round(d, 4), "difference_ci95": [round(d - half, 4), round(d + half, 4)]}
 
 
 def cell_row(records: list[dict]) -> dict:
@@ -305,6 +312,8 @@ def format_table(bench: dict) -> str:
               for r in bench["table"]]
     lines += [f"McNemar exact, {t['density']} peds: {t['a']} vs {t['b']}: {t['pairs']} paired trials, "
               f"{t['only_a']} only {t['a']} succeeded, {t['only_b']} only {t['b']}; p = {t['p_value']:.4g}"
+              + (f"; success difference {t['difference']:+.2f}, 95 % CI [{t['difference_ci95'][0]:+.2f}, "
+                 f"{t['difference_ci95'][1]:+.2f}]" if "difference" in t else "")
               for t in bench["mcnemar"]]
     lines += [f"predictor {m['label']}: {m['predictor']}" for m in bench["methods"] if MODES[m["mode"]]]
     return "\n".join(lines)
