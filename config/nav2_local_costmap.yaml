@@ -31,7 +31,8 @@ local_costmap:
       width: 8                      # m
       height: 8
       resolution: 0.05              # = the predictor's costmap_resolution
-      robot_radius: 0.22
+      robot_radius: 0.3             # a 0.18 m Turtlebot2 + 0.12 m: a 2D lidar sees people's legs, not the body
+                                    # around them (the project's planner measured this: docs/results.md, session 10)
       track_unknown_space: false    # -1 (outside the prediction) reads as free, see above
       trinary_costmap: false        # graded costs
       use_maximum: true
