@@ -50,3 +50,5 @@ sogmp_planner:
     gaussian_covariance: 0.25 # m^2
     gaussian_cutoff: 10.0
     prediction_clearance: 0.0 # m: no Gaussian on predicted cells this close to an observed obstacle (0 = off)
+    prediction_timing: "horizon"  # horizon (the paper's: every trajectory pose meets the t + 0.6 s grids) |
+                              # matched (each pose meets the prediction step of its time; simulator only)

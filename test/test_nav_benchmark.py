@@ -133,6 +133,30 @@ def test_student_runs_in_the_loop_with_its_local_map():
     assert runner.mean.data.max() > 0 and runner.std.data.min() >= 0
 
 
+def test_runner_keeps_every_step_for_matched_timing_from_the_same_draws():
+    from sogmp_ros.core.occgrid import from_grid_message
+    from sogmp_ros.paths import packaged_model
+
+    layout, frames = sim_window()
+    pred, _ = load_predictor(str(packaged_model("sogmp")))
+    plain, timed = (PredictionRunner(pred, layout, horizon=6, samples=4, predict_every=1, steps=s) for s in (False, True))
+    feed(plain, frames)
+    feed(timed, frames)
+    assert plain.steps is None
+    means, stds, stamps = timed.steps
+    assert len(means) == len(stds) == 6
+    assert np.allclose(stamps, frames[-1].stamp + 0.1 * np.arange(1, 7))
+    # the last step is the published horizon grid, drawn with the same noise as without steps
+    assert np.array_equal(means[-1].data, plain.mean.data) and np.array_equal(stds[-1].data, plain.std.data)
+    assert all(m.origin_x == plain.mean.origin_x and m.origin_yaw == plain.mean.origin_yaw for m in means)
+    assert not np.array_equal(from_grid_message(means[0]), from_grid_message(means[-1]))   # the rollout moves on
+    # the last frame has no dynamics: the same grid at every step, std 0
+    last = PredictionRunner(TrivialPredictor("last-frame"), layout, horizon=6, predict_every=1, steps=True)
+    feed(last, frames)
+    assert all(np.array_equal(m.data, last.mean.data) for m in last.steps[0])
+    assert not any(np.any(from_grid_message(s, "std")) for s in last.steps[1])
+
+
 # ---------------------------------------------------------------------------------------------- CLI
 @pytest.fixture(scope="module")
 def cli_runs(tmp_path_factory):

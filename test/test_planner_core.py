@@ -209,6 +209,52 @@ def test_prediction_clearance_drops_predicted_cells_at_observed_obstacles_only()
         CostmapConfig(prediction_clearance=-0.1)
 
 
+def test_matched_timing_costs_each_pose_by_the_prediction_step_of_its_time():
+    # a person predicted to cross in front of the robot: at (2.0, -1.2 + 0.3 k) at stamp + 0.1 k, k = 1..6
+    pose, stamp = [0.0, 0.0, 0.0], 10.0
+    ys = -1.2 + 0.3 * np.arange(1, 7)
+    steps = [blob_grids((2.0, y), 0.2) for y in ys]
+    means, stds = [m for m, _ in steps], [s for _, s in steps]
+    times = stamp + 0.1 * np.arange(1, 7)
+    hor = CostmapBuilder(CostmapConfig(), "dwa_p").build(pose, None, None, means[-1], stds[-1],
+                                                          steps=(means, stds, times))
+    mat = CostmapBuilder(CostmapConfig(prediction_timing="matched"), "dwa_p").build(pose, None, None, means[-1],
+                                                                                    stds[-1], steps=(means, stds, times))
+    assert hor.timed is None and mat.timed.shape == (6, 160, 160)
+    assert np.array_equal(mat.cost, hor.cost)                 # the combined map (goal field, RViz) is the horizon's
+    for k in range(6):                                        # layer k is the step-k grid's Gaussian layer
+        one = CostmapBuilder(CostmapConfig(), "dwa_p").build(pose, None, None, means[k], stds[k])
+        assert np.array_equal(mat.timed[k], one.layers["prediction"])
+    x, y = np.full((1, 3), 2.0), np.array([[ys[0], ys[0], ys[-1]]])
+    # the step-1 position is costed at t + 0.1 s; at t + 0.6 s the person is 1.5 m further on:
+    # 200 exp(-1.5^2 / 0.5) = 2.2 < the cutoff 10; beyond the horizon the last step holds
+    assert mat.trajectory_cost(x, y, [stamp + 0.1, stamp + 0.6, stamp + 1.5]).tolist() == [[200, 0, 200]]
+    assert mat.trajectory_cost(x, y, [stamp + 0.14, stamp + 0.56, stamp - 3.0]).tolist() == [[200, 0, 0]]
+    # the paper's timing costs every pose by the horizon's grid, whatever its time
+    assert hor.trajectory_cost(x, y, [stamp + 0.1, stamp + 0.6, stamp + 1.5]).tolist() == [[0, 0, 200]]
+    with pytest.raises(ValueError, match="prediction_timing"):
+        CostmapConfig(prediction_timing="later")
+    with pytest.raises(ValueError, match="prediction steps"):
+        CostmapBuilder(CostmapConfig(prediction_timing="matched"), "dwa_p").build(pose, None, None, means[-1],
+                                                                                 stds[-1], steps=(means, stds[:2], times))
+    assert CostmapConfig.from_dict({"prediction_timing": "matched"}).prediction_timing == "matched"
+
+
+def test_dwa_scores_each_pose_at_the_time_it_is_reached():
+    # only the step-1 layer (stamp + 0.1 s) holds an obstacle, on the pose the straight 0.5 m/s sample
+    # reaches at t + 0.1 s (0.05 m ahead): it costs that sample when planned at the stamp, not 5 s later
+    cfg = DWAConfig(max_vel_x=0.5, min_vel_x=0.5, vx_samples=1)          # v stays 0.5 m/s
+    empty, _ = blob_grids((9.0, 9.0), 0.1)
+    block, _ = blob_grids((0.05, 0.0), 0.1)
+    zero = to_grid_message(np.zeros((64, 64)), [0.0, 0.0, 0.0], encoding="std")
+    cm = CostmapBuilder(CostmapConfig(prediction_timing="matched"), "dwa_p").build(
+        [0.0, 0.0, 0.0], None, None, empty, zero, steps=([block] + [empty] * 5, [zero] * 6, 0.1 * np.arange(1, 7)))
+    straight = lambda res: int(np.flatnonzero((res.samples[:, 1] == 0.0))[0])   # noqa: E731
+    now = DWAPlanner(cfg).plan([0, 0, 0], [0.5, 0.0], cm, [4.0, 0.0], 0.0)
+    later = DWAPlanner(cfg).plan([0, 0, 0], [0.5, 0.0], cm, [4.0, 0.0], 5.0)
+    assert now.terms["obstacle"][straight(now)] > 0 and later.terms["obstacle"][straight(later)] == 0
+
+
 # ------------------------------------------------------------------------------------------ DWA behaviour
 def test_reaches_a_goal_around_a_static_wall():
     seg = wall(2.0, -1.5, 2.0, 1.5)                 # 3 m wall across the straight line to the goal
@@ -315,3 +361,18 @@ def test_bad_config_and_input_are_one_line_errors():
         DWAPlanner().plan([0, 0, math.nan], [0, 0], cm, [1, 0], 0.0)
     with pytest.raises(ValueError, match="ranges"):
         CostmapBuilder(CostmapConfig(), "dwa").build([0, 0, 0], np.ones(5), np.ones(4))
+
+
+def test_config_file_equals_the_defaults_so_partial_planner_files_change_only_what_they_name(tmp_path):
+    from sogmp_ros.planner.navigate import load_planner_config
+
+    dwa, cmap, params = load_planner_config()
+    assert (dwa, cmap) == (DWAConfig(), CostmapConfig())
+    assert set(params) >= {f for f in DWAConfig.__dataclass_fields__} | {f for f in CostmapConfig.__dataclass_fields__}
+    part = tmp_path / "p.yaml"
+    part.write_text("sogmp_planner:\n  ros__parameters:\n    prediction_timing: matched\n    robot_radius: 0.25\n")
+    dwa2, cmap2, _ = load_planner_config(part)
+    assert dwa2 == DWAConfig() and cmap2 == CostmapConfig(prediction_timing="matched", robot_radius=0.25)
+    part.write_text("sogmp_planner:\n  ros__parameters:\n    prediction_timing: soon\n")
+    with pytest.raises(ValueError, match="prediction_timing"):
+        load_planner_config(part)

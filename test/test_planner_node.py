@@ -193,7 +193,9 @@ def test_parameters_have_descriptors_and_the_config_file_loads():
         assert h.node.describe_parameter("input_timeout").floating_point_range[0].from_value == pytest.approx(0.01)
     finally:
         h.close()
-    for bad in ({"mode": "fast"}, {"max_vel_x": 0.0}, {"gaussian_amplitude": 254.0}):
+    # prediction_timing 'matched' needs every step's grids, which the topics do not carry: refused, as is a typo
+    for bad in ({"mode": "fast"}, {"max_vel_x": 0.0}, {"gaussian_amplitude": 254.0}, {"prediction_timing": "matched"},
+                {"prediction_timing": "later"}):
         ctx = Context()
         rclpy.init(context=ctx)
         try:

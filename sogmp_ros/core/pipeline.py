@@ -72,6 +72,8 @@ class Prediction:
     mean: torch.Tensor         # [B, X, Y]
     std: torch.Tensor          # [B, X, Y] (population std over the S samples)
     observation: Observation
+    mean_steps: torch.Tensor | None = None   # [B, n, X, Y] every step's mean (``predict(return_steps=True)``)
+    std_steps: torch.Tensor | None = None    # [B, n, X, Y]
 
 
 def resolve_device(device: str = "auto") -> torch.device:
@@ -302,15 +304,27 @@ class Predictor:
     # ---------------------------------------------------------------- the job
     def predict(self, ranges: torch.Tensor, layout: ScanLayout, poses: torch.Tensor, velocities: torch.Tensor,
                 horizon: int = 6, num_samples: int = 8, generator: torch.Generator | None = None,
-                naive: bool | str = False) -> Prediction:
+                naive: bool | str = False, return_steps: bool = False) -> Prediction:
         """``naive``: False (the fast exact rollout), True / "per-sample" (:meth:`rollout_naive`) or
-        "authors" (:meth:`rollout_authors`); all give the same samples for the same generator."""
+        "authors" (:meth:`rollout_authors`); all give the same samples for the same generator.
+        ``return_steps`` (fast rollout only): also every step's mean and std (``Prediction.mean_steps``),
+        from the same draws, at no extra model cost."""
         obs = self.observe(ranges, layout, poses, velocities, horizon)
+        if return_steps and naive:
+            raise ValueError("return_steps needs the fast rollout (naive=False)")
         if self.deterministic:
             if naive:
                 raise ValueError("the authors' / per-sample rollouts are the sampler's; the student has one pass")
-            mean, std = self.rollout_stats(obs, horizon, num_samples)
-            return Prediction(samples=mean[:, None], mean=mean, std=std, observation=obs)
+            ms, ss = self.rollout_stats(obs, horizon, num_samples, return_steps=True)
+            mean, std = ms[:, -1], ss[:, -1]
+            return Prediction(samples=mean[:, None], mean=mean, std=std, observation=obs,
+                              mean_steps=ms if return_steps else None, std_steps=ss if return_steps else None)
+        if return_steps:
+            s = self.rollout(obs, horizon, num_samples, generator=generator, return_steps=True)   # [B, n, S, X, Y]
+            ms = s.mean(2)
+            ss = s.std(2, unbiased=False) if num_samples > 1 else torch.zeros_like(ms)
+            return Prediction(samples=s[:, -1], mean=ms[:, -1], std=ss[:, -1], observation=obs,
+                              mean_steps=ms, std_steps=ss)
         roll = (self.rollout_authors if naive == "authors" else self.rollout_naive if naive else self.rollout)
         samples = roll(obs, horizon, num_samples, generator=generator)
         mean = samples.mean(1)

@@ -64,6 +64,10 @@ class PlannerNode(_Node):
                 self.costmap_cfg = CostmapConfig.from_dict(p)
             except ValueError as e:
                 raise StartupError(str(e)) from None
+            if self.costmap_cfg.prediction_timing != "horizon":
+                raise StartupError(f"prediction_timing={self.costmap_cfg.prediction_timing!r} needs every prediction "
+                                   "step's grids, which the predictor's topics do not carry (the horizon's only); "
+                                   "use 'horizon' (`sogmp sim --navigate` can run 'matched')")
         except Exception:
             self.destroy_node()
             raise

@@ -43,7 +43,10 @@ _DESCRIPTIONS = {
     "gaussian_cutoff": "Gaussian costs below this are dropped",
     "prediction_clearance": "predicted/uncertain cells this close to an observed obstacle get no Gaussian "
                             "(m; 0 = off, the paper's layers)",
+    "prediction_timing": "horizon (the paper's: every trajectory pose meets the t + horizon grids) | matched "
+                         "(each pose meets the step of its time; needs every step's grids: simulator only)",
 }
+_CHOICES = {"obstacle_score": "mean, max", "prediction_timing": "horizon, matched"}
 
 
 def planner_parameters() -> list:
@@ -62,7 +65,7 @@ def planner_parameters() -> list:
         for f in fields(cls):
             default = f.default
             if isinstance(default, str):
-                extra = {"additional_constraints": "mean, max"}
+                extra = {"additional_constraints": _CHOICES[f.name]}
             elif isinstance(default, int) and not isinstance(default, bool):
                 extra = int_range(1, 1000)
             else:

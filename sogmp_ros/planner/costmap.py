@@ -45,6 +45,15 @@ Prediction / uncertainty layers (Gaussian, below lethal)
     layer already costs those cells, so the Gaussian then lands only on what the prediction adds: where
     people will be, not the walls and people the robot sees now.
 
+    ``prediction_timing`` (ours): ``horizon`` (default, the paper's layers) builds them from the grids at
+    t + horizon only, and every pose of a DWA trajectory (0.1..1.5 s ahead) is costed by them.
+    ``matched`` also builds one prediction + uncertainty layer per prediction step k (the grids of
+    t + k dt, k = 1..n; ``Costmap.timed``), and a trajectory pose at time t + s is costed by the step
+    nearest to t + s (the last step beyond the horizon): a person is avoided where they will be when
+    the robot gets there, not where they will be at t + 0.6 s. The combined ``cost`` (goal field, RViz)
+    stays the horizon's. It needs every step's grids: the navigation simulator has them, the ROS
+    topics carry only the horizon's.
+
 Layers combine by the cell-wise maximum. Modes (``MODES``): ``dwa`` observed only, ``dwa_p`` +
 prediction, ``dwa_pu`` + prediction + uncertainty; nothing else differs between them.
 """
@@ -65,6 +74,8 @@ LETHAL = 254
 
 #: the layers each planner mode uses (besides the observed obstacles).
 MODES = {"dwa": (), "dwa_p": ("prediction",), "dwa_pu": ("prediction", "uncertainty")}
+#: ``CostmapConfig.prediction_timing`` values (module docstring).
+TIMINGS = ("horizon", "matched")
 
 
 def check_mode(mode: str) -> str:
@@ -90,10 +101,17 @@ class CostmapConfig:
     gaussian_cutoff: float = 10.0         # Gaussian costs below this are dropped
     prediction_clearance: float = 0.0     # m: predicted/uncertain cells this close to an observed obstacle get
                                           # no Gaussian (the observed layer already costs them); 0 = off
+    prediction_timing: str = "horizon"    # horizon (the paper's) | matched: each trajectory pose costed by the
+                                          # prediction step of its time (module docstring)
 
     def __post_init__(self):
+        if self.prediction_timing not in TIMINGS:
+            raise ValueError(f"costmap parameter prediction_timing must be one of {', '.join(TIMINGS)}, "
+                             f"got {self.prediction_timing!r}")
         for f in fields(self):
             v = getattr(self, f.name)
+            if f.name == "prediction_timing":
+                continue
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise ValueError(f"costmap parameter {f.name} must be a finite number, got {v!r}")
         if self.size <= 0 or self.resolution <= 0 or self.size < 4 * self.resolution:
@@ -116,7 +134,7 @@ class CostmapConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "CostmapConfig":
         names = {f.name for f in fields(cls)}
-        return cls(**{k: float(v) for k, v in d.items() if k in names})
+        return cls(**{k: (str(v) if k == "prediction_timing" else float(v)) for k, v in d.items() if k in names})
 
 
 @dataclass
@@ -127,6 +145,8 @@ class Costmap:
     origin_y: float
     resolution: float
     layers: dict = field(default_factory=dict)   # name -> uint8 [n, n]
+    timed: np.ndarray | None = None       # uint8 [K, n, n]: prediction (+ uncertainty) cost of step k (``matched``)
+    timed_stamps: np.ndarray | None = None  # [K] s: the time each timed layer predicts
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -153,6 +173,18 @@ class Costmap:
         out = np.full(i.shape, outside, dtype=np.int16)
         out[inside] = grid[i[inside], j[inside]]
         return out
+
+    def trajectory_cost(self, x, y, t) -> np.ndarray:
+        """Cost of poses x, y [K, T] reached at times t [T] (s, the clock of ``timed_stamps``): the
+        combined cost, or with ``timed`` layers max(observed, the layer of the step nearest each t)."""
+        if self.timed is None:
+            return self.lookup(x, y)
+        i, j, inside = self.world_to_index(x, y)
+        step = np.abs(np.asarray(t, np.float64)[:, None] - self.timed_stamps[None, :]).argmin(axis=1)   # [T]
+        step = np.broadcast_to(step, i.shape)
+        out = np.zeros(i.shape, dtype=np.int16)
+        out[inside] = self.timed[step[inside], i[inside], j[inside]]
+        return np.maximum(self.lookup(x, y, layer="observed"), out)
 
     def to_grid_message(self) -> GridMessage:
         """For RViz: nav_msgs/OccupancyGrid fields, values translated as costmap_2d does
@@ -185,11 +217,13 @@ def resample_grid(values: np.ndarray, msg: GridMessage, cmap_x: np.ndarray, cmap
     return out
 
 
-def inflate(lethal: np.ndarray, resolution: float, cfg: CostmapConfig) -> np.ndarray:
-    """Observed layer: lethal cells [n, n] bool -> uint8 costs with inscribed + exponential inflation."""
+def inflate(lethal: np.ndarray, resolution: float, cfg: CostmapConfig, distance: np.ndarray | None = None
+            ) -> np.ndarray:
+    """Observed layer: lethal cells [n, n] bool -> uint8 costs with inscribed + exponential inflation.
+    ``distance``: the caller's EDT of ``~lethal`` in metres, if it has one (else computed here)."""
     if not lethal.any():
         return np.zeros(lethal.shape, dtype=np.uint8)
-    d = ndimage.distance_transform_edt(~lethal) * resolution      # m to the nearest lethal cell centre
+    d = ndimage.distance_transform_edt(~lethal) * resolution if distance is None else distance   # m to the nearest lethal cell
     cost = MAX_NON_OBSTACLE * np.exp(-cfg.cost_scaling_factor * (d - cfg.robot_radius))
     cost = np.where(d <= cfg.inflation_radius, cost, 0.0)
     cost = np.where(d <= cfg.robot_radius + 1e-9, INSCRIBED, np.minimum(cost, MAX_NON_OBSTACLE))
@@ -215,12 +249,15 @@ class CostmapBuilder:
         self.mode = check_mode(mode)
 
     def build(self, pose, ranges: np.ndarray | None, angles: np.ndarray | None, mean: GridMessage | None = None,
-              std: GridMessage | None = None, range_min: float = 0.0, range_max: float = math.inf) -> Costmap:
+              std: GridMessage | None = None, range_min: float = 0.0, range_max: float = math.inf,
+              steps: tuple | None = None) -> Costmap:
         """Costmap around ``pose`` [x, y, theta] (odometry frame, where the scan was taken).
 
         ranges/angles [N]: the latest scan in the robot frame (invalid returns -- non-finite, outside
         [range_min, range_max] or <= 0 -- are skipped; None: no observed obstacles); ``mean`` /
         ``std``: prediction grids (docs/interfaces.md encoding) or None; the mode decides which are used.
+        ``steps`` (``prediction_timing: matched``): (mean grids, std grids, stamps [s]) of every prediction
+        step, which become ``Costmap.timed``; ignored with ``horizon`` timing.
         """
         cfg = self.cfg
         x, y, th = (float(v) for v in pose)
@@ -239,27 +276,40 @@ class CostmapBuilder:
             py = y + r[ok] * np.sin(th + a[ok])
             i, j, inside = cm.world_to_index(px, py)
             lethal[i[inside], j[inside]] = True
-        cm.layers["observed"] = inflate(lethal, cfg.resolution, cfg)
+        d_obs = ndimage.distance_transform_edt(~lethal) * cfg.resolution if lethal.any() else None
+        cm.layers["observed"] = inflate(lethal, cfg.resolution, cfg, distance=d_obs)
 
         want = MODES[self.mode]
-        cx = cy = None
         near = None
-        if cfg.prediction_clearance > 0 and lethal.any() and want:
-            near = ndimage.distance_transform_edt(~lethal) * cfg.resolution <= cfg.prediction_clearance + 1e-9
-        for name, msg, enc, thr in (("prediction", mean, "probability", cfg.prediction_threshold),
-                                    ("uncertainty", std, "std", cfg.uncertainty_threshold)):
-            if name not in want:
-                continue
+        if cfg.prediction_clearance > 0 and d_obs is not None and want:
+            near = d_obs <= cfg.prediction_clearance + 1e-9
+        centers = []                                    # the cell centres, computed once when a grid needs them
+
+        def layer(msg, enc, thr):
             if msg is None:
-                cm.layers[name] = np.zeros((n, n), dtype=np.uint8)
-                continue
-            if cx is None:
-                cx, cy = cm.cell_centers()
-            vals = resample_grid(from_grid_message(msg, enc), msg, cx, cy)
+                return np.zeros((n, n), dtype=np.uint8)
+            if not centers:
+                centers.extend(cm.cell_centers())
+            vals = resample_grid(from_grid_message(msg, enc), msg, *centers)
             occupied = np.nan_to_num(vals, nan=-1.0) > thr
             if near is not None:
                 occupied &= ~near
-            cm.layers[name] = gaussian_layer(occupied, cfg.resolution, cfg)
+            return gaussian_layer(occupied, cfg.resolution, cfg)
+
+        kinds = {"prediction": ("probability", cfg.prediction_threshold),
+                 "uncertainty": ("std", cfg.uncertainty_threshold)}
+        for name, msg in (("prediction", mean), ("uncertainty", std)):
+            if name in want:
+                cm.layers[name] = layer(msg, *kinds[name])
+        if want and cfg.prediction_timing == "matched" and steps is not None:
+            means, stds, stamps = steps
+            if not (len(means) == len(stds) == len(stamps)) or not len(means):
+                raise ValueError(f"prediction steps: {len(means)} mean grids, {len(stds)} std grids and "
+                                 f"{len(stamps)} stamps; expected the same number >= 1")
+            cm.timed = np.stack([np.maximum.reduce([layer(g, *kinds[name]) for name, g
+                                                    in (("prediction", m_k), ("uncertainty", s_k)) if name in want])
+                                 for m_k, s_k in zip(means, stds)])
+            cm.timed_stamps = np.asarray(stamps, dtype=np.float64)
 
         cm.cost = np.maximum.reduce([cm.layers[k] for k in cm.layers])
         return cm

@@ -30,7 +30,8 @@ One planning cycle (``DWAPlanner.plan``), in the spirit of ROS's dwa_local_plann
    distance" is path progress around walls and around costly (e.g. predicted) regions -- never
    blocked by them --, the forward point term (l_f = ``forward_point_distance``)
    is the heading term, ``dist(p_T, path)`` keeps the robot near a given global path, ``c`` is the
-   combined costmap (obstacle + prediction + uncertainty layers), ``agg`` is the mean over the poses
+   combined costmap (obstacle + prediction + uncertainty layers; with ``prediction_timing: matched``
+   the pose at time now + s meets the prediction layers of the step nearest to it, costmap.py), ``agg`` is the mean over the poses
    p_1..p_T (``obstacle_score: mean``, the default: time spent in costly space, which keeps a
    gradient inside the wide Gaussian halos of predicted obstacles) or their max (``max``, as
    dwa_local_planner without sum_scores), and the last term prefers speed.
@@ -335,7 +336,8 @@ class DWAPlanner:
             self._set_path(path)
         lg = self.local_goal(pose[:2], costmap)
 
-        c = costmap.lookup(trajs[:, 1:, 0], trajs[:, 1:, 1]).astype(np.float64)   # [K, T]
+        t_pose = now + np.minimum(np.arange(1, trajs.shape[1]) * cfg.sim_dt, cfg.sim_time)      # [T] s
+        c = costmap.trajectory_cost(trajs[:, 1:, 0], trajs[:, 1:, 1], t_pose).astype(np.float64)   # [K, T]
         admissible = ~(c >= INSCRIBED).any(axis=1)
         field_, fox, foy, fres = goal_field(costmap, lg, cfg.field_stride, cfg.field_cost_weight)
         end = trajs[:, -1]

@@ -123,27 +123,33 @@ class TrivialPredictor:
         self.model.cfg = SimpleNamespace(history=history, use_map=False, compensate=True)
         self.base = Predictor(self.model, device=device)
         self.grid = self.base.grid
+        self.dt = self.base.dt
 
-    def predict(self, ranges, layout, poses, velocities, horizon: int = 6, num_samples: int = 8, generator=None):
+    def predict(self, ranges, layout, poses, velocities, horizon: int = 6, num_samples: int = 8, generator=None,
+                return_steps: bool = False):
         import torch
 
         from ..core.pipeline import Prediction, trivial_grid
 
         obs = self.base.observe(ranges, layout, poses, velocities, horizon, with_map=self.name != "last-frame")
         mean = trivial_grid(self.name, obs.grids[:, -1], obs.local_map).float()
-        return Prediction(samples=mean[:, None], mean=mean, std=torch.zeros_like(mean), observation=obs)
+        steps = mean[:, None].expand(-1, horizon, -1, -1) if return_steps else None   # the same grid every step
+        return Prediction(samples=mean[:, None], mean=mean, std=torch.zeros_like(mean), observation=obs,
+                          mean_steps=steps, std_steps=None if steps is None else torch.zeros_like(steps))
 
 
 class PredictionRunner:
-    """Keeps the last ``history`` frames and runs the predictor every ``predict_every`` frames."""
+    """Keeps the last ``history`` frames and runs the predictor every ``predict_every`` frames.
+    ``steps``: also keep every prediction step's grids (``steps``: (means, stds, stamps), the step k grid
+    predicting the scan at stamp + k dt) for the costmap's ``prediction_timing: matched``."""
 
     def __init__(self, predictor, layout, history: int = 10, horizon: int = 6, samples: int = 4,
-                 predict_every: int = 5, seed: int = 0):
+                 predict_every: int = 5, seed: int = 0, steps: bool = False):
         if predict_every < 1 or samples < 1 or horizon < 1:
             raise ValueError(f"predict_every ({predict_every}), samples ({samples}) and horizon ({horizon}) must be >= 1")
         self.predictor, self.layout = predictor, layout
         self.history, self.horizon, self.samples = history, horizon, samples
-        self.predict_every, self.seed = predict_every, seed
+        self.predict_every, self.seed, self.keep_steps = predict_every, seed, steps
         self.reset()
 
     def reset(self) -> None:
@@ -151,6 +157,7 @@ class PredictionRunner:
         self.count = 0
         self.mean: GridMessage | None = None
         self.std: GridMessage | None = None
+        self.steps: tuple | None = None
         self.stamp = -math.inf
         self.calls = 0
 
@@ -169,12 +176,18 @@ class PredictionRunner:
         p = torch.from_numpy(np.stack([f[1] for f in self.frames]))[None]
         v = torch.from_numpy(np.stack([f[2] for f in self.frames]))[None]
         gen = seeded_generator(self.seed, int(round(stamp * 1e9)))
+        extra = {"return_steps": True} if self.keep_steps else {}
         pred = self.predictor.predict(r, self.layout, p, v, horizon=self.horizon, num_samples=self.samples,
-                                      generator=gen)
+                                      generator=gen, **extra)
         ref = pred.observation.reference[0].double().cpu().numpy()
         grid = self.predictor.grid
         self.mean = to_grid_message(pred.mean[0], ref, grid, "probability")
         self.std = to_grid_message(pred.std[0], ref, grid, "std")
+        if self.keep_steps:     # every step in the frame of t + horizon, like the horizon's grids
+            dt = float(getattr(self.predictor, "dt", 0.1))
+            self.steps = ([to_grid_message(m, ref, grid, "probability") for m in pred.mean_steps[0]],
+                          [to_grid_message(s, ref, grid, "std") for s in pred.std_steps[0]],
+                          stamp + dt * np.arange(1, self.horizon + 1))
         self.stamp = stamp
         self.calls += 1
         return True
@@ -214,11 +227,11 @@ class PlannerController:
             self.runner.observe(now, ranges, pose, velocity)
         if self.hold or self.goal is None:
             return 0.0, 0.0
-        mean = std = None
+        mean = std = steps = None
         if self.runner is not None and now - self.runner.stamp <= self.prediction_timeout + 1e-9:
-            mean, std = self.runner.mean, self.runner.std
+            mean, std, steps = self.runner.mean, self.runner.std, self.runner.steps
         self.grids = (mean, std)
-        cm = self.builder.build(pose, ranges, angles, mean, std)
+        cm = self.builder.build(pose, ranges, angles, mean, std, steps=steps)
         self.last = self.planner.plan(pose, velocity, cm, self.goal, now, self.path)
         self.statuses[self.last.status] = self.statuses.get(self.last.status, 0) + 1
         return self.last.v, self.last.w
@@ -324,7 +337,8 @@ class TrialRunner:
                 self.model_note = f"given ({type(predictor).__name__})"
             self.history = int(getattr(predictor.model.cfg, "history", 10) or 10)
             self.runner = PredictionRunner(predictor, layout, history=self.history, horizon=cfg.horizon,
-                                           samples=cfg.samples, predict_every=cfg.predict_every, seed=cfg.seed)
+                                           samples=cfg.samples, predict_every=cfg.predict_every, seed=cfg.seed,
+                                           steps=costmap_cfg.prediction_timing == "matched")
         self.ctrl = PlannerController(cfg.mode, planner_cfg, costmap_cfg, self.runner, clock=lambda: sim.time,
                                       prediction_timeout=cfg.prediction_timeout)
         sim.controller = self.ctrl
