@@ -3,9 +3,10 @@
     python docs/experiments/nav_tables_s11.py
 
 Every row is one cell (method and planner file) over the same 100 seeded trials per density (seed 0),
-all with the 0.3 m footprint (the default since session 10). Paired tests against plain DWA (McNemar
-and the paired difference with its 95 % interval) match trials by (density, trial). Files that do not
-exist yet are reported as not run.
+all with the 0.3 m footprint (the default since session 10). The planner files are in docs/nav/;
+planner_r03.yaml equals config/planner.yaml, the others are partial files that change one or two
+values. Paired tests against plain DWA (McNemar and the paired difference with its 95 % interval)
+match trials by (density, trial). Files that do not exist yet are reported as not run.
 """
 import json
 import os
@@ -15,15 +16,15 @@ from sogmp_ros.planner.benchmark import cell_row, mcnemar_exact
 N = "docs/nav/"
 #: (label, planner file, json files, method)
 CELLS = [
-    ("DWA", "config/planner.yaml", ["dwa_r03.json"], "dwa"),
-    ("DWA-P, SOGMP sampler", "config/planner.yaml", ["table2_r03_35_p.json", "table2_r03_45_p.json"], "dwa_p:sogmp"),
-    ("DWA-PU, SOGMP sampler", "config/planner.yaml", ["table2_r03_35.json", "table2_r03_45.json"], "dwa_pu:sogmp"),
-    ("DWA-P, last frame", "config/planner.yaml", ["table2_r03_lastframe.json"], "dwa_p:last-frame"),
+    ("DWA", "planner_r03.yaml", ["dwa_r03.json"], "dwa"),
+    ("DWA-P, SOGMP sampler", "planner_r03.yaml", ["table2_r03_35_p.json", "table2_r03_45_p.json"], "dwa_p:sogmp"),
+    ("DWA-PU, SOGMP sampler", "planner_r03.yaml", ["table2_r03_35.json", "table2_r03_45.json"], "dwa_pu:sogmp"),
+    ("DWA-P, last frame", "planner_r03.yaml", ["table2_r03_lastframe.json"], "dwa_p:last-frame"),
     ("DWA-P, last frame, narrow Gaussian", "planner_narrow.yaml", ["table2_r03_narrow_lastframe.json"],
      "dwa_p:last-frame"),
     ("DWA-PU, SOGMP sampler, matched timing + narrow Gaussian", "planner_matched_narrow.yaml",
      ["table2_r03_matched_narrow_35.json", "table2_r03_matched_narrow_45.json"], "dwa_pu:sogmp"),
-    ("DWA-PU, student", "config/planner.yaml", ["table2_r03_student.json"], "dwa_pu:student"),
+    ("DWA-PU, student", "planner_r03.yaml", ["table2_r03_student.json"], "dwa_pu:student"),
 ]
 
 
