@@ -24,7 +24,6 @@ CELLS = [
      "dwa_p:last-frame"),
     ("DWA-PU, SOGMP sampler, matched timing + narrow Gaussian", "planner_matched_narrow.yaml",
      ["table2_r03_matched_narrow_35.json", "table2_r03_matched_narrow_45.json"], "dwa_pu:sogmp"),
-    ("DWA-PU, student", "planner_r03.yaml", ["table2_r03_student.json"], "dwa_pu:student"),
 ]
 
 
@@ -59,3 +58,20 @@ for d in (35, 45):
         print(f"| {d} | {label} | `{plan}` | {c['trials']} | {c['success_rate']:.2f} | [{c['wilson_95'][0]:.2f}, "
               f"{c['wilson_95'][1]:.2f}] | {c['collisions']} ({c['pedestrian_collisions']}) | {c['timeouts']} | "
               f"{c['time_s']:.2f} | {c['length_m']:.2f} | {c['speed_mps']:.2f} | {test} | {diff} |")
+
+# the planner changes against the layers they change (same trials)
+by_label = {label: cell for label, _, cell in cells}
+print()
+print("| pair (A vs B), 100 paired trials | peds | only A / only B, p | difference A - B [95 % CI] |")
+print("|---|---:|---|---|")
+for a, b in (("DWA-PU, SOGMP sampler, matched timing + narrow Gaussian", "DWA-PU, SOGMP sampler"),
+             ("DWA-P, last frame, narrow Gaussian", "DWA-P, last frame"),
+             ("DWA-PU, SOGMP sampler", "DWA-P, SOGMP sampler")):
+    for d in (35, 45):
+        ks = sorted(k for k in by_label[a] if k[0] == d and k in by_label[b])
+        if not ks:
+            print(f"| {a} vs {b} | {d} | not run | |")
+            continue
+        t = mcnemar_exact([by_label[a][k]["success"] for k in ks], [by_label[b][k]["success"] for k in ks])
+        print(f"| {a} vs {b} | {d} | {t['only_a']} / {t['only_b']}, p = {t['p_value']:.3f} | {t['difference']:+.2f} "
+              f"[{t['difference_ci95'][0]:+.2f}, {t['difference_ci95'][1]:+.2f}] |")
