@@ -148,6 +148,7 @@ def test_runner_keeps_every_step_for_matched_timing_from_the_same_draws():
     assert np.allclose(stamps, frames[-1].stamp + 0.1 * np.arange(1, 7))
     # the last step is the published horizon grid, drawn with the same noise as without steps
     assert np.array_equal(means[-1].data, plain.mean.data) and np.array_equal(stds[-1].data, plain.std.data)
+    assert means[-1] is timed.mean and stds[-1] is timed.std     # one message: the costmap builds its layer once
     assert all(m.origin_x == plain.mean.origin_x and m.origin_yaw == plain.mean.origin_yaw for m in means)
     assert not np.array_equal(from_grid_message(means[0]), from_grid_message(means[-1]))   # the rollout moves on
     # the last frame has no dynamics: the same grid at every step, std 0

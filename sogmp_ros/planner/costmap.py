@@ -110,7 +110,7 @@ class CostmapConfig:
                              f"got {self.prediction_timing!r}")
         for f in fields(self):
             v = getattr(self, f.name)
-            if f.name == "prediction_timing":
+            if isinstance(f.default, str):      # choices, checked above
                 continue
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise ValueError(f"costmap parameter {f.name} must be a finite number, got {v!r}")
@@ -133,8 +133,8 @@ class CostmapConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "CostmapConfig":
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: (str(v) if k == "prediction_timing" else float(v)) for k, v in d.items() if k in names})
+        kinds = {f.name: str if isinstance(f.default, str) else float for f in fields(cls)}
+        return cls(**{k: kinds[k](v) for k, v in d.items() if k in kinds})
 
 
 @dataclass
@@ -284,17 +284,22 @@ class CostmapBuilder:
         if cfg.prediction_clearance > 0 and d_obs is not None and want:
             near = d_obs <= cfg.prediction_clearance + 1e-9
         centers = []                                    # the cell centres, computed once when a grid needs them
+        done = {}                                       # (id(grid), enc, thr) -> layer: the horizon's grid is also the last step
 
         def layer(msg, enc, thr):
             if msg is None:
                 return np.zeros((n, n), dtype=np.uint8)
+            key = (id(msg), enc, thr)
+            if key in done:
+                return done[key]
             if not centers:
                 centers.extend(cm.cell_centers())
             vals = resample_grid(from_grid_message(msg, enc), msg, *centers)
             occupied = np.nan_to_num(vals, nan=-1.0) > thr
             if near is not None:
                 occupied &= ~near
-            return gaussian_layer(occupied, cfg.resolution, cfg)
+            done[key] = out = gaussian_layer(occupied, cfg.resolution, cfg)
+            return out
 
         kinds = {"prediction": ("probability", cfg.prediction_threshold),
                  "uncertainty": ("std", cfg.uncertainty_threshold)}

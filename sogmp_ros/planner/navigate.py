@@ -185,8 +185,9 @@ class PredictionRunner:
         self.std = to_grid_message(pred.std[0], ref, grid, "std")
         if self.keep_steps:     # every step in the frame of t + horizon, like the horizon's grids
             dt = float(getattr(self.predictor, "dt", 0.1))
-            self.steps = ([to_grid_message(m, ref, grid, "probability") for m in pred.mean_steps[0]],
-                          [to_grid_message(s, ref, grid, "std") for s in pred.std_steps[0]],
+            # the last step is the horizon's grid: the same message, so the costmap builds its layer once
+            self.steps = ([to_grid_message(m, ref, grid, "probability") for m in pred.mean_steps[0, :-1]] + [self.mean],
+                          [to_grid_message(s, ref, grid, "std") for s in pred.std_steps[0, :-1]] + [self.std],
                           stamp + dt * np.arange(1, self.horizon + 1))
         self.stamp = stamp
         self.calls += 1
