@@ -10,6 +10,9 @@ sogmp_planner:
     input_timeout: 0.5        # s: zero twist when odometry or the scan is older (receipt time)
     prediction_timeout: 1.0   # s: prediction grids older than this (vs. the latest scan) are ignored
     publish_costmap: true     # the combined costmap on `costmap` (nav_msgs/OccupancyGrid) for RViz
+    prediction_steps: 6       # with prediction_timing "matched": read prediction/step_1..6/* (the predictor's
+                              # horizon; start it with publish_steps: true)
+    prediction_dt: 0.1        # with "matched": the predictor's dt; step k predicts the scan at grid stamp + k dt
     # --- DWA (Fox, Burgard, Thrun 1997) ---
     max_vel_x: 0.5            # m/s
     min_vel_x: 0.0            # m/s (no reversing)
@@ -51,4 +54,5 @@ sogmp_planner:
     gaussian_cutoff: 10.0
     prediction_clearance: 0.0 # m: no Gaussian on predicted cells this close to an observed obstacle (0 = off)
     prediction_timing: "horizon"  # horizon (the paper's: every trajectory pose meets the t + 0.6 s grids) |
-                              # matched (each pose meets the prediction step of its time; simulator only)
+                              # matched (each pose meets the prediction step of its time; needs the
+                              # predictor's per-step topics, publish_steps: true)

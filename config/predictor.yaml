@@ -14,6 +14,8 @@ sogmp_predictor:
     engine: "auto"            # auto (openvino on the CPU if installed, else torch) | torch | onnxruntime (fp32) | openvino (CPU, fp32 | bf16); pip packages onnx + onnxruntime / openvino
     seed: -1                  # >= 0: seeded sampling (replay and node agree)
     publish_debug: false      # also publish prediction/input and prediction/local_map
+    publish_steps: false      # also every step's grids on prediction/step_<k>/mean|std, k = 1..horizon
+                              # (for the planner's prediction_timing: matched)
     # prediction/costmap: the prediction for a nav2 costmap (config/nav2_local_costmap.yaml): axis-aligned
     # in the odometry frame, values 0..98 = round(100 / 254 * max(G(d_pred), G(d_unc))), -1 = unknown
     publish_costmap: true

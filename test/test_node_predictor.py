@@ -144,6 +144,13 @@ class Harness(NodeHarness):
         assert wait_for(lambda: self.scan_pub.get_subscription_count() >= 1
                         and self.node.pub_mean.get_subscription_count() >= 1, 10)
 
+    def listen(self, topic):
+        """Also keep the messages of ``prediction/<topic>`` in ``got[topic]``."""
+        qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+        with self.lock:
+            self.got[topic] = []
+        self.io.create_subscription(OccupancyGrid, f"prediction/{topic}", self._keep(topic), qos)
+
     def _keep(self, k):
         def cb(msg):
             with self.lock:
@@ -269,6 +276,43 @@ def test_grids_after_full_buffer_in_odom_frame_at_predicted_pose(harness):
     assert {"latency_ms", "rate_hz", "dropped_windows"} <= keys
 
 
+def test_every_step_is_published_with_publish_steps(harness):
+    H = 3
+    h = harness(num_samples=4, horizon=H, seed=5, publish_steps=True)
+    names = [f"step_{k}/{kind}" for k in range(1, H + 1) for kind in ("mean", "std")]
+    for name in names:
+        h.listen(name)
+    assert wait_for(lambda: all(pub.get_subscription_count() >= 1 for pair in h.node.pub_steps for pub in pair), 10)
+    assert len(h.node.pub_steps) == H
+    stamps = T0 + 0.1 * np.arange(10)
+    for t in stamps:
+        h.frame(t)
+    assert wait_for(lambda: h.n("mean") >= 1 and all(h.n(n) >= 1 for n in names), 20)
+    mean = h.got["mean"][0]
+    for name in names:       # one prediction: the newest scan's stamp and the t + horizon grid's origin for every step
+        m = h.got[name][0]
+        assert (m.header.stamp.sec, m.header.stamp.nanosec) == (mean.header.stamp.sec, mean.header.stamp.nanosec)
+        assert m.header.frame_id == "odom" and m.info.origin == mean.info.origin and len(m.data) == 64 * 64
+    assert list(h.got[f"step_{H}/mean"][0].data) == list(mean.data)            # the last step is the horizon's grid
+    assert list(h.got[f"step_{H}/std"][0].data) == list(h.got["std"][0].data)
+    # each step: the same draws as the shared pipeline's return_steps for that window and seed
+    model, _ = load_model(h.node.model_path, "sogmp++")
+    ts = stamps - T0
+    win = [torch.from_numpy(np.stack(x))[None] for x in ([ray_ranges(robot_pose(tk), FULL).astype(np.float32) for tk in ts],
+                                                          [robot_pose(tk) for tk in ts], [[V, W]] * 10)]
+    layout = ScanLayout.from_fields(FULL["angle_min"], FULL["angle_increment"], 720, 0.05, 10.0)
+    pred = Predictor(model).predict(win[0], layout, win[1], win[2], H, 4,
+                                    generator=seeded_generator(5, int(round(stamps[-1] * 1e9))), return_steps=True)
+    ref = pred.observation.reference[0].double().numpy()
+    diffs = []
+    for k in range(H):
+        want = to_grid_message(pred.mean_steps[0, k], ref).data
+        got = np.asarray(h.got[f"step_{k + 1}/mean"][0].data, dtype=np.int16)
+        assert np.abs(got - want).max() <= 1, k
+        diffs.append(np.abs(got - np.asarray(mean.data, dtype=np.int16)).max())
+    assert max(diffs[:-1]) > 1                              # the earlier steps are not copies of the horizon's grid
+
+
 @pytest.mark.skipif(not packaged_model("sogmp++").is_file(), reason="no packaged (trained) SOGMP++ model yet")
 def test_trained_model_mean_grid_shows_the_walls(harness):
     h = harness(model_path="", num_samples=8, horizon=6, seed=1)
@@ -366,10 +410,10 @@ def test_parameters_have_descriptors_and_the_config_file_loads(model_files):
     try:
         n = h.node
         assert n.cfg["num_samples"] == 3 and n.cfg["horizon"] == 6 and n.cfg["dt"] == 0.1
-        assert n.cfg["model_type"] == "sogmp++" and n.cfg["seed"] == -1 and n.cfg["publish_debug"] is False
+        assert n.cfg["model_type"] == "sogmp++" and n.cfg["seed"] == -1 and n.cfg["publish_debug"] is False and n.cfg["publish_steps"] is False
         assert n.cfg["compile"] is False and not n.predictor.compiled
         for name in ("model_type", "model_path", "num_samples", "horizon", "history", "dt", "device",
-                     "precision", "compile", "seed", "publish_debug"):
+                     "precision", "compile", "seed", "publish_debug", "publish_steps"):
             d = n.describe_parameter(name)
             assert d.description and d.read_only, name
         assert n.describe_parameter("num_samples").integer_range[0].from_value == 1

@@ -172,6 +172,55 @@ def test_prediction_grids_enter_the_costmap_unless_stale(harness):
     assert h.node.counts.get("mean_stale", 0) > 0
 
 
+def grid_msg(values, stamp_ns, frame="odom"):
+    gm = to_grid_message(values, (0.0, 0.0, 0.0))
+    m = OccupancyGrid()
+    m.header.frame_id = frame
+    m.header.stamp.sec, m.header.stamp.nanosec = stamp_ns // 10**9, stamp_ns % 10**9
+    m.info.resolution, m.info.width, m.info.height = 0.1, 64, 64
+    m.info.origin.position.x, m.info.origin.position.y = gm.origin_x, gm.origin_y
+    m.info.origin.orientation.w = 1.0
+    m.data = gm.data.astype(np.int8).tolist()
+    return m
+
+
+def test_matched_timing_reads_every_step_of_one_prediction(harness):
+    K = 3
+    h = harness(mode="dwa_p", prediction_timing="matched", prediction_steps=K, prediction_dt=0.2, prediction_timeout=5.0)
+    assert sorted(h.node.step_names) == ["mean"]                # dwa_p: no std steps
+    pubs = [h.io.create_publisher(OccupancyGrid, f"prediction/step_{k}/mean", GRID_QOS) for k in range(1, K + 1)]
+    assert wait_for(lambda: all(p.get_subscription_count() >= 1 for p in pubs), 5.0)
+    h.goal(5.0, 0.0)
+    # no steps yet: every pose meets the horizon grid (none here), with a warning
+    assert wait_for(lambda: h.node.counts.get("steps_incomplete", 0) > 0 and h.node.last_costmap is not None, 5.0)
+    assert h.node.last_costmap.timed is None
+
+    def publish(ks, stamp_ns):
+        for k in ks:              # step k: a person at robot-frame x = 1.0 + 0.5 k
+            g = np.zeros((64, 64))
+            i = int(round((1.0 + 0.5 * k) / 0.1))
+            g[i - 1:i + 1, 31:33] = 0.9
+            pubs[k - 1].publish(grid_msg(g, stamp_ns))
+
+    ns = h.io.get_clock().now().nanoseconds
+    publish([1, 2], ns)           # step 3 missing: still the fallback
+    time.sleep(0.4)
+    assert h.node.last_costmap.timed is None
+    publish([3], ns + 10**8)      # from the next prediction (0.1 s later): still the fallback
+    time.sleep(0.4)
+    assert h.node.last_costmap.timed is None
+    publish([3], ns)              # now all three steps carry one stamp
+    assert wait_for(lambda: h.node.last_costmap.timed is not None, 5.0)
+    cm = h.node.last_costmap
+    assert cm.timed.shape[0] == K
+    assert np.allclose(cm.timed_stamps, ns * 1e-9 + 0.2 * np.arange(1, K + 1), atol=1e-6)
+    # each step's layer holds its own person (the robot is at the odometry origin, heading +x)
+    for k in range(1, K + 1):
+        peaks = [cm.timed[k - 1][cm.world_to_index(np.array([1.0 + 0.5 * j - 0.05]), np.array([0.0]))[:2]].max()
+                 for j in range(1, K + 1)]
+        assert peaks[k - 1] == 200 and all(v < 200 for j, v in enumerate(peaks) if j != k - 1), (k, peaks)
+
+
 def test_goal_in_another_frame_is_rejected(harness):
     h = harness(mode="dwa")
     assert wait_for(lambda: h.node.odom is not None, 5.0)
@@ -193,9 +242,8 @@ def test_parameters_have_descriptors_and_the_config_file_loads():
         assert h.node.describe_parameter("input_timeout").floating_point_range[0].from_value == pytest.approx(0.01)
     finally:
         h.close()
-    # prediction_timing 'matched' needs every step's grids, which the topics do not carry: refused, as is a typo
-    for bad in ({"mode": "fast"}, {"max_vel_x": 0.0}, {"gaussian_amplitude": 254.0}, {"prediction_timing": "matched"},
-                {"prediction_timing": "later"}):
+    for bad in ({"mode": "fast"}, {"max_vel_x": 0.0}, {"gaussian_amplitude": 254.0}, {"prediction_timing": "later"},
+                {"prediction_steps": 0}):
         ctx = Context()
         rclpy.init(context=ctx)
         try:

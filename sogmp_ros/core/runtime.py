@@ -120,6 +120,13 @@ class LatencyLog:
         return out
 
 
+def stats_line(s: dict, samples: int) -> str:
+    """The node's periodic log line from its ``stats()`` (``samples``: latency records the medians span)."""
+    return (f"predicting at {s['rate_hz']:.1f} Hz, latency {s.get('latency_ms', 0):.0f} ms (compute "
+            f"{s.get('compute_ms', 0):.0f} ms, median of the last {samples}), {s['published']} published, "
+            f"{s['dropped']} windows dropped")
+
+
 def diagnostic_summary(stats: dict, queues: dict, counts: dict, cfg: dict, last_warning: str,
                        model_path: str) -> tuple[bool, str, dict]:
     """The predictor's /diagnostics status from its state, ROS-free -> (ok, message, key -> value).

@@ -132,3 +132,28 @@ def occupancy_grid_msg(g, frame_id: str, stamp) -> "nav_msgs.msg.OccupancyGrid":
     o.x, o.y, o.z, o.w = yaw_to_quaternion(g.origin_yaw)
     msg.data = array.array("b", np.asarray(g.data).astype(np.int8).tobytes())
     return msg
+
+
+def step_topic(k: int, kind: str) -> str:
+    """The predictor's per-step grid topic (``publish_steps``): step k = 1..horizon, kind mean | std."""
+    return f"prediction/step_{int(k)}/{kind}"
+
+
+def grid_from_msg(msg):
+    """nav_msgs/OccupancyGrid -> core ``GridMessage`` (origin yaw from its quaternion); ValueError, one line,
+    for an empty grid, a data length that is not width x height, or a resolution that is not > 0."""
+    import numpy as np
+
+    from ..core.occgrid import GridMessage
+    from ..core.transforms import quaternion_to_yaw
+    info = msg.info
+    w, h = int(info.width), int(info.height)
+    if w * h == 0 or len(msg.data) != w * h or not info.resolution > 0:
+        raise ValueError(f"OccupancyGrid {w} x {h} with {len(msg.data)} values and resolution {info.resolution} rejected")
+    o = info.origin
+    data = (np.frombuffer(bytes(msg.data), dtype=np.int8) if isinstance(msg.data, (bytes, bytearray))
+            else np.asarray(msg.data, dtype=np.int8))
+    return GridMessage(width=w, height=h, resolution=float(info.resolution), origin_x=float(o.position.x),
+                       origin_y=float(o.position.y),
+                       origin_yaw=quaternion_to_yaw(o.orientation.x, o.orientation.y, o.orientation.z, o.orientation.w),
+                       data=data)

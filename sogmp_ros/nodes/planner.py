@@ -6,7 +6,8 @@ ROS glue around the ROS-free planner core (:mod:`sogmp_ros.planner`):
     scan (LaserScan) ────────┤                                        ┌─ cmd_vel (Twist)
     goal_pose (PoseStamped) ─┼─ 10 Hz timer: CostmapBuilder + DWAPlanner ─┤
     prediction/mean ─────────┤   (mode dwa | dwa_p | dwa_pu)              └─ costmap (OccupancyGrid, for RViz)
-    prediction/std ──────────┘
+    prediction/std ──────────┤
+    prediction/step_<k>/... ─┘   (only with prediction_timing: matched; the predictor's publish_steps)
 
 * QoS: odom and scan with the sensor-data profile; the prediction grids reliable + transient-local
   depth 1 (as the predictor publishes them); goal_pose reliable depth 10.
@@ -19,6 +20,9 @@ ROS glue around the ROS-free planner core (:mod:`sogmp_ros.planner`):
   active, and when no admissible trajectory exists (after at most ``recovery_time`` s of rotating in
   place). Prediction grids whose stamp is more than ``prediction_timeout`` (1 s) older than the
   latest scan's stamp are ignored (the planner then runs on the observed layer only).
+* ``prediction_timing: matched``: a pose reached at time t meets step k = 1..``prediction_steps`` nearest t
+  (time = grid stamp + k ``prediction_dt``; topics ``prediction/step_<k>/mean|std``, the predictor's ``publish_steps``).
+  Steps incomplete, stale or of different predictions: the horizon's grid, with a throttled warning.
 * Without a goal the node publishes nothing on cmd_vel (teleoperation is not overridden).
 
 Parameters: ``nodes/planner_params.py`` (one table with descriptions and ranges; config/planner.yaml).
@@ -33,7 +37,8 @@ import numpy as np
 
 from ..planner.costmap import MODES, CostmapBuilder, CostmapConfig
 from ..planner.dwa import DWAConfig, DWAPlanner
-from .common import StartupError, declare_read_only, occupancy_grid_msg, run_node, stamp_seconds
+from .common import (StartupError, declare_read_only, grid_from_msg, occupancy_grid_msg, run_node, stamp_seconds,
+                     step_topic)
 from .planner_params import planner_parameters
 
 NODE_NAME = "sogmp_planner"
@@ -64,10 +69,6 @@ class PlannerNode(_Node):
                 self.costmap_cfg = CostmapConfig.from_dict(p)
             except ValueError as e:
                 raise StartupError(str(e)) from None
-            if self.costmap_cfg.prediction_timing != "horizon":
-                raise StartupError(f"prediction_timing={self.costmap_cfg.prediction_timing!r} needs every prediction "
-                                   "step's grids, which the predictor's topics do not carry (the horizon's only); "
-                                   "use 'horizon' (`sogmp sim --navigate` can run 'matched')")
         except Exception:
             self.destroy_node()
             raise
@@ -77,10 +78,13 @@ class PlannerNode(_Node):
         self._Twist = Twist
         self.odom = None      # (pose [3], vel [2], frame_id, receipt s)
         self.scan = None      # (ranges, angles, range_min, range_max, stamp s, receipt s)
-        self.grids = {"mean": None, "std": None}   # name -> (GridMessage, stamp s, frame_id)
+        self.grids = {"mean": None, "std": None}   # name (topic under prediction/) -> (GridMessage, stamp s, frame_id)
+        kinds = [k for k, layer in (("mean", "prediction"), ("std", "uncertainty")) if layer in MODES[self.mode]]
+        self.step_names = {kind: [step_topic(k, kind)[len("prediction/"):] for k in range(1, p["prediction_steps"] + 1)]
+                           for kind in kinds if self.costmap_cfg.prediction_timing == "matched"}
         self.goal = None      # [2]
         self.state = "idle"   # idle | driving | stale | recovery | blocked
-        self.last_result = None
+        self.last_result = self.last_costmap = None
         self.counts: dict = {}
         self._last_warn: dict = {}
 
@@ -93,6 +97,9 @@ class PlannerNode(_Node):
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10)
         self.create_subscription(OccupancyGrid, "prediction/mean", lambda m: self._on_grid("mean", m), grid_qos)
         self.create_subscription(OccupancyGrid, "prediction/std", lambda m: self._on_grid("std", m), grid_qos)
+        for name in sum(self.step_names.values(), []):
+            self.grids[name] = None
+            self.create_subscription(OccupancyGrid, f"prediction/{name}", lambda m, n=name: self._on_grid(n, m), grid_qos)
         self.timer = self.create_timer(1.0 / p["control_frequency"], self._control)
         self.get_logger().info(
             f"mode {self.mode} (layers: observed{''.join(' + ' + x for x in MODES[self.mode])}); "
@@ -151,22 +158,11 @@ class PlannerNode(_Node):
         self.get_logger().info(f"new goal ({g[0]:.2f}, {g[1]:.2f}) in {frame or odom_frame or 'odom'}")
 
     def _on_grid(self, name: str, msg) -> None:
-        from ..core.occgrid import GridMessage
-        from ..core.transforms import quaternion_to_yaw
-        topic = self.resolve_topic_name(f"prediction/{name}")
-        info = msg.info
-        w, h = int(info.width), int(info.height)
-        if w * h == 0 or len(msg.data) != w * h or not info.resolution > 0:
-            self._warn(f"bad_{name}", f"{topic}: OccupancyGrid {w} x {h} with {len(msg.data)} values and resolution "
-                                      f"{info.resolution} rejected")
+        try:
+            g = grid_from_msg(msg)
+        except ValueError as e:
+            self._warn(f"bad_{name}", f"{self.resolve_topic_name(f'prediction/{name}')}: {e}")
             return
-        o = info.origin
-        g = GridMessage(width=w, height=h, resolution=float(info.resolution), origin_x=float(o.position.x),
-                        origin_y=float(o.position.y),
-                        origin_yaw=quaternion_to_yaw(o.orientation.x, o.orientation.y, o.orientation.z,
-                                                     o.orientation.w),
-                        data=np.frombuffer(bytes(msg.data), dtype=np.int8) if isinstance(msg.data, (bytes, bytearray))
-                        else np.asarray(msg.data, dtype=np.int8))
         self.grids[name] = (g, stamp_seconds(msg.header.stamp), msg.header.frame_id)
 
     # ------------------------------------------------------------------ control
@@ -190,6 +186,21 @@ class PlannerNode(_Node):
             return None
         return g
 
+    def _steps(self, scan_stamp: float, frame: str):
+        """(means, stds, stamps) of one prediction's steps for ``matched`` timing, or None (module docstring)."""
+        if not self.step_names:
+            return None
+        got = {kind: [self._fresh_grid(n, scan_stamp, frame) for n in names] for kind, names in self.step_names.items()}
+        stamps = {self.grids[n][1] for names in self.step_names.values() for n in names if self.grids[n] is not None}
+        if any(g is None for gs in got.values() for g in gs) or len(stamps) != 1:
+            self._warn("steps_incomplete", f"prediction_timing matched: {self.resolve_topic_name('prediction')}/step_"
+                                           f"1..{self.params['prediction_steps']} grids missing, stale or from different "
+                                           "predictions; costing with the horizon's grid")
+            return None
+        means = got["mean"]
+        k = np.arange(1, len(means) + 1)
+        return means, got.get("std", [None] * len(means)), stamps.pop() + k * self.params["prediction_dt"]
+
     def _control(self) -> None:
         if self.goal is None:
             return
@@ -207,12 +218,14 @@ class PlannerNode(_Node):
         ranges, angles, rmin, rmax, scan_stamp, _ = self.scan
         mean = self._fresh_grid("mean", scan_stamp, frame) if "prediction" in MODES[self.mode] else None
         std = self._fresh_grid("std", scan_stamp, frame) if "uncertainty" in MODES[self.mode] else None
-        cm = self.builder.build(pose, ranges, angles, mean, std, range_min=rmin, range_max=rmax)
+        cm = self.builder.build(pose, ranges, angles, mean, std, range_min=rmin, range_max=rmax,
+                                steps=self._steps(scan_stamp, frame))
+        self.last_costmap = cm
         res = self.planner.plan(pose, vel, cm, self.goal, now)
         self.last_result = res
         self._publish(res.v, res.w)
         if self.params["publish_costmap"]:
-            self.pub_costmap.publish(self._costmap_msg(cm, frame))
+            self.pub_costmap.publish(occupancy_grid_msg(cm.to_grid_message(), frame, self.get_clock().now().to_msg()))
         if res.status == "goal_reached":
             self.get_logger().info(f"goal ({self.goal[0]:.2f}, {self.goal[1]:.2f}) reached")
             self.goal = None
@@ -223,9 +236,6 @@ class PlannerNode(_Node):
                                                                     else "stopped"))
         else:
             self.state = "driving"
-
-    def _costmap_msg(self, cm, frame: str):
-        return occupancy_grid_msg(cm.to_grid_message(), frame, self.get_clock().now().to_msg())
 
 
 def main(args=None) -> int:

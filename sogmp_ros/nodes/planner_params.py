@@ -1,6 +1,6 @@
 """The ``sogmp_planner`` node's parameters: one table, declared read-only with descriptions and ranges
 (``nodes/common.declare_read_only``); defaults also in config/planner.yaml: ``mode``, ``control_frequency``,
-``input_timeout``, ``prediction_timeout``, ``publish_costmap`` and every field of
+``input_timeout``, ``prediction_timeout``, ``publish_costmap``, ``prediction_steps``, ``prediction_dt`` and every field of
 :class:`~sogmp_ros.planner.dwa.DWAConfig` and :class:`~sogmp_ros.planner.costmap.CostmapConfig`."""
 from __future__ import annotations
 
@@ -44,7 +44,8 @@ _DESCRIPTIONS = {
     "prediction_clearance": "predicted/uncertain cells this close to an observed obstacle get no Gaussian "
                             "(m; 0 = off, the paper's layers)",
     "prediction_timing": "horizon (the paper's: every trajectory pose meets the t + horizon grids) | matched "
-                         "(each pose meets the step of its time; needs every step's grids: simulator only)",
+                         "(each pose meets the step of its time; the node reads prediction/step_<k>/*: the predictor's "
+                         "publish_steps)",
 }
 _CHOICES = {"obstacle_score": "mean, max", "prediction_timing": "horizon, matched"}
 
@@ -60,6 +61,10 @@ def planner_parameters() -> list:
         ("prediction_timeout", 1.0, "ignore prediction grids older than this relative to the latest scan (s)",
          float_range(0.0, 10.0)),
         ("publish_costmap", True, "publish the combined costmap on `costmap` every cycle", {}),
+        ("prediction_steps", 6, "with prediction_timing matched: read prediction/step_1..N (the predictor's horizon, "
+                                "with its publish_steps: true)", int_range(1, 50)),
+        ("prediction_dt", 0.1, "with prediction_timing matched: the predictor's dt; step k predicts the scan at "
+                               "grid stamp + k dt (s)", float_range(0.01, 2.0)),
     ]
     for cls in (DWAConfig, CostmapConfig):
         for f in fields(cls):

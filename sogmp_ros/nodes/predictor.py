@@ -6,19 +6,16 @@ Thin ROS glue around two ROS-free pieces (see ``docs`` / docs/interfaces.md for 
                       │                                                       ├─ prediction/costmap (nav2-ready, planner/nav2.py)
                       ├─ core.stream.FrameBuffer ─ depth-1 slot ─ worker: core.pipeline.Predictor ─┤
     odom (Odometry) ──┘   (10 frames at dt, by stamp)                         ├─ prediction/input, prediction/local_map (debug)
+                                                                              ├─ prediction/step_<k>/mean|std (publish_steps)
                                                                               └─ /diagnostics (latency, rate)
 
-* The subscription callbacks only parse messages and feed the FrameBuffer (cheap). Each time a new
-  frame completes a full window, the window is put into a depth-1 slot; a worker thread takes the
-  newest window, runs compensation + mapping + SOGMP(++) inference and publishes. A window that is
-  replaced before the worker takes it is dropped (counted), so the node always predicts from the
-  newest data and never queues without bound.
-* Grids follow docs/interfaces.md: frame = the Odometry header's frame, ``header.stamp`` = the newest
-  scan's stamp, ``info.origin`` = the grid corner at the predicted pose (``Observation.reference``).
-* Bad input never stops the node: rejected messages and skipped scans give throttled warnings
-  (one line each, naming the topic and the reason) and are counted (``counts``, /diagnostics).
-* A model file that is missing, corrupt or of the other type stops the start-up with one line
-  naming the file and what was expected, exit code 1. SIGINT stops it cleanly (exit code 0).
+* Callbacks only parse messages and feed the FrameBuffer. Each full window goes into a depth-1 slot; a worker
+  thread takes the newest, predicts and publishes. A window replaced before it is taken is dropped (counted):
+  the node predicts from the newest data and never queues without bound.
+* Grids (docs/interfaces.md): frame = the Odometry header's, ``header.stamp`` = the newest scan's,
+  ``info.origin`` = the grid corner at the predicted pose (``Observation.reference``).
+* Bad input never stops the node: throttled one-line warnings naming topic and reason, counted (/diagnostics).
+* A missing, corrupt or mismatched model file stops the start-up with one line (exit 1); SIGINT exits 0.
 
 Parameters: ``nodes/predictor_params.py`` (config/predictor.yaml). ROS-free parts: ``core/runtime.py``.
 """
@@ -32,8 +29,8 @@ from collections import Counter
 import numpy as np
 
 from ..core.runtime import (Job, LatencyLog, LatestSlot, StartupError, choose_device,  # noqa: F401 (re-exported)
-                            diagnostic_summary, prepare_predictor)
-from .common import Throttle, declare_read_only, occupancy_grid_msg, run_node, stamp_to_ns
+                            diagnostic_summary, prepare_predictor, stats_line)
+from .common import Throttle, declare_read_only, occupancy_grid_msg, run_node, stamp_to_ns, step_topic
 from .predictor_params import predictor_parameters
 
 NODE_NAME = "sogmp_predictor"
@@ -91,6 +88,8 @@ class PredictorNode(_Node):
             self.pub_map = self.create_publisher(OccupancyGrid, "prediction/local_map", grid_qos)
         self.pub_costmap = (self.create_publisher(OccupancyGrid, "prediction/costmap", grid_qos)
                             if self.costmap_cfg is not None else None)
+        self.pub_steps = [[self.create_publisher(OccupancyGrid, step_topic(k, kind), grid_qos) for kind in ("mean", "std")]
+                          for k in range(1, c["horizon"] + 1)] if c["publish_steps"] else []
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(LaserScan, "scan", self._on_scan, qos_profile_sensor_data)
         self.create_subscription(Odometry, "odom", self._on_odom, qos_profile_sensor_data)
@@ -182,22 +181,27 @@ class PredictorNode(_Node):
         gen = seeded_generator(c["seed"], int(w.stamps_ns[-1])) if c["seed"] >= 0 else None
         pred = self.predictor.predict(torch.from_numpy(w.ranges)[None], w.layout, torch.from_numpy(w.poses)[None],
                                       torch.from_numpy(w.velocities)[None], horizon=c["horizon"],
-                                      num_samples=c["num_samples"], generator=gen)
+                                      num_samples=c["num_samples"], generator=gen, return_steps=bool(self.pub_steps))
         obs = pred.observation
         ref = obs.reference[0].double().cpu().numpy()
         stamp_ns = int(w.stamps_ns[-1])
-        g_mean, g_std = (to_grid_message(v, ref, self.grid, e) for v, e in ((pred.mean[0], "probability"),
-                                                                          (pred.std[0], "std")))
-        self.pub_mean.publish(occupancy_grid_msg(g_mean, job.frame_id, stamp_ns))
-        self.pub_std.publish(occupancy_grid_msg(g_std, job.frame_id, stamp_ns))
+
+        def send(pub, values, encoding="probability"):   # every grid: the same stamp, frame and origin
+            g = to_grid_message(values, ref, self.grid, encoding)
+            pub.publish(occupancy_grid_msg(g, job.frame_id, stamp_ns))
+            return g
+        g_mean, g_std = send(self.pub_mean, pred.mean[0]), send(self.pub_std, pred.std[0], "std")
         if self.pub_costmap is not None:
             from ..planner.nav2 import prediction_costmap
             g = prediction_costmap(g_mean, g_std, self.costmap_cfg, c["costmap_mode"])
             self.pub_costmap.publish(occupancy_grid_msg(g, job.frame_id, stamp_ns))
         if self.pub_input is not None:
-            self.pub_input.publish(occupancy_grid_msg(to_grid_message(obs.grids[0, -1], ref, self.grid), job.frame_id, stamp_ns))
+            send(self.pub_input, obs.grids[0, -1])
             if obs.local_map is not None:
-                self.pub_map.publish(occupancy_grid_msg(to_grid_message(obs.local_map[0], ref, self.grid), job.frame_id, stamp_ns))
+                send(self.pub_map, obs.local_map[0])
+        for k, (pub_m, pub_s) in enumerate(self.pub_steps):   # step k + 1 predicts the scan at stamp + (k + 1) dt
+            send(pub_m, pred.mean_steps[0, k])
+            send(pub_s, pred.std_steps[0, k], "std")
 
     # ------------------------------------------------------------------ reporting
     def stats(self) -> dict:
@@ -215,10 +219,7 @@ class PredictorNode(_Node):
         if now - self._last_stats_log < 10.0:
             return
         self._last_stats_log = now
-        s = self.stats()
-        self.get_logger().info(f"predicting at {s['rate_hz']:.1f} Hz, latency {s.get('latency_ms', 0):.0f} ms "
-                               f"(compute {s.get('compute_ms', 0):.0f} ms, median of the last {len(self.latency)}), "
-                               f"{s['published']} published, {s['dropped']} windows dropped")
+        self.get_logger().info(stats_line(self.stats(), len(self.latency)))
 
     def _publish_diagnostics(self) -> None:
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue

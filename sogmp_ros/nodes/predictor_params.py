@@ -11,7 +11,8 @@ the default, is openvino's fused rollout graph for the sampling models on the CP
 ``openvino`` are installed (the fastest exact engine measured, docs/performance.md), else torch; a
 named engine that cannot run, e.g. its package is missing, stops the start-up with one line),
 ``seed`` -1 (>= 0: seeded by (seed, newest scan stamp)),
-``publish_debug`` false;
+``publish_debug`` false; ``publish_steps`` false (every step's mean and std on
+``prediction/step_<k>/mean|std``, k = 1..horizon, same stamp and origin as ``prediction/mean``);
 ``publish_costmap`` true (``prediction/costmap``: the prediction resampled axis-aligned into the
 odometry frame as graded costs 0..98, -1 unknown, for a nav2 StaticLayer; see planner/nav2.py and
 config/nav2_local_costmap.yaml) with ``costmap_mode`` (dwa_p | dwa_pu), ``costmap_resolution`` 0.05 m and
@@ -42,6 +43,8 @@ def predictor_parameters() -> list:
         ("engine", "auto", "what runs the network: auto (openvino on the CPU for the sampling models when installed, else torch) | torch | onnxruntime (fp32) | openvino (CPU, fp32 or bf16); graph engines export the model file at start-up", {"additional_constraints": "auto, torch, onnxruntime, openvino"}),
         ("seed", -1, ">= 0: sampling seeded by (seed, newest scan stamp), so replay and node agree; -1: unseeded", int_range(-1, 2**62)),
         ("publish_debug", False, "also publish prediction/input and prediction/local_map", {}),
+        ("publish_steps", False, "also publish every step's grids on prediction/step_<k>/mean and /std, k = 1..horizon "
+                                 "(the planner's prediction_timing: matched)", {}),
         ("publish_costmap", True, "publish prediction/costmap: the prediction as graded costs 0..98 in an axis-aligned odometry-frame grid for a nav2 StaticLayer", {}),
         ("costmap_mode", "dwa_pu", "prediction/costmap from the mean only (dwa_p) or mean and std (dwa_pu)", {"additional_constraints": "dwa_p, dwa_pu"}),
         ("costmap_resolution", 0.05, "cell size of prediction/costmap (m); match the nav2 costmap's", float_range(0.01, 1.0)),
