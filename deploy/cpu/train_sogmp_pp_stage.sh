@@ -1,0 +1,49 @@
+#!/usr/bin/env bash
+# The next CPU training stage of the shipped generic SOGMP++ (issue 11, "train much longer", session 12), for a
+# session with no GPU: warm start from models/sogmp_pp.pt, the session-5 data mix plus the lobby train split, a
+# bounded generic stage, the mines_exp2 fine-tune from it, then replays of the held-out mines_exp1.bag and the
+# lobby / held-out-sensor evaluations of docs/results.md. Every stage is bounded by `sogmp train --time-limit`.
+# Nothing is copied into models/: compare the numbers first (docs/results.md, session 12).
+#
+#     D=/work/data OUT=/work/ckpt/s12 bash deploy/cpu/train_sogmp_pp_stage.sh
+# D holds the datasets; a missing one is generated with the committed command (docs/results.md, sessions 3-5).
+set -u
+D=${D:-/work/data}
+OUT=${OUT:-/work/ckpt/s12}
+STEPS=${STEPS:-5500}; LIMIT=${LIMIT:-6300}; FT_STEPS=${FT_STEPS:-500}; FT_LIMIT=${FT_LIMIT:-900}
+mkdir -p "$OUT"
+SOGMP="python -m sogmp_ros.cli.main"
+export PYTHONUNBUFFERED=1
+log() { echo "[$(date +%T)] $*" | tee -a "$OUT/stage.log"; }
+P=hokuyo-urg-04lx,hokuyo-utm-30lx,velodyne-vlp16-2d
+[ -d $D/office_legs ]  || $SOGMP sim --scenario office  --profile $P --robot random --dark 0.45 --frames 30000 --episode-frames 300,900 --seed 43 --out $D/office_legs --workers 2
+[ -d $D/lobby_dark ]   || $SOGMP sim --scenario lobby   --profile $P --robot random --dark 0.3 --frames 15000 --episode-frames 300,900 --seed 41 --out $D/lobby_dark --workers 2
+[ -d $D/outdoor_dark ] || $SOGMP sim --scenario outdoor --profile $P --robot random --dark 0.3 --frames 8000 --episode-frames 300,900 --seed 42 --out $D/outdoor_dark --workers 2
+[ -d $D/sim_urg ]      || $SOGMP sim --scenario office --profile hokuyo-urg-04lx --robot turtlebot2 --frames 20000 --episode-frames 300,900 --seed 31 --out $D/sim_urg --workers 2
+[ -d $D/lobby ]        || $SOGMP sim --scenario lobby --frames 94891 --seed 0 --out $D/lobby --workers 2
+[ -d $D/mines2 ]       || $SOGMP extract data/real/mines_exp2.bag --out $D/mines2
+[ -d $D/heldout_indoor_rplidar ] || $SOGMP sim --scenario indoor --profile rplidar-a2 --robot spot --frames 3000 --episode-frames 500 --seed 21 --split-fractions 0 0 1 --out $D/heldout_indoor_rplidar
+
+log "generic stage: $STEPS steps, limit $LIMIT s"
+$SOGMP train --model sogmp++ --skip --init models/sogmp_pp.pt --data $D/office_legs --weight 2 --data $D/lobby_dark --weight 1 \
+    --data $D/outdoor_dark --weight 0.5 --data $D/sim_urg --weight 1 --data $D/lobby --weight 0.5 --val $D/office_legs \
+    --steps $STEPS --batch-size 16 --lr 3e-4 --lr-final 1e-5 --seed 23 --val-every 1000 --val-windows 256 --ckpt-every 250 \
+    --time-limit $LIMIT --threads 2 --no-progress --out $OUT/generic.ckpt --export $OUT/sogmp_pp.pt > $OUT/train.log 2>&1
+log "generic stage rc $?: $(tail -n 2 $OUT/train.log | tr '\n' ' ')"
+
+$SOGMP train --model sogmp++ --skip --init $OUT/sogmp_pp.pt --data $D/mines2 --weight 1 --data $D/sim_urg --weight 1 \
+    --val $D/sim_urg --steps $FT_STEPS --batch-size 16 --lr 2e-4 --lr-final 1e-5 --seed 24 --val-every 250 --val-windows 256 \
+    --time-limit $FT_LIMIT --threads 2 --no-progress --out $OUT/mines.ckpt --export $OUT/sogmp_pp_mines.pt > $OUT/ft.log 2>&1
+log "fine-tune rc $?: $(tail -n 2 $OUT/ft.log | tr '\n' ' ')"
+
+for m in $OUT/sogmp_pp.pt $OUT/sogmp_pp_mines.pt; do
+    $SOGMP replay data/real/mines_exp1.bag --scan-topic /scan --odom-topic /odom --model $m --samples 8 --horizon 6 \
+        --every 10 --seed 0 --no-progress --out $OUT/replay_mines1_$(basename $m .pt) > $OUT/replay.log 2>&1
+    log "replay $m rc $?"
+done
+$SOGMP eval --data $D/lobby --split test --model $OUT/sogmp_pp.pt last-frame --horizons 10 --samples 32 --max-windows 48 \
+    --out $OUT/lobby48 > $OUT/eval_lobby.log 2>&1
+log "lobby48 rc $?"
+$SOGMP eval --data $D/heldout_indoor_rplidar --split test --model $OUT/sogmp_pp.pt last-frame --horizons 10 --samples 16 \
+    --max-windows 48 --out $OUT/heldout48 > $OUT/eval_heldout.log 2>&1
+log "heldout48 rc $?"
