@@ -313,6 +313,39 @@ def test_every_step_is_published_with_publish_steps(harness):
     assert max(diffs[:-1]) > 1                              # the earlier steps are not copies of the horizon's grid
 
 
+def test_planner_with_matched_timing_uses_the_predictors_steps(harness):
+    """The two nodes wired as on the robot: publish_steps -> prediction_timing matched (dwa_pu)."""
+    from geometry_msgs.msg import PoseStamped
+
+    from sogmp_ros.nodes.planner import PlannerNode
+    h = harness(num_samples=4, horizon=6, seed=5, publish_steps=True)
+    planner = PlannerNode(context=h.ctx, parameter_overrides=[Parameter("prediction_timing", value="matched"),
+                                                              Parameter("prediction_timeout", value=5.0)])
+    try:
+        h.ex.add_node(planner)
+        goal_pub = h.io.create_publisher(PoseStamped, "goal_pose", 10)
+        assert wait_for(lambda: goal_pub.get_subscription_count() >= 1
+                        and h.node.pub_steps[-1][1].get_subscription_count() >= 1, 10)
+        goal = PoseStamped()
+        goal.header.frame_id = "odom"
+        goal.pose.position.x, goal.pose.orientation.w = 3.0, 1.0
+        goal_pub.publish(goal)
+        def matched():
+            return planner.last_costmap is not None and planner.last_costmap.timed is not None
+        for t in T0 + 0.1 * np.arange(150):       # frames keep coming (the planner stops on inputs older than 0.5 s)
+            h.frame(t, pace=0.1)
+            if matched():
+                break
+        assert matched()
+        cm = planner.last_costmap
+        assert cm.timed.shape[0] == 6 and np.all(np.diff(cm.timed_stamps) == pytest.approx(0.1))
+        with h.lock:        # step 1 predicts the scan 0.1 s after the stamp of one of the published predictions
+            assert any(abs(stamp_s(m) + 0.1 - cm.timed_stamps[0]) < 1e-6 for m in h.got["mean"])
+    finally:
+        h.ex.remove_node(planner)
+        planner.destroy_node()
+
+
 @pytest.mark.skipif(not packaged_model("sogmp++").is_file(), reason="no packaged (trained) SOGMP++ model yet")
 def test_trained_model_mean_grid_shows_the_walls(harness):
     h = harness(model_path="", num_samples=8, horizon=6, seed=1)
