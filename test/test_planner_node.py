@@ -138,23 +138,26 @@ def test_stale_odometry_or_scan_stops_the_robot(harness):
         assert h.node.state == "driving"
 
 
+def grid_msg(values, stamp_ns, frame="odom"):
+    gm = to_grid_message(values, (0.0, 0.0, 0.0))
+    m = OccupancyGrid()
+    m.header.frame_id = frame
+    m.header.stamp.sec, m.header.stamp.nanosec = stamp_ns // 10**9, stamp_ns % 10**9
+    m.info.resolution, m.info.width, m.info.height = 0.1, 64, 64
+    m.info.origin.position.x, m.info.origin.position.y = gm.origin_x, gm.origin_y
+    m.info.origin.orientation.w = 1.0
+    m.data = gm.data.astype(np.int8).tolist()
+    return m
+
+
 def test_prediction_grids_enter_the_costmap_unless_stale(harness):
     h = harness(mode="dwa_pu", prediction_timeout=1.0)
     h.goal(5.0, 0.0)
     g = np.zeros((64, 64))
     g[20:24, 30:34] = 0.9                                 # robot frame x 2.0..2.4, y -0.2..0.2
-    gm = to_grid_message(g, (0.0, 0.0, 0.0))
 
     def publish(age):
-        m = OccupancyGrid()
-        m.header.frame_id = "odom"
-        ns = h.io.get_clock().now().nanoseconds - int(age * 1e9)
-        m.header.stamp.sec, m.header.stamp.nanosec = ns // 10**9, ns % 10**9
-        m.info.resolution, m.info.width, m.info.height = 0.1, 64, 64
-        m.info.origin.position.x, m.info.origin.position.y = gm.origin_x, gm.origin_y
-        m.info.origin.orientation.w = 1.0
-        m.data = gm.data.astype(np.int8).tolist()
-        h.pub_mean.publish(m)
+        h.pub_mean.publish(grid_msg(g, h.io.get_clock().now().nanoseconds - int(age * 1e9)))
 
     def peak_near(x, y):
         with h.lock:
@@ -170,18 +173,6 @@ def test_prediction_grids_enter_the_costmap_unless_stale(harness):
     n = len(h.costmaps)
     assert wait_for(lambda: len(h.costmaps) > n + 2 and peak_near(2.2, 0.0) == 0, 5.0)
     assert h.node.counts.get("mean_stale", 0) > 0
-
-
-def grid_msg(values, stamp_ns, frame="odom"):
-    gm = to_grid_message(values, (0.0, 0.0, 0.0))
-    m = OccupancyGrid()
-    m.header.frame_id = frame
-    m.header.stamp.sec, m.header.stamp.nanosec = stamp_ns // 10**9, stamp_ns % 10**9
-    m.info.resolution, m.info.width, m.info.height = 0.1, 64, 64
-    m.info.origin.position.x, m.info.origin.position.y = gm.origin_x, gm.origin_y
-    m.info.origin.orientation.w = 1.0
-    m.data = gm.data.astype(np.int8).tolist()
-    return m
 
 
 def test_matched_timing_reads_every_step_of_one_prediction(harness):
