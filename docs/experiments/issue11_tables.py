@@ -19,7 +19,7 @@ TRIVIAL = ("last-frame", "local-map", "last-or-map")
 
 def load(kind: str, spec: str) -> tuple[str, dict, dict]:
     """(label, the model's metrics, every entry of the file) of one source."""
-    label, _, where = spec.partition("=")
+    label, _, where = spec.rpartition("=")   # the label may hold "=", a path does not
     if kind == "replay":
         d = json.loads((Path(where) / "metrics.json").read_text())["per_horizon"]
         return label, d["model"], d
