@@ -37,41 +37,51 @@ def records(files, method):
     return out
 
 
-cells = [(label, plan, records(files, method)) for label, plan, files, method in CELLS]
-dwa = cells[0][2]
-print("| peds | method | planner file | trials | success | 95 % Wilson CI | collisions (pedestrians) | timeouts "
-      "| time [s] | length [m] | speed [m/s] | vs DWA: only A / only DWA, p | difference [95 % CI] |")
-print("|---:|---|---|---:|---:|---|---:|---:|---:|---:|---:|---|---|")
-for d in (35, 45):
-    for label, plan, cell in cells:
-        rs = [cell[k] for k in sorted(cell) if k[0] == d]
-        if not rs:
-            print(f"| {d} | {label} | `{plan}` | not run | | | | | | | | | |")
-            continue
-        c = cell_row(rs)
-        test = diff = ""
-        if cell is not dwa:
-            ks = sorted(k for k in cell if k[0] == d and k in dwa)
-            t = mcnemar_exact([cell[k]["success"] for k in ks], [dwa[k]["success"] for k in ks])
-            test = f"{t['only_a']} / {t['only_b']}, p = {t['p_value']:.3f}"
-            diff = f"{t['difference']:+.2f} [{t['difference_ci95'][0]:+.2f}, {t['difference_ci95'][1]:+.2f}]"
-        print(f"| {d} | {label} | `{plan}` | {c['trials']} | {c['success_rate']:.2f} | [{c['wilson_95'][0]:.2f}, "
-              f"{c['wilson_95'][1]:.2f}] | {c['collisions']} ({c['pedestrian_collisions']}) | {c['timeouts']} | "
-              f"{c['time_s']:.2f} | {c['length_m']:.2f} | {c['speed_mps']:.2f} | {test} | {diff} |")
+PAIRS = [("DWA-PU, SOGMP sampler, matched timing + narrow Gaussian", "DWA-PU, SOGMP sampler"),
+         ("DWA-P, last frame, narrow Gaussian", "DWA-P, last frame"),
+         ("DWA-PU, SOGMP sampler", "DWA-P, SOGMP sampler")]
 
-# the planner changes against the layers they change (same trials)
-by_label = {label: cell for label, _, cell in cells}
-print()
-print("| pair (A vs B), 100 paired trials | peds | only A / only B, p | difference A - B [95 % CI] |")
-print("|---|---:|---|---|")
-for a, b in (("DWA-PU, SOGMP sampler, matched timing + narrow Gaussian", "DWA-PU, SOGMP sampler"),
-             ("DWA-P, last frame, narrow Gaussian", "DWA-P, last frame"),
-             ("DWA-PU, SOGMP sampler", "DWA-P, SOGMP sampler")):
+
+def table(spec=CELLS, pairs=PAIRS):
+    """Print the markdown table of the cells ``spec`` (the first is the DWA reference) and the paired tests of
+    ``pairs`` (labels A, B)."""
+    cells = [(label, plan, records(files, method)) for label, plan, files, method in spec]
+    dwa = cells[0][2]
+    print("| peds | method | planner file | trials | success | 95 % Wilson CI | collisions (pedestrians) | timeouts "
+          "| time [s] | length [m] | speed [m/s] | vs DWA: only A / only DWA, p | difference [95 % CI] |")
+    print("|---:|---|---|---:|---:|---|---:|---:|---:|---:|---:|---|---|")
     for d in (35, 45):
-        ks = sorted(k for k in by_label[a] if k[0] == d and k in by_label[b])
-        if not ks:
-            print(f"| {a} vs {b} | {d} | not run | |")
-            continue
-        t = mcnemar_exact([by_label[a][k]["success"] for k in ks], [by_label[b][k]["success"] for k in ks])
-        print(f"| {a} vs {b} | {d} | {t['only_a']} / {t['only_b']}, p = {t['p_value']:.3f} | {t['difference']:+.2f} "
-              f"[{t['difference_ci95'][0]:+.2f}, {t['difference_ci95'][1]:+.2f}] |")
+        for label, plan, cell in cells:
+            rs = [cell[k] for k in sorted(cell) if k[0] == d]
+            if not rs:
+                print(f"| {d} | {label} | `{plan}` | not run | | | | | | | | | |")
+                continue
+            c = cell_row(rs)
+            test = diff = ""
+            if cell is not dwa:
+                ks = sorted(k for k in cell if k[0] == d and k in dwa)
+                t = mcnemar_exact([cell[k]["success"] for k in ks], [dwa[k]["success"] for k in ks])
+                test = f"{t['only_a']} / {t['only_b']}, p = {t['p_value']:.3f}"
+                diff = f"{t['difference']:+.2f} [{t['difference_ci95'][0]:+.2f}, {t['difference_ci95'][1]:+.2f}]"
+            print(f"| {d} | {label} | `{plan}` | {c['trials']} | {c['success_rate']:.2f} | [{c['wilson_95'][0]:.2f}, "
+                  f"{c['wilson_95'][1]:.2f}] | {c['collisions']} ({c['pedestrian_collisions']}) | {c['timeouts']} | "
+                  f"{c['time_s']:.2f} | {c['length_m']:.2f} | {c['speed_mps']:.2f} | {test} | {diff} |")
+
+    # the planner changes against the layers they change (same trials)
+    by_label = {label: cell for label, _, cell in cells}
+    print()
+    print("| pair (A vs B), 100 paired trials | peds | only A / only B, p | difference A - B [95 % CI] |")
+    print("|---|---:|---|---|")
+    for a, b in pairs:
+        for d in (35, 45):
+            ks = sorted(k for k in by_label[a] if k[0] == d and k in by_label[b])
+            if not ks:
+                print(f"| {a} vs {b} | {d} | not run | |")
+                continue
+            t = mcnemar_exact([by_label[a][k]["success"] for k in ks], [by_label[b][k]["success"] for k in ks])
+            print(f"| {a} vs {b} | {d} | {t['only_a']} / {t['only_b']}, p = {t['p_value']:.3f} | {t['difference']:+.2f} "
+                  f"[{t['difference_ci95'][0]:+.2f}, {t['difference_ci95'][1]:+.2f}] |")
+
+
+if __name__ == "__main__":
+    table()
