@@ -182,7 +182,7 @@ class PlannerNode(_Node):
             return None
         if scan_stamp - stamp > self.params["prediction_timeout"]:
             self._warn(f"{name}_stale", f"{self.resolve_topic_name('prediction/' + name)}: grid {scan_stamp - stamp:.2f} s "
-                                        f"older than the scan: ignored (planning on observed obstacles)")
+                                        f"older than the scan: ignored{'' if '/' in name else ' (planning on observed obstacles)'}")
             return None
         return g
 
