@@ -12,31 +12,37 @@ import time
 import tracemalloc
 
 import numpy as np
+
+from sogmp_ros.tools.soak import rss_mb
 import torch
 
 
-def rss_mb() -> float:
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * 4096 / 2**20
+#: the synthetic 720-beam 360-degree scan of the probes (ranges 2-3.5 m)
+BASE_RANGES = 2.0 + 1.5 * np.abs(np.sin(np.linspace(0, 6 * math.pi, 720)))
+
+
+def default_predictor(**overrides):
+    """The node's start-up with its default parameters (+ ``overrides``) -> (parameter dict, Prepared, layout)."""
+    from sogmp_ros.core.runtime import prepare_predictor
+    from sogmp_ros.core.scan import ScanLayout
+    from sogmp_ros.nodes.predictor_params import predictor_parameters
+
+    c = {name: default for name, default, *_ in predictor_parameters()}
+    c.update(precision="bf16", seed=0, **overrides)
+    return c, prepare_predictor(c, print), ScanLayout.from_fields(-math.pi, 2 * math.pi / 720, 720, 0.05, 10.0)
 
 
 def main(n: int = 1500, engine: str = "auto", warmup: int = 200) -> None:
     from sogmp_ros.core.occgrid import to_grid_message
     from sogmp_ros.core.pipeline import seeded_generator
-    from sogmp_ros.core.runtime import prepare_predictor
-    from sogmp_ros.core.scan import ScanLayout
     from sogmp_ros.core.stream import FrameBuffer
-    from sogmp_ros.nodes.predictor_params import predictor_parameters
     from sogmp_ros.planner.nav2 import prediction_costmap
 
     torch.set_num_threads(1)
-    c = {name: default for name, default, *_ in predictor_parameters()}
-    c.update(engine=engine, precision="bf16", seed=0)
-    run = prepare_predictor(c, print)
+    c, run, layout = default_predictor(engine=engine)
     buf = FrameBuffer(history=c["history"], dt=c["dt"], max_odom_gap=c["max_odom_gap"])
-    layout = ScanLayout.from_fields(-math.pi, 2 * math.pi / 720, 720, 0.05, 10.0)
     rng = np.random.default_rng(0)
-    base = 2.0 + 1.5 * np.abs(np.sin(np.linspace(0, 6 * math.pi, 720)))
+    base = BASE_RANGES
     t, done, samples = 1000.0, 0, []
     t0 = time.perf_counter()
     while done < n:

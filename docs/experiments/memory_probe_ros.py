@@ -17,10 +17,8 @@ import tracemalloc
 
 import numpy as np
 
-
-def rss_mb() -> float:
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * 4096 / 2**20
+from memory_probe import BASE_RANGES
+from sogmp_ros.tools.soak import rss_mb
 
 
 def main(minutes: float = 10.0, model_type: str = "sogmp_student", num_samples: int = 1) -> None:
@@ -30,7 +28,7 @@ def main(minutes: float = 10.0, model_type: str = "sogmp_student", num_samples: 
     from sogmp_ros.tools.node_bench import spinning_predictor
 
     params = {"model_type": model_type, "num_samples": num_samples, "precision": "bf16", "device": "cpu"}
-    base = 2.0 + 1.5 * np.abs(np.sin(np.linspace(0, 6 * math.pi, 720)))
+    base = BASE_RANGES
     rng = np.random.default_rng(0)
     with spinning_predictor(params, "/memprobe", "memprobe_io") as (node, io):
         pub_scan = io.create_publisher(LaserScan, "scan", 10)

@@ -3,18 +3,23 @@ with and without `return_steps`, plus the grid conversions it adds (12 more grid
 
     python docs/experiments/publish_steps_cost.py
 """
-import math, time, numpy as np, torch
+import time
+
+import numpy as np
+import torch
+
+from memory_probe import BASE_RANGES, default_predictor
 from sogmp_ros.core.occgrid import to_grid_message
 from sogmp_ros.core.pipeline import seeded_generator
-from sogmp_ros.core.runtime import prepare_predictor
-from sogmp_ros.core.scan import ScanLayout
-from sogmp_ros.nodes.predictor_params import predictor_parameters
+
 torch.set_num_threads(2)
-c = {n: d for n, d, *_ in predictor_parameters()}; c.update(precision="bf16", seed=0)
-run = prepare_predictor(c, print)
-layout = ScanLayout.from_fields(-math.pi, 2 * math.pi / 720, 720, 0.05, 10.0)
-r = torch.from_numpy((2.0 + 1.5 * np.abs(np.sin(np.linspace(0, 6 * math.pi, 720)))).astype(np.float32))[None, None].repeat(1, 10, 1)
-p = torch.zeros(1, 10, 3); p[0, :, 0] = torch.arange(10) * 0.03; v = torch.tensor([[[0.3, 0.0]] * 10])
+c, run, layout = default_predictor()
+r = torch.from_numpy(BASE_RANGES.astype(np.float32))[None, None].repeat(1, 10, 1)
+p = torch.zeros(1, 10, 3)
+p[0, :, 0] = torch.arange(10) * 0.03
+v = torch.tensor([[[0.3, 0.0]] * 10])
+
+
 def once(steps):
     t0 = time.perf_counter()
     pred = run.predictor.predict(r, layout, p, v, horizon=6, num_samples=8, generator=seeded_generator(0, 1), return_steps=steps)
