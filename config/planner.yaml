@@ -12,7 +12,8 @@ sogmp_planner:
     publish_costmap: true     # the combined costmap on `costmap` (nav_msgs/OccupancyGrid) for RViz
     prediction_steps: 6       # with prediction_timing "matched": read prediction/step_1..6/* (the predictor's
                               # horizon; start it with publish_steps: true)
-    prediction_dt: 0.1        # with "matched": the predictor's dt; step k predicts the scan at grid stamp + k dt
+    prediction_dt: 0.1        # with "matched": the predictor's dt; step k predicts grid stamp + k dt where its
+                              # info.map_load_time is unset (the predictor sets it; a warning if they disagree)
     # --- DWA (Fox, Burgard, Thrun 1997) ---
     max_vel_x: 0.5            # m/s
     min_vel_x: 0.0            # m/s (no reversing)

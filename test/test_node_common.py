@@ -28,3 +28,17 @@ def test_the_same_error_with_the_context_up_is_a_bug_and_propagates():
     with pytest.raises(RuntimeError, match="Unable to convert"):
         run_node(_node_whose_timer(lambda: None), "sogmp_test_run_node")
     assert not rclpy.ok()                    # and the context is still shut down cleanly
+
+
+def test_step_times_from_map_load_time_or_the_configured_dt():
+    import numpy as np
+    from sogmp_ros.nodes.common import step_times
+    t, ok = step_times(100.0, [100.1, 100.2, 100.3], 0.1)      # the predictor's stamp + k dt
+    assert ok and np.allclose(t, [100.1, 100.2, 100.3])
+    t, ok = step_times(100.0, [100.2, 100.4, 100.6], 0.1)      # a 5 Hz predictor: its times, flagged
+    assert not ok and np.allclose(t, [100.2, 100.4, 100.6])
+    t, ok = step_times(100.0, [100.1, 100.2, 100.35], 0.1)     # one spacing off by half a step
+    assert not ok
+    for unset in ([100.0] * 3, [0.0] * 3, [100.1, 100.0, 100.3]):   # not set (or not all): stamp + k dt
+        t, ok = step_times(100.0, unset, 0.1)
+        assert ok and np.allclose(t, [100.1, 100.2, 100.3])

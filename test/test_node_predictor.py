@@ -100,7 +100,10 @@ def grid_of(msg):
 
 
 def stamp_s(msg):
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    """A message's header stamp [s], or a builtin_interfaces Time's."""
+    t = getattr(msg, "header", None)
+    t = msg if t is None else t.stamp
+    return t.sec + t.nanosec * 1e-9
 
 
 def rss_mb():
@@ -293,6 +296,9 @@ def test_every_step_is_published_with_publish_steps(harness):
         m = h.got[name][0]
         assert (m.header.stamp.sec, m.header.stamp.nanosec) == (mean.header.stamp.sec, mean.header.stamp.nanosec)
         assert m.header.frame_id == "odom" and m.info.origin == mean.info.origin and len(m.data) == 64 * 64
+        k = int(name.split("/")[0][len("step_"):])   # info.map_load_time: the time step k predicts, stamp + k dt
+        assert stamp_s(m.info.map_load_time) == pytest.approx(stamps[-1] + 0.1 * k, abs=1e-6), name
+    assert stamp_s(mean.info.map_load_time) == pytest.approx(stamps[-1], abs=1e-6)  # the other grids: their stamp
     assert list(h.got[f"step_{H}/mean"][0].data) == list(mean.data)            # the last step is the horizon's grid
     assert list(h.got[f"step_{H}/std"][0].data) == list(h.got["std"][0].data)
     # each step: the same draws as the shared pipeline's return_steps for that window and seed

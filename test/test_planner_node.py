@@ -138,11 +138,14 @@ def test_stale_odometry_or_scan_stops_the_robot(harness):
         assert h.node.state == "driving"
 
 
-def grid_msg(values, stamp_ns, frame="odom"):
+def grid_msg(values, stamp_ns, frame="odom", load_ns=None):
+    """A robot-frame grid at the odometry origin; ``load_ns``: info.map_load_time (default: left unset)."""
     gm = to_grid_message(values, (0.0, 0.0, 0.0))
     m = OccupancyGrid()
     m.header.frame_id = frame
     m.header.stamp.sec, m.header.stamp.nanosec = stamp_ns // 10**9, stamp_ns % 10**9
+    if load_ns is not None:
+        m.info.map_load_time.sec, m.info.map_load_time.nanosec = load_ns // 10**9, load_ns % 10**9
     m.info.resolution, m.info.width, m.info.height = 0.1, 64, 64
     m.info.origin.position.x, m.info.origin.position.y = gm.origin_x, gm.origin_y
     m.info.origin.orientation.w = 1.0
@@ -210,6 +213,43 @@ def test_matched_timing_reads_every_step_of_one_prediction(harness):
         peaks = [cm.timed[k - 1][cm.world_to_index(np.array([1.0 + 0.5 * j - 0.05]), np.array([0.0]))[:2]].max()
                  for j in range(1, K + 1)]
         assert peaks[k - 1] == 200 and all(v < 200 for j, v in enumerate(peaks) if j != k - 1), (k, peaks)
+
+
+def test_matched_timing_takes_the_step_times_the_grids_carry_and_one_warning_for_stale_steps(harness):
+    K = 3
+    h = harness(mode="dwa_p", prediction_timing="matched", prediction_steps=K, prediction_dt=0.1, prediction_timeout=1.0)
+    pubs = [h.io.create_publisher(OccupancyGrid, f"prediction/step_{k}/mean", GRID_QOS) for k in range(1, K + 1)]
+    assert wait_for(lambda: all(p.get_subscription_count() >= 1 for p in pubs), 5.0)
+    h.goal(5.0, 0.0)
+    g = np.zeros((64, 64))
+
+    def publish(stamp_ns, dt=None):        # dt: the predictor's step spacing in info.map_load_time (None: unset)
+        for k in range(1, K + 1):
+            pubs[k - 1].publish(grid_msg(g, stamp_ns, load_ns=None if dt is None else stamp_ns + int(k * dt * 1e9)))
+
+    ns = h.io.get_clock().now().nanoseconds
+    publish(ns, dt=0.2)                     # a predictor at 5 Hz: the grids' times win, with a warning
+    assert wait_for(lambda: h.node.last_costmap is not None and h.node.last_costmap.timed is not None, 5.0)
+    assert np.allclose(h.node.last_costmap.timed_stamps, ns * 1e-9 + 0.2 * np.arange(1, K + 1), atol=1e-6)
+    assert h.node.counts.get("steps_dt", 0) > 0
+    n_dt = h.node.counts["steps_dt"]
+    ns = h.io.get_clock().now().nanoseconds
+    publish(ns, dt=0.1)                     # agrees with prediction_dt: no warning
+    assert wait_for(lambda: np.allclose(h.node.last_costmap.timed_stamps, ns * 1e-9 + 0.1 * np.arange(1, K + 1),
+                                        atol=1e-6), 5.0)
+    time.sleep(0.3)
+    n_ok = h.node.counts["steps_dt"]
+    time.sleep(0.3)
+    assert h.node.counts["steps_dt"] == n_ok and n_ok - n_dt <= 2   # (a tick or two in flight when the grids changed)
+    publish(h.io.get_clock().now().nanoseconds - 3 * 10**9)   # 3 s older than the scans, map_load_time unset
+    assert wait_for(lambda: h.node.last_costmap.timed is None, 5.0)
+    # a stale prediction is one warning (steps_incomplete), not one per step grid as well
+    assert h.node.counts.get("steps_incomplete", 0) > 0
+    assert not any(k.startswith("step_") for k in h.node.counts), h.node.counts
+    ns = h.io.get_clock().now().nanoseconds
+    publish(ns)                             # map_load_time unset: stamp + k prediction_dt
+    assert wait_for(lambda: h.node.last_costmap.timed is not None, 5.0)
+    assert np.allclose(h.node.last_costmap.timed_stamps, ns * 1e-9 + 0.1 * np.arange(1, K + 1), atol=1e-6)
 
 
 def test_goal_in_another_frame_is_rejected(harness):

@@ -111,9 +111,10 @@ def run_node(make_node, node_name: str, args=None, fatal=(StartupError,), on_sto
     return 0
 
 
-def occupancy_grid_msg(g, frame_id: str, stamp) -> "nav_msgs.msg.OccupancyGrid":  # noqa: F821
+def occupancy_grid_msg(g, frame_id: str, stamp, load_time_ns: int | None = None) -> "nav_msgs.msg.OccupancyGrid":  # noqa: F821
     """A core ``GridMessage`` -> nav_msgs/OccupancyGrid in ``frame_id``; ``stamp``: builtin_interfaces
-    Time or integer nanoseconds. The origin's yaw becomes its quaternion (0 -> identity)."""
+    Time or integer nanoseconds. The origin's yaw becomes its quaternion (0 -> identity).
+    ``info.map_load_time`` is the stamp, or ``load_time_ns`` (a predicted step: the time it predicts)."""
     import array
 
     import numpy as np
@@ -124,7 +125,8 @@ def occupancy_grid_msg(g, frame_id: str, stamp) -> "nav_msgs.msg.OccupancyGrid":
     msg = OccupancyGrid()
     msg.header.frame_id = frame_id
     msg.header.stamp = Time(sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000) if isinstance(stamp, int) else stamp
-    msg.info.map_load_time = msg.header.stamp
+    msg.info.map_load_time = msg.header.stamp if load_time_ns is None else Time(
+        sec=load_time_ns // 1_000_000_000, nanosec=load_time_ns % 1_000_000_000)
     msg.info.resolution = float(g.resolution)
     msg.info.width, msg.info.height = int(g.width), int(g.height)
     msg.info.origin.position.x, msg.info.origin.position.y = float(g.origin_x), float(g.origin_y)
@@ -137,6 +139,19 @@ def occupancy_grid_msg(g, frame_id: str, stamp) -> "nav_msgs.msg.OccupancyGrid":
 def step_topic(k: int, kind: str) -> str:
     """The predictor's per-step grid topic (``publish_steps``): step k = 1..horizon, kind mean | std."""
     return f"prediction/step_{int(k)}/{kind}"
+
+
+def step_times(stamp: float, load_times, dt: float, rtol: float = 0.05):
+    """Times [s] that the predictor's step grids k = 1..K predict, and whether they agree with ``dt``.
+
+    ``load_times``: each step's ``info.map_load_time`` [s], which the predictor sets to stamp + k x its dt. A publisher
+    that leaves it at the stamp (or unset) gets stamp + k ``dt`` (and True). Agreement: every spacing within ``rtol``."""
+    import numpy as np
+    k = np.arange(1, len(load_times) + 1)
+    times = np.asarray(load_times, dtype=np.float64)
+    if not np.all(times > stamp):
+        return stamp + k * dt, True
+    return times, bool(np.allclose(np.diff(np.r_[stamp, times]), dt, rtol=rtol, atol=1e-3))
 
 
 def grid_from_msg(msg):

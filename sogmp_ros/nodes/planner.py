@@ -20,9 +20,10 @@ ROS glue around the ROS-free planner core (:mod:`sogmp_ros.planner`):
   active, and when no admissible trajectory exists (after at most ``recovery_time`` s of rotating in
   place). Prediction grids whose stamp is more than ``prediction_timeout`` (1 s) older than the
   latest scan's stamp are ignored (the planner then runs on the observed layer only).
-* ``prediction_timing: matched``: a pose reached at time t meets step k = 1..``prediction_steps`` nearest t
-  (time = grid stamp + k ``prediction_dt``; topics ``prediction/step_<k>/mean|std``, the predictor's ``publish_steps``).
-  Steps incomplete, stale or of different predictions: the horizon's grid, with a throttled warning.
+* ``prediction_timing: matched``: a pose reached at time t meets step k = 1..``prediction_steps`` nearest t (topics
+  ``prediction/step_<k>/mean|std``, the predictor's ``publish_steps``; time = the step's ``info.map_load_time``, or
+  stamp + k ``prediction_dt`` where it is unset; a warning when the two disagree). Steps missing, stale, in another
+  frame or of different predictions: the horizon's grid, with one throttled warning.
 * Without a goal the node publishes nothing on cmd_vel (teleoperation is not overridden).
 
 Parameters: ``nodes/planner_params.py`` (one table with descriptions and ranges; config/planner.yaml).
@@ -38,7 +39,7 @@ import numpy as np
 from ..planner.costmap import MODES, CostmapBuilder, CostmapConfig
 from ..planner.dwa import DWAConfig, DWAPlanner
 from .common import (StartupError, declare_read_only, grid_from_msg, occupancy_grid_msg, run_node, stamp_seconds,
-                     step_topic)
+                     step_times, step_topic)
 from .planner_params import planner_parameters
 
 NODE_NAME = "sogmp_planner"
@@ -78,15 +79,13 @@ class PlannerNode(_Node):
         self._Twist = Twist
         self.odom = None      # (pose [3], vel [2], frame_id, receipt s)
         self.scan = None      # (ranges, angles, range_min, range_max, stamp s, receipt s)
-        self.grids = {"mean": None, "std": None}   # name (topic under prediction/) -> (GridMessage, stamp s, frame_id)
+        self.grids = {"mean": None, "std": None}   # name under prediction/ -> (GridMessage, stamp, frame_id, load time)
         kinds = [k for k, layer in (("mean", "prediction"), ("std", "uncertainty")) if layer in MODES[self.mode]]
         self.step_names = {kind: [step_topic(k, kind)[len("prediction/"):] for k in range(1, p["prediction_steps"] + 1)]
                            for kind in kinds if self.costmap_cfg.prediction_timing == "matched"}
-        self.goal = None      # [2]
-        self.state = "idle"   # idle | driving | stale | recovery | blocked
+        self.goal, self.state = None, "idle"   # goal [2]; state: idle | driving | stale | recovery | blocked
         self.last_result = self.last_costmap = None
-        self.counts: dict = {}
-        self._last_warn: dict = {}
+        self.counts, self._last_warn = {}, {}
 
         grid_qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -95,16 +94,13 @@ class PlannerNode(_Node):
         self.create_subscription(Odometry, "odom", self._on_odom, qos_profile_sensor_data)
         self.create_subscription(LaserScan, "scan", self._on_scan, qos_profile_sensor_data)
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10)
-        self.create_subscription(OccupancyGrid, "prediction/mean", lambda m: self._on_grid("mean", m), grid_qos)
-        self.create_subscription(OccupancyGrid, "prediction/std", lambda m: self._on_grid("std", m), grid_qos)
-        for name in sum(self.step_names.values(), []):
+        for name in ["mean", "std"] + sum(self.step_names.values(), []):
             self.grids[name] = None
             self.create_subscription(OccupancyGrid, f"prediction/{name}", lambda m, n=name: self._on_grid(n, m), grid_qos)
         self.timer = self.create_timer(1.0 / p["control_frequency"], self._control)
-        self.get_logger().info(
-            f"mode {self.mode} (layers: observed{''.join(' + ' + x for x in MODES[self.mode])}); "
-            f"{p['control_frequency']:g} Hz; max {self.dwa_cfg.max_vel_x} m/s; "
-            f"costmap {self.costmap_cfg.size} m at {self.costmap_cfg.resolution} m")
+        self.get_logger().info(f"mode {self.mode} (layers: observed{''.join(' + ' + x for x in MODES[self.mode])}); "
+                               f"{p['control_frequency']:g} Hz; max {self.dwa_cfg.max_vel_x} m/s; "
+                               f"costmap {self.costmap_cfg.size} m at {self.costmap_cfg.resolution} m")
 
     # ------------------------------------------------------------------ input
     def _warn(self, code: str, message: str, period: float = 5.0) -> None:
@@ -163,7 +159,7 @@ class PlannerNode(_Node):
         except ValueError as e:
             self._warn(f"bad_{name}", f"{self.resolve_topic_name(f'prediction/{name}')}: {e}")
             return
-        self.grids[name] = (g, stamp_seconds(msg.header.stamp), msg.header.frame_id)
+        self.grids[name] = (g, stamp_seconds(msg.header.stamp), msg.header.frame_id, stamp_seconds(msg.info.map_load_time))
 
     # ------------------------------------------------------------------ control
     def _publish(self, v: float, w: float) -> None:
@@ -175,31 +171,38 @@ class PlannerNode(_Node):
         item = self.grids[name]
         if item is None:
             return None
-        g, stamp, gframe = item
+        g, stamp, gframe, _ = item
         if gframe and gframe != frame:
             self._warn(f"{name}_frame", f"{self.resolve_topic_name('prediction/' + name)}: grid in frame "
                                         f"{gframe!r}, odometry in {frame!r}: ignored")
             return None
         if scan_stamp - stamp > self.params["prediction_timeout"]:
             self._warn(f"{name}_stale", f"{self.resolve_topic_name('prediction/' + name)}: grid {scan_stamp - stamp:.2f} s "
-                                        f"older than the scan: ignored{'' if '/' in name else ' (planning on observed obstacles)'}")
+                                        "older than the scan: ignored (planning on observed obstacles)")
             return None
         return g
 
     def _steps(self, scan_stamp: float, frame: str):
-        """(means, stds, stamps) of one prediction's steps for ``matched`` timing, or None (module docstring)."""
+        """(means, stds, times) of one prediction's steps for ``matched`` timing, or None (module docstring)."""
         if not self.step_names:
             return None
-        got = {kind: [self._fresh_grid(n, scan_stamp, frame) for n in names] for kind, names in self.step_names.items()}
-        stamps = {self.grids[n][1] for names in self.step_names.values() for n in names if self.grids[n] is not None}
-        if any(g is None for gs in got.values() for g in gs) or len(stamps) != 1:
+        items = {n: self.grids[n] for names in self.step_names.values() for n in names}
+        stamps = {i[1] for i in items.values() if i is not None}
+        why = ("missing" if None in items.values() else "from different predictions" if len(stamps) != 1
+               else f"not in the odometry frame {frame!r}" if any(i[2] and i[2] != frame for i in items.values())
+               else f"{scan_stamp - min(stamps):.2f} s older than the scan"
+               if scan_stamp - min(stamps) > self.params["prediction_timeout"] else None)
+        if why:
             self._warn("steps_incomplete", f"prediction_timing matched: {self.resolve_topic_name('prediction')}/step_"
-                                           f"1..{self.params['prediction_steps']} grids missing, stale or from different "
-                                           "predictions; costing with the horizon's grid")
+                                           f"1..{self.params['prediction_steps']} grids {why}; costing with the horizon's grid")
             return None
-        means = got["mean"]
-        k = np.arange(1, len(means) + 1)
-        return means, got.get("std", [None] * len(means)), stamps.pop() + k * self.params["prediction_dt"]
+        stamp, dt = stamps.pop(), self.params["prediction_dt"]
+        times, agrees = step_times(stamp, [items[n][3] for n in self.step_names["mean"]], dt)
+        if not agrees:
+            self._warn("steps_dt", f"prediction_timing matched: the step grids predict {np.round(times - stamp, 3).tolist()} s "
+                                   f"ahead (info.map_load_time), not k x prediction_dt = {dt} s: costing at the grids' times")
+        grids = {kind: [items[n][0] for n in names] for kind, names in self.step_names.items()}
+        return grids["mean"], grids.get("std", [None] * len(times)), times
 
     def _control(self) -> None:
         if self.goal is None:
@@ -221,19 +224,16 @@ class PlannerNode(_Node):
         cm = self.builder.build(pose, ranges, angles, mean, std, range_min=rmin, range_max=rmax,
                                 steps=self._steps(scan_stamp, frame))
         self.last_costmap = cm
-        res = self.planner.plan(pose, vel, cm, self.goal, now)
-        self.last_result = res
+        self.last_result = res = self.planner.plan(pose, vel, cm, self.goal, now)
         self._publish(res.v, res.w)
         if self.params["publish_costmap"]:
             self.pub_costmap.publish(occupancy_grid_msg(cm.to_grid_message(), frame, self.get_clock().now().to_msg()))
         if res.status == "goal_reached":
             self.get_logger().info(f"goal ({self.goal[0]:.2f}, {self.goal[1]:.2f}) reached")
-            self.goal = None
-            self.state = "idle"
+            self.goal, self.state = None, "idle"
         elif res.status in ("recovery", "blocked"):
             self.state = res.status
-            self._warn(res.status, "no admissible trajectory: " + ("rotating in place" if res.status == "recovery"
-                                                                    else "stopped"))
+            self._warn(res.status, "no admissible trajectory: " + ("rotating in place" if res.status == "recovery" else "stopped"))
         else:
             self.state = "driving"
 

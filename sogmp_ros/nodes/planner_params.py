@@ -63,8 +63,9 @@ def planner_parameters() -> list:
         ("publish_costmap", True, "publish the combined costmap on `costmap` every cycle", {}),
         ("prediction_steps", 6, "with prediction_timing matched: read prediction/step_1..N (the predictor's horizon, "
                                 "with its publish_steps: true)", int_range(1, 50)),
-        ("prediction_dt", 0.1, "with prediction_timing matched: the predictor's dt; step k predicts the scan at "
-                               "grid stamp + k dt (s)", float_range(0.01, 2.0)),
+        ("prediction_dt", 0.1, "with prediction_timing matched: the predictor's dt (s); step k predicts grid stamp + "
+                               "k dt where its info.map_load_time is unset (a warning if they disagree)",
+         float_range(0.01, 2.0)),
     ]
     for cls in (DWAConfig, CostmapConfig):
         for f in fields(cls):

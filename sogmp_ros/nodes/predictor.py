@@ -186,9 +186,9 @@ class PredictorNode(_Node):
         ref = obs.reference[0].double().cpu().numpy()
         stamp_ns = int(w.stamps_ns[-1])
 
-        def send(pub, values, encoding="probability"):   # every grid: the same stamp, frame and origin
+        def send(pub, values, encoding="probability", at_ns=None):   # every grid: the same stamp, frame and origin
             g = to_grid_message(values, ref, self.grid, encoding)
-            pub.publish(occupancy_grid_msg(g, job.frame_id, stamp_ns))
+            pub.publish(occupancy_grid_msg(g, job.frame_id, stamp_ns, at_ns))
             return g
         g_mean, g_std = send(self.pub_mean, pred.mean[0]), send(self.pub_std, pred.std[0], "std")
         if self.pub_costmap is not None:
@@ -200,8 +200,8 @@ class PredictorNode(_Node):
             if obs.local_map is not None:
                 send(self.pub_map, obs.local_map[0])
         for k, (pub_m, pub_s) in enumerate(self.pub_steps):   # step k + 1 predicts the scan at stamp + (k + 1) dt
-            send(pub_m, pred.mean_steps[0, k])
-            send(pub_s, pred.std_steps[0, k], "std")
+            at_ns = stamp_ns + int(round((k + 1) * c["dt"] * 1e9))          # = info.map_load_time
+            send(pub_m, pred.mean_steps[0, k], at_ns=at_ns), send(pub_s, pred.std_steps[0, k], "std", at_ns)
 
     # ------------------------------------------------------------------ reporting
     def stats(self) -> dict:
