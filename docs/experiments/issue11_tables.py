@@ -74,6 +74,13 @@ def targets(kind: str, specs: list[str]) -> str:
         if kind == "eval":
             gain = 1 - mean(entry, "wmse")[0] / mean(last, "wmse")[0]
             parts.append(f"WMSE h1 {100 * gain:.1f} % below the last frame")
+        else:   # the WMSE margins the text quotes: below the last frame, above max(last frame, m)
+            w = mean(entry, "wmse")
+            parts.append("WMSE below the last frame by " + " / ".join(
+                f"{100 * (1 - a / b):.1f}" for a, b in zip(w, mean(last, "wmse"))) + " %")
+            if "last-or-map" in d:
+                parts.append("above last-or-map by " + " / ".join(
+                    f"{100 * (a / b - 1):.1f}" for a, b in zip(w, mean(d["last-or-map"], "wmse"))) + " %")
         out.append(f"- {label}: " + "; ".join(parts))
     return "\n".join(out)
 

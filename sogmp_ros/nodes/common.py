@@ -14,6 +14,12 @@ def stamp_to_ns(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
+def ns_to_stamp(ns: int):
+    """Integer nanoseconds -> builtin_interfaces/Time."""
+    from builtin_interfaces.msg import Time
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
 def stamp_seconds(stamp) -> float:
     return int(stamp.sec) + 1e-9 * int(stamp.nanosec)
 
@@ -118,15 +124,13 @@ def occupancy_grid_msg(g, frame_id: str, stamp, load_time_ns: int | None = None)
     import array
 
     import numpy as np
-    from builtin_interfaces.msg import Time
     from nav_msgs.msg import OccupancyGrid
 
     from ..core.transforms import yaw_to_quaternion
     msg = OccupancyGrid()
     msg.header.frame_id = frame_id
-    msg.header.stamp = Time(sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000) if isinstance(stamp, int) else stamp
-    msg.info.map_load_time = msg.header.stamp if load_time_ns is None else Time(
-        sec=load_time_ns // 1_000_000_000, nanosec=load_time_ns % 1_000_000_000)
+    msg.header.stamp = ns_to_stamp(stamp) if isinstance(stamp, int) else stamp
+    msg.info.map_load_time = msg.header.stamp if load_time_ns is None else ns_to_stamp(load_time_ns)
     msg.info.resolution = float(g.resolution)
     msg.info.width, msg.info.height = int(g.width), int(g.height)
     msg.info.origin.position.x, msg.info.origin.position.y = float(g.origin_x), float(g.origin_y)

@@ -167,31 +167,31 @@ class PlannerNode(_Node):
         t.linear.x, t.angular.z = float(v), float(w)
         self.pub_cmd.publish(t)
 
+    def _unusable(self, item, scan_stamp: float, frame: str):
+        """(code, why) when a stored grid cannot be costed now (missing, another frame, stale), else None."""
+        if item is None:
+            return "missing", "missing"
+        if item[2] and item[2] != frame:
+            return "frame", f"in frame {item[2]!r}, odometry in {frame!r}"
+        age = scan_stamp - item[1]
+        return ("stale", f"{age:.2f} s older than the scan") if age > self.params["prediction_timeout"] else None
+
     def _fresh_grid(self, name: str, scan_stamp: float, frame: str):
         item = self.grids[name]
-        if item is None:
-            return None
-        g, stamp, gframe, _ = item
-        if gframe and gframe != frame:
-            self._warn(f"{name}_frame", f"{self.resolve_topic_name('prediction/' + name)}: grid in frame "
-                                        f"{gframe!r}, odometry in {frame!r}: ignored")
-            return None
-        if scan_stamp - stamp > self.params["prediction_timeout"]:
-            self._warn(f"{name}_stale", f"{self.resolve_topic_name('prediction/' + name)}: grid {scan_stamp - stamp:.2f} s "
-                                        "older than the scan: ignored (planning on observed obstacles)")
-            return None
-        return g
+        bad = self._unusable(item, scan_stamp, frame)
+        if bad is not None and bad[0] != "missing":
+            self._warn(f"{name}_{bad[0]}", f"{self.resolve_topic_name('prediction/' + name)}: grid {bad[1]}: ignored "
+                                           "(planning on observed obstacles)")
+        return None if bad is not None else item[0]
 
     def _steps(self, scan_stamp: float, frame: str):
         """(means, stds, times) of one prediction's steps for ``matched`` timing, or None (module docstring)."""
         if not self.step_names:
             return None
         items = {n: self.grids[n] for names in self.step_names.values() for n in names}
+        bad = next(filter(None, (self._unusable(i, scan_stamp, frame) for i in items.values())), None)
         stamps = {i[1] for i in items.values() if i is not None}
-        why = ("missing" if None in items.values() else "from different predictions" if len(stamps) != 1
-               else f"not in the odometry frame {frame!r}" if any(i[2] and i[2] != frame for i in items.values())
-               else f"{scan_stamp - min(stamps):.2f} s older than the scan"
-               if scan_stamp - min(stamps) > self.params["prediction_timeout"] else None)
+        why = bad[1] if bad is not None else "from different predictions" if len(stamps) != 1 else None
         if why:
             self._warn("steps_incomplete", f"prediction_timing matched: {self.resolve_topic_name('prediction')}/step_"
                                            f"1..{self.params['prediction_steps']} grids {why}; costing with the horizon's grid")

@@ -98,12 +98,11 @@ class PredictorNode(_Node):
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._work, name="sogmp_inference", daemon=True)
         self._worker.start()
-        self.get_logger().info(
-            f"{c['model_type']} from {self.model_path} on {self.device_note}; {c['num_samples']} samples at horizon "
-            f"{c['horizon']} x {c['dt']} s from {c['history']} frames; topics "
-            f"{self.resolve_topic_name('scan')}, {self.resolve_topic_name('odom')} -> "
-            f"{self.resolve_topic_name('prediction/mean')}, {self.resolve_topic_name('prediction/std')}"
-            + (" (+ debug grids)" if c["publish_debug"] else ""))
+        scan, odom, mean, std = (self.resolve_topic_name(t) for t in ("scan", "odom", "prediction/mean", "prediction/std"))
+        topics = f"{scan}, {odom} -> {mean}, {std}"
+        self.get_logger().info(f"{c['model_type']} from {self.model_path} on {self.device_note}; {c['num_samples']} samples "
+                               f"at horizon {c['horizon']} x {c['dt']} s from {c['history']} frames; topics {topics}"
+                               + (" (+ debug grids)" if c["publish_debug"] else ""))
 
     # ------------------------------------------------------------------ input
     def _warn(self, code: str, message: str) -> None:
@@ -201,7 +200,8 @@ class PredictorNode(_Node):
                 send(self.pub_map, obs.local_map[0])
         for k, (pub_m, pub_s) in enumerate(self.pub_steps):   # step k + 1 predicts the scan at stamp + (k + 1) dt
             at_ns = stamp_ns + int(round((k + 1) * c["dt"] * 1e9))          # = info.map_load_time
-            send(pub_m, pred.mean_steps[0, k], at_ns=at_ns), send(pub_s, pred.std_steps[0, k], "std", at_ns)
+            send(pub_m, pred.mean_steps[0, k], at_ns=at_ns)
+            send(pub_s, pred.std_steps[0, k], "std", at_ns)
 
     # ------------------------------------------------------------------ reporting
     def stats(self) -> dict:
