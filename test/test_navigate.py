@@ -119,3 +119,31 @@ def test_cli_prints_the_figures_and_writes_json(tmp_path, capsys):
                                       "--trials", "1"])) == 1
     err = capsys.readouterr().err
     assert "add --navigate" in err and "--trials must be >= 1" in err and "x.pt" in err
+
+
+def _frame(robot_xyth, v, peds, ped_vel):
+    from sogmp_ros.sim.runner import Frame
+    pose = np.asarray(robot_xyth, dtype=np.float64)
+    return Frame(scan=np.zeros(3, np.float32), pose=pose, velocity=np.array([v, 0.0]), stamp=0.0, episode=0, step=0,
+                 pedestrians=np.asarray(peds, dtype=np.float64), ped_velocities=np.asarray(ped_vel, dtype=np.float64),
+                 true_pose=pose, target=np.zeros(2), collided=False)
+
+
+def test_contact_record_tells_who_closed_the_gap_and_from_where():
+    from sogmp_ros.planner.navigate import contact_record
+    # robot at the origin heading +y (pi/2) at 0.2 m/s; pedestrian 0 at (0.5, 0) walking -x at 1.2 m/s towards it,
+    # pedestrian 1 far away. Seen from the robot, (0.5, 0) is 90 deg to the right: bearing -90.
+    before = [_frame((0.0, -0.05 * (9 - k), np.pi / 2), 0.2, [[0.5 + 0.12 * (9 - k), 0.0], [5.0, 5.0]],
+                     [[-1.2, 0.0], [0.0, 0.0]]) for k in range(10)]
+    c = contact_record(before, np.array([0.0, 0.02, np.pi / 2]), fov_deg=270.0)
+    assert c["bearing_deg"] == pytest.approx(-90.0, abs=0.1)
+    assert c["ped_speed"] == pytest.approx(1.2) and c["ped_approach"] == pytest.approx(1.2)   # straight at the robot
+    assert c["robot_speed"] == pytest.approx(0.2) and c["robot_approach"] == pytest.approx(0.0, abs=1e-9)  # moving across
+    assert c["distance"] == pytest.approx(0.5) and c["in_fov"] and c["in_fov_last_s"]
+    # a 180-degree lidar does not see 90 deg to the right (its edge is at -90: just inside), nor anything behind
+    assert contact_record(before, np.array([0.0, 0.02, np.pi / 2]), fov_deg=170.0)["in_fov"] is False
+    # the pedestrian came from behind-right during the last second: out of a 270-degree view at first
+    behind = [_frame((0.0, 0.0, np.pi / 2), 0.0, [[0.3, -1.0 + 0.1 * k], [5.0, 5.0]], [[0.0, 1.0], [0.0, 0.0]])
+              for k in range(10)]
+    c = contact_record(behind, np.array([0.0, 0.0, np.pi / 2]), fov_deg=270.0)
+    assert c["in_fov_last_s"] is False and c["robot_approach"] == 0.0 and c["ped_approach"] > 0

@@ -219,3 +219,16 @@ def test_time_limit_stops_at_a_step_boundary_checkpoints_and_the_card_says_so(ti
     assert again.step == 1
     again.fit()
     assert again.step == 3 and again.stopped_early is None
+
+
+def test_precision_auto_is_bf16_only_where_the_device_runs_it_natively(tiny_dataset, tmp_path, monkeypatch):
+    from sogmp_ros.core import pipeline
+    from sogmp_ros.learn import train as train_mod
+    assert pipeline.resolve_precision("fp32", "cpu") == "fp32" and pipeline.resolve_precision("bf16", "cpu") == "bf16"
+    for native, want in ((False, "fp32"), (True, "bf16")):
+        monkeypatch.setattr(pipeline.torch.cpu, "_is_amx_tile_supported", lambda: native)
+        monkeypatch.setattr(pipeline.torch.cpu, "_is_avx512_bf16_supported", lambda: False)
+        assert pipeline.native_bf16("cpu") is native
+        tr = train_mod.Trainer(cfg(tiny_dataset, tmp_path / f"{want}.ckpt", precision="auto"), progress=False)
+        assert tr.cfg.precision == want                      # what the steps autocast to, and what the card records
+        tr.train_step(np.array([0, 7]))

@@ -84,6 +84,26 @@ def resolve_device(device: str = "auto") -> torch.device:
     return torch.device(device)
 
 
+def native_bf16(device) -> bool:
+    """Whether ``device`` runs bf16 in hardware: CUDA with bf16 support, or a CPU with AMX or AVX-512 BF16.
+    Elsewhere (AVX2-only x86, most ARM boards) torch emulates bf16 convolutions, measured ~20x slower
+    than fp32 on a 2-core AVX2 EPYC (docs/performance.md, session 14)."""
+    device = torch.device(device)
+    if device.type == "cuda":
+        return torch.cuda.is_bf16_supported()
+    cpu = getattr(torch, "cpu", None)
+    probes = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
+    return any(bool(getattr(cpu, n, lambda: False)()) for n in probes)
+
+
+def resolve_precision(precision: str, device) -> str:
+    """``auto`` -> bf16 where the device runs it natively (:func:`native_bf16`), else fp32; other
+    values are returned as given (checked by :func:`autocast_context`)."""
+    if precision != "auto":
+        return precision
+    return "bf16" if native_bf16(device) else "fp32"
+
+
 def autocast_context(device: torch.device, precision: str):
     """bf16 autocast on CPU (AMX), fp16/bf16 autocast on CUDA; fp32 runs plain."""
     if precision == "fp32":

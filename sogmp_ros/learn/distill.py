@@ -22,7 +22,7 @@ import hashlib
 import json
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +30,7 @@ import torch
 
 from ..core.models import (SOGMPStudent, StudentConfig, load_model, num_parameters, save_model, stats_from_logits,
                            student_loss)
-from ..core.pipeline import Predictor, autocast_context
+from ..core.pipeline import Predictor, autocast_context, resolve_precision
 from .train import OBSERVED, Windows
 
 
@@ -51,8 +51,8 @@ class DistillConfig:
     lr_final: float = 1e-5
     weight_decay: float = 0.0
     std_weight: float = 10.0
-    precision: str = "bf16"                      # student training autocast
-    teacher_precision: str = "bf16"              # teacher rollouts (targets)
+    precision: str = "auto"                      # student training autocast (auto: bf16 where native, else fp32)
+    teacher_precision: str = "auto"              # teacher rollouts (targets), likewise
     device: str = "cpu"
     seed: int = 0
     val_every: int = 250
@@ -98,8 +98,10 @@ def teacher_targets(teacher: Predictor, windows: Windows, indices: np.ndarray, h
 
 class Distiller:
     def __init__(self, cfg: DistillConfig, progress: bool = True):
-        self.cfg, self.progress = cfg, progress
         self.device = torch.device(cfg.device)
+        cfg = replace(cfg, precision=resolve_precision(cfg.precision, self.device),
+                      teacher_precision=resolve_precision(cfg.teacher_precision, self.device))
+        self.cfg, self.progress = cfg, progress
         teacher_model, self.teacher_card = load_model(cfg.teacher, expected_type="sogmp++", device=self.device)
         self.teacher = Predictor(teacher_model, device=self.device, precision=cfg.teacher_precision)
         self.train_windows = Windows(cfg.data, "train", weights=cfg.weights)

@@ -35,7 +35,7 @@ import torch
 from ..core.metrics import ssim
 from ..core.models import (BASELINE_TYPES, SOGMP, ModelConfig, baseline_loss, build_model, loss_fn,
                            num_parameters, save_model)
-from ..core.pipeline import Predictor, autocast_context
+from ..core.pipeline import Predictor, autocast_context, resolve_precision
 from ..core.scan import ScanLayout
 from ..data.dataset import DatasetError, WindowIndex, load_dataset
 
@@ -57,7 +57,7 @@ class TrainConfig:
     beta: float = 0.01
     epochs: int = 1
     max_steps: int = 0                           # 0: epochs decide
-    precision: str = "bf16"                      # fp32 | bf16 (CPU autocast) | fp16 (CUDA autocast)
+    precision: str = "auto"                      # auto (bf16 where native, else fp32) | fp32 | bf16 | fp16 (CUDA)
     device: str = "auto"
     seed: int = 0
     val_every: int = 500                         # steps; validation also runs at each epoch end
@@ -171,6 +171,7 @@ class Trainer:
         else:
             dev = cfg.device
         self.device = torch.device(dev)
+        self.cfg = cfg = replace(cfg, precision=resolve_precision(cfg.precision, self.device))  # the card says which
         if self.world > 1 and not torch.distributed.is_initialized():
             torch.distributed.init_process_group("nccl" if self.device.type == "cuda" else "gloo")
         if cfg.batch_size % self.world:

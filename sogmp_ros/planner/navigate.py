@@ -271,6 +271,35 @@ class TrialResult:
     statuses: dict = field(default_factory=dict)
     predictions: int = 0
     collided_with: str = ""               # wall | pedestrian for a collision, else ""
+    contact: dict = field(default_factory=dict)  # a pedestrian collision's geometry (:func:`contact_record`)
+
+
+def contact_record(before: list, after_pose: np.ndarray, fov_deg: float) -> dict:
+    """Who ran into whom, for a pedestrian collision: ``before`` holds the simulator frames of the last
+    second up to the colliding period (oldest first, the last one is the state the colliding command
+    was planned from), ``after_pose`` the robot pose after it. The pedestrian is the one nearest the
+    robot at contact. Speeds in m/s; ``*_approach``: the part of each one's velocity that closes the
+    gap (> 0: moving towards the other); bearings in degrees from the robot's heading (+ left);
+    ``in_fov``: inside the lidar's field of view at contact / at every frame of the last second."""
+    f = before[-1]
+    ped = int(np.argmin(np.hypot(*(f.pedestrians - after_pose[None, :2]).T)))
+
+    def bearing(fr):
+        d = fr.pedestrians[ped] - fr.true_pose[:2]
+        return float(np.degrees(np.arctan2(np.sin(np.arctan2(d[1], d[0]) - fr.true_pose[2]),
+                                           np.cos(np.arctan2(d[1], d[0]) - fr.true_pose[2]))))
+
+    d = f.pedestrians[ped] - f.true_pose[:2]
+    u = d / max(float(np.hypot(*d)), 1e-9)                      # robot -> pedestrian
+    th = f.true_pose[2]
+    v_robot = f.velocity[0] * np.array([np.cos(th), np.sin(th)])
+    v_ped = f.ped_velocities[ped]
+    half = fov_deg / 2.0
+    return {"robot_speed": round(float(f.velocity[0]), 3), "ped_speed": round(float(np.hypot(*v_ped)), 3),
+            "robot_approach": round(float(v_robot @ u), 3), "ped_approach": round(float(-v_ped @ u), 3),
+            "bearing_deg": round(bearing(f), 1), "in_fov": bool(abs(bearing(f)) <= half),
+            "in_fov_last_s": bool(all(abs(bearing(b)) <= half for b in before)),
+            "distance": round(float(np.hypot(*d)), 3)}
 
 
 def pick_goal(scenario, start_xy: np.ndarray, rng: np.random.Generator, goal_distance) -> tuple[np.ndarray, np.ndarray]:
@@ -372,15 +401,19 @@ class TrialRunner:
         for _ in range(self.history):     # stand still while the predictor's window fills
             sim.step()
         ctrl.hold = False
-        length, outcome, steps, hit = 0.0, "timeout", self.max_steps, ""
+        length, outcome, steps, hit, contact = 0.0, "timeout", self.max_steps, "", {}
+        recent = deque(maxlen=10)            # the last second of frames, for contact_record
         for i in range(self.max_steps):
             prev = sim.robot.pose[:2].copy()
             frame = sim.step()
+            recent.append(frame)
             if observer is not None:
                 observer(i, frame, self)
             length += float(np.hypot(*(sim.robot.pose[:2] - prev)))
             if sim.collided:
                 outcome, steps, hit = "collision", i + 1, sim.collided_with
+                if hit == "pedestrian":
+                    contact = contact_record(list(recent), sim.robot.pose, sim.lidar.fov_deg)
                 break
             if np.hypot(*(sim.robot.pose[:2] - goal)) < self.planner_cfg.xy_goal_tolerance:
                 outcome, steps = "success", i + 1
@@ -388,7 +421,7 @@ class TrialRunner:
         t = steps * sim.dt
         return TrialResult(k, outcome == "success", outcome, round(t, 3), round(length, 4),
                            round(length / t if t > 0 else 0.0, 4), start.round(4).tolist(), goal.round(4).tolist(),
-                           dict(ctrl.statuses), runner.calls if runner is not None else 0, hit)
+                           dict(ctrl.statuses), runner.calls if runner is not None else 0, hit, contact)
 
 
 def summarize_trials(cfg: NavigationConfig, results: list[TrialResult], num_peds: int, model_note: str,
