@@ -147,3 +147,65 @@ def test_contact_record_tells_who_closed_the_gap_and_from_where():
               for k in range(10)]
     c = contact_record(behind, np.array([0.0, 0.0, np.pi / 2]), fov_deg=270.0)
     assert c["in_fov_last_s"] is False and c["robot_approach"] == 0.0 and c["ped_approach"] > 0
+
+
+def test_oracle_forks_the_simulator_and_sees_exactly_the_frames_that_follow():
+    """planner/oracle.py: asked from inside a controller (as the loop asks a predictor), the oracle's
+    future scans and odometry poses are the next frames the simulator itself produces when the robot
+    holds its velocity, and asking does not advance or perturb the simulator. Its prediction is those
+    scans in the prediction's frame (Predictor.targets), std 0; ``dwa_p:oracle`` parses, ``dwa:oracle``
+    does not."""
+    from sogmp_ros.core.scan import ScanLayout
+    from sogmp_ros.planner.benchmark import parse_method
+    from sogmp_ros.planner.oracle import OraclePredictor
+    from sogmp_ros.sim.runner import Simulation
+
+    class Constant:                      # a robot at constant velocity; asks the oracle at step 12
+        def __init__(self):
+            self.k, self.seen = 0, None
+
+        def compute(self, pose, velocity, ranges, angles, target):
+            self.k += 1
+            if self.k == 12:
+                before = sim.robot.pose.copy(), sim.crowd.pos.copy()
+                self.seen = oracle.future(3)
+                assert np.array_equal(before[0], sim.robot.pose) and np.array_equal(before[1], sim.crowd.pos)
+            return 0.3, 0.2
+
+    ctrl = Constant()
+    sim = Simulation("lobby", seed=5, num_peds=20, controller=ctrl)
+    oracle = OraclePredictor(sim)
+    sim.reset(episode=1, length=100, start_time=0.0)
+    frames = [sim.step() for _ in range(15)]
+    scans, poses = ctrl.seen
+    assert scans.shape == (3, sim.lidar.num_beams) and poses.shape == (3, 3)
+    for k in range(3):                   # frames[11] is the frame the controller was asked with
+        np.testing.assert_array_equal(scans[k], frames[12 + k].scan.astype(np.float32))
+        np.testing.assert_allclose(poses[k], frames[12 + k].pose, atol=1e-6)
+    assert not np.allclose(scans[0], scans[2])          # the scene moved: the oracle is not a copy of now
+
+    lid = sim.lidar
+    layout = ScanLayout.from_fields(lid.angle_min, lid.angle_increment, lid.num_beams, lid.range_min, lid.range_max)
+    win = frames[-10:]
+    r = torch.from_numpy(np.stack([f.scan for f in win]).astype(np.float32))[None]
+    p = torch.from_numpy(np.stack([f.pose for f in win]).astype(np.float32))[None]
+    v = torch.from_numpy(np.stack([f.velocity for f in win]).astype(np.float32))[None]
+    pred = oracle.predict(r, layout, p, v, horizon=3, return_steps=True)
+    fut_scans, fut_poses = oracle.future(3)
+    truth = oracle.base.targets(torch.from_numpy(fut_scans)[None], layout, torch.from_numpy(fut_poses)[None],
+                                pred.observation.reference)
+    assert torch.equal(pred.mean_steps, truth.float()) and torch.equal(pred.mean, truth[:, -1].float())
+    assert float(pred.mean.sum()) > 10 and float(pred.std.abs().sum()) == 0.0
+    assert parse_method("dwa_p:oracle").trivial == "oracle"
+    with pytest.raises(ValueError, match="uses no predictor"):
+        parse_method("dwa:oracle")
+
+
+def test_oracle_cell_runs_a_trial_with_the_simulators_future():
+    from sogmp_ros.planner.navigate import TrialRunner
+
+    cfg = NavigationConfig(**{**SMALL, "trials": 1}, mode="dwa_p", trivial="oracle", predict_every=2)
+    cell = TrialRunner(cfg)
+    assert cell.model_note.startswith("oracle")
+    res = cell.run(0)
+    assert res.predictions > 5 and res.outcome in ("success", "collision", "timeout")

@@ -8,13 +8,18 @@
 #     D=/work/data OUT=/work/ckpt/s12 bash deploy/cpu/train_sogmp_pp_stage.sh                  (session 12)
 #     D=/work/data OUT=/work/ckpt/s13 STEPS=4500 LIMIT=5100 LR=1.5e-4 SEED=31 FT_SEED=32 \
 #         bash deploy/cpu/train_sogmp_pp_stage.sh                                            (session 13)
+#     D=/work/data OUT=/work/ckpt/s15 STEPS=1100 LIMIT=4300 LR=6e-5 SEED=51 FT_STEPS=0 \
+#         bash deploy/cpu/train_sogmp_pp_stage.sh                                            (session 15)
+# FT_STEPS=0 skips the fine-tune and its replay. PREC (default auto) is --precision of both stages: auto trains in
+# bf16 only on a CPU that runs it natively (AMX / AVX-512 BF16), else fp32 (session 14: bf16 on an AVX2-only CPU is
+# many times slower than fp32).
 # D holds the datasets; a missing one is generated with the committed command (docs/results.md, sessions 3-5).
 set -u
 D=${D:-/work/data}
 OUT=${OUT:-/work/ckpt/s12}
 STEPS=${STEPS:-5500}; LIMIT=${LIMIT:-6300}; FT_STEPS=${FT_STEPS:-500}; FT_LIMIT=${FT_LIMIT:-900}
 # Peak learning rate and seeds of the generic stage and the fine-tune (session 12: 3e-4, 23, 24).
-LR=${LR:-3e-4}; SEED=${SEED:-23}; FT_SEED=${FT_SEED:-24}
+LR=${LR:-3e-4}; SEED=${SEED:-23}; FT_SEED=${FT_SEED:-24}; PREC=${PREC:-auto}
 mkdir -p "$OUT"
 SOGMP="python -m sogmp_ros.cli.main"
 export PYTHONUNBUFFERED=1
@@ -32,15 +37,19 @@ log "generic stage: $STEPS steps, limit $LIMIT s"
 $SOGMP train --model sogmp++ --skip --init models/sogmp_pp.pt --data $D/office_legs --weight 2 --data $D/lobby_dark --weight 1 \
     --data $D/outdoor_dark --weight 0.5 --data $D/sim_urg --weight 1 --data $D/lobby --weight 0.5 --val $D/office_legs \
     --steps $STEPS --batch-size 16 --lr $LR --lr-final 1e-5 --seed $SEED --val-every 1000 --val-windows 256 --ckpt-every 250 \
-    --time-limit $LIMIT --threads 2 --no-progress --out $OUT/generic.ckpt --export $OUT/sogmp_pp.pt > $OUT/train.log 2>&1
+    --time-limit $LIMIT --precision $PREC --threads 2 --no-progress --out $OUT/generic.ckpt --export $OUT/sogmp_pp.pt > $OUT/train.log 2>&1
 log "generic stage rc $?: $(tail -n 2 $OUT/train.log | tr '\n' ' ')"
 
+MODELS=$OUT/sogmp_pp.pt
+if [ "$FT_STEPS" -gt 0 ]; then
 $SOGMP train --model sogmp++ --skip --init $OUT/sogmp_pp.pt --data $D/mines2 --weight 1 --data $D/sim_urg --weight 1 \
     --val $D/sim_urg --steps $FT_STEPS --batch-size 16 --lr 2e-4 --lr-final 1e-5 --seed $FT_SEED --val-every 250 --val-windows 256 \
-    --time-limit $FT_LIMIT --threads 2 --no-progress --out $OUT/mines.ckpt --export $OUT/sogmp_pp_mines.pt > $OUT/ft.log 2>&1
+    --time-limit $FT_LIMIT --precision $PREC --threads 2 --no-progress --out $OUT/mines.ckpt --export $OUT/sogmp_pp_mines.pt > $OUT/ft.log 2>&1
 log "fine-tune rc $?: $(tail -n 2 $OUT/ft.log | tr '\n' ' ')"
+MODELS="$MODELS $OUT/sogmp_pp_mines.pt"
+fi
 
-for m in $OUT/sogmp_pp.pt $OUT/sogmp_pp_mines.pt; do
+for m in $MODELS; do
     $SOGMP replay data/real/mines_exp1.bag --scan-topic /scan --odom-topic /odom --model $m --samples 8 --horizon 6 \
         --every 10 --seed 0 --no-progress --out $OUT/replay_mines1_$(basename $m .pt) > $OUT/replay.log 2>&1
     log "replay $m rc $?"

@@ -20,6 +20,7 @@ import torch
 from scipy.optimize import linear_sum_assignment
 
 from sogmp_ros.core import metrics as M
+from sogmp_ros.core.pipeline import resolve_precision
 from sogmp_ros.core.scan import ScanLayout
 from sogmp_ros.data.dataset import load_dataset
 from sogmp_ros.learn.evaluate import OBSERVED, _score_pairs, resolve, select_windows
@@ -48,7 +49,8 @@ S = int(sys.argv[5]) if len(sys.argv) > 5 else 16
 d = load_dataset(data_dir)
 win, idx = select_windows(d, "test", OBSERVED + H, W, data_dir)
 layout = ScanLayout.from_meta(d.meta)
-contenders = [resolve(model, precision="bf16", engine="auto"), resolve("last-frame")]
+PREC = resolve_precision("auto", "cpu")  # bf16 only where the CPU runs it natively (AMX / AVX-512 BF16)
+contenders = [resolve(model, precision=PREC, engine="auto"), resolve("last-frame")]
 rows = {c.name: np.zeros((H, 7)) for c in contenders}  # per h: ospa, loc, card, n_pred, n_true, ospa + n_true at eps 2.5
 n = 0
 for s in range(0, len(idx), 8):
@@ -60,7 +62,7 @@ for s in range(0, len(idx), 8):
                 X2, Y2 = M.extract_targets(mean[i], eps=2.5), M.extract_targets(truth[i], eps=2.5)
                 rows[c.name][h - 1] += (*parts(X, Y), len(X), len(Y), parts(X2, Y2)[0], len(Y2))
     n += len(idx[s:s + 8])
-print(f"{n} windows of {data_dir} (test split), {S} samples, shared frames, bf16")
+print(f"{n} windows of {data_dir} (test split), {S} samples, shared frames, {PREC}")
 print("| contender | h | OSPA | localisation term | cardinality term | objects predicted | objects true"
       " | OSPA, eps 2.5 | objects true, eps 2.5 |")
 print("|---|---|---|---|---|---|---|---|---|")

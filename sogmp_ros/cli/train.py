@@ -41,7 +41,7 @@ def add_arguments(p):
     p.add_argument("--weight-decay", type=float, default=1e-3)
     p.add_argument("--precision", default="auto", choices=["auto", "fp32", "bf16", "fp16"],
                    help="autocast precision: auto (default) = bf16 where the device runs it natively (CUDA, a CPU with "
-                        "AMX or AVX-512 BF16), else fp32; an AVX2-only CPU emulates bf16, ~20x slower")
+                        "AMX or AVX-512 BF16), else fp32; an AVX2-only CPU emulates bf16, about 5x slower per step")
     p.add_argument("--device", default="auto")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--val-every", type=int, default=500)

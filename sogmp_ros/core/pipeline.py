@@ -86,8 +86,8 @@ def resolve_device(device: str = "auto") -> torch.device:
 
 def native_bf16(device) -> bool:
     """Whether ``device`` runs bf16 in hardware: CUDA with bf16 support, or a CPU with AMX or AVX-512 BF16.
-    Elsewhere (AVX2-only x86, most ARM boards) torch emulates bf16 convolutions, measured ~20x slower
-    than fp32 on a 2-core AVX2 EPYC (docs/performance.md, session 14)."""
+    Elsewhere (AVX2-only x86, most ARM boards) torch emulates bf16 convolutions: a SOGMP++ training step
+    took 5.3x as long as in fp32 on a 2-core AVX2 EPYC (docs/performance.md, session 15)."""
     device = torch.device(device)
     if device.type == "cuda":
         return torch.cuda.is_bf16_supported()

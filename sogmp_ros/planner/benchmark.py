@@ -8,7 +8,8 @@ The paper's Table 2 (``sogmp sim --navigate``, see navigate.py for one trial)::
 Methods (``--methods M [M ...]``): a costmap mode ``dwa``, ``dwa_p`` or ``dwa_pu`` (the predictor
 is ``--model`` or the packaged sogmp model, as with ``--mode``), or ``MODE:PREDICTOR`` with
 PREDICTOR one of ``last-frame`` (the compensated newest observed grid as the mean, std 0;
-``local-map`` / ``last-or-map`` work too), ``student`` (the packaged distilled student,
+``local-map`` / ``last-or-map`` work too), ``oracle`` (the simulator's own future, planner/oracle.py:
+what a perfect predictor would give), ``student`` (the packaged distilled student,
 models/sogmp_student.pt), a packaged model name (``sogmp``, ``sogmp++``, ...) or a model file.
 ``--densities K [K ...]`` runs every method at each crowd size (``--peds K`` stays the one-density
 form; ``--peds`` is also the data generator's flag and takes one value).
@@ -62,9 +63,10 @@ def parse_method(text: str, default_model: str | None = None) -> Method:
     predictor, a predictor on ``dwa`` or a missing model file."""
     from ..core.pipeline import TRIVIAL_GRIDS
     from ..paths import MODEL_FILES, packaged_model
+    from .oracle import ORACLES
 
     mode, colon, name = text.partition(":")
-    names = ", ".join([*TRIVIAL_GRIDS, *PACKAGED_PREDICTORS, *MODEL_FILES])
+    names = ", ".join([*TRIVIAL_GRIDS, *ORACLES, *PACKAGED_PREDICTORS, *MODEL_FILES])
     if mode not in MODES:
         raise ValueError(f"unknown method {text!r}: expected {', '.join(MODES)} or MODE:PREDICTOR "
                          f"(PREDICTOR: {names} or a model file)")
@@ -72,7 +74,7 @@ def parse_method(text: str, default_model: str | None = None) -> Method:
         return Method(text, mode, model_path=default_model if MODES[mode] else None)
     if not MODES[mode]:
         raise ValueError(f"method {text!r}: mode {mode} uses no predictor")
-    if name in TRIVIAL_GRIDS:
+    if name in TRIVIAL_GRIDS or name in ORACLES:
         return Method(text, mode, trivial=name)
     model_type = PACKAGED_PREDICTORS.get(name, name)
     path = packaged_model(model_type) if model_type in MODEL_FILES else Path(name)

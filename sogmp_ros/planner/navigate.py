@@ -252,7 +252,7 @@ class NavigationConfig:
     horizon: int = 6                      # prediction steps (0.6 s, the paper's setting)
     prediction_timeout: float = 1.0       # s, older grids are ignored
     model_path: str | None = None
-    trivial: str | None = None            # a trivial predictor (TrivialPredictor) instead of a model
+    trivial: str | None = None            # a trivial predictor (TrivialPredictor) or "oracle" instead of a model
     device: str = "cpu"
     precision: str = "fp32"               # fp32 | bf16 (CPU with AMX: ~1.6x faster here)
     engine: str = "auto"                  # the node's engine parameter (core/engines.py)
@@ -332,6 +332,10 @@ def check_config(cfg: NavigationConfig) -> None:
 def make_predictor(cfg: NavigationConfig, log=print):
     """The predictor a cell's config names -> (predictor, description): ``cfg.trivial`` (a
     :class:`TrivialPredictor`) or the model file ``cfg.model_path`` (:func:`load_predictor`)."""
+    from .oracle import ORACLE_NOTE, ORACLES
+
+    if cfg.trivial in ORACLES:       # built by TrialRunner on its own simulator
+        return None, ORACLE_NOTE
     if cfg.trivial:
         return TrivialPredictor(cfg.trivial, device=cfg.device), f"trivial ({cfg.trivial})"
     pred, note = load_predictor(cfg.model_path, cfg.device, log=log, precision=cfg.precision, engine=cfg.engine)
@@ -361,7 +365,11 @@ class TrialRunner:
                                         lid.range_max)
         self.runner, self.model_note, self.history = None, "none (mode dwa)", 10
         if MODES[cfg.mode]:
-            if predictor is None:
+            from .oracle import ORACLE_NOTE, ORACLES, OraclePredictor
+
+            if cfg.trivial in ORACLES:
+                predictor, self.model_note = OraclePredictor(sim, device=cfg.device), ORACLE_NOTE
+            elif predictor is None:
                 predictor, self.model_note = make_predictor(cfg, log)
             else:
                 self.model_note = f"given ({type(predictor).__name__})"
@@ -494,7 +502,7 @@ def add_navigate_arguments(g) -> None:
                         "uncertainty; default)")
     g.add_argument("--methods", nargs="+", action="extend", default=None, metavar="M",
                    help="benchmark several methods on the same trials (instead of --mode): dwa, dwa_p, dwa_pu "
-                        "or MODE:PREDICTOR, PREDICTOR = last-frame, student, a packaged model name or a model "
+                        "or MODE:PREDICTOR, PREDICTOR = last-frame, oracle (the simulator's future), student, a packaged model name or a model "
                         "file; prints a table with Wilson intervals and McNemar tests")
     g.add_argument("--densities", type=int, nargs="+", action="extend", default=None, metavar="K",
                    help="crowd sizes to benchmark, each on the same trials (instead of --peds K)")
