@@ -212,17 +212,21 @@ def test_trainer_loss_learning_init_and_refusals(tiny_dataset, tmp_path, narrow)
 
 @pytest.mark.parametrize("kind,steps", [("convlstm", 2), ("deeptracking", 2), ("phydnet", 1)])
 def test_sogmp_train_smoke(kind, steps, tiny_dataset, tmp_path):  # noqa: F811
-    """`sogmp train --model KIND` trains the default network a step or two and exports a loadable file."""
+    """`sogmp train --model KIND` trains the default network a step or two and exports a loadable file, at the
+    default precision (auto: bf16 on a CPU with AMX / AVX-512 BF16, fp32 on an AVX2-only one, where emulated bf16
+    made the full-size PhyDNet step take minutes)."""
+    from sogmp_ros.core.pipeline import resolve_precision
     from sogmp_ros.cli.main import main
     out, exp = tmp_path / "b.ckpt", tmp_path / "b.pt"
     rc = main(["train", "--data", str(tiny_dataset), "--model", kind, "--out", str(out), "--steps", str(steps),
-               "--batch-size", "1", "--precision", "bf16", "--device", "cpu", "--val-every", "0",
+               "--batch-size", "1", "--device", "cpu", "--val-every", "0",
                "--no-progress", "--export", str(exp)])
     assert rc == 0
     assert torch.load(out, weights_only=False)["step"] == steps
     model, card = load_model(exp, expected_type=kind)
     assert num_parameters(model) == BASELINE_PARAMETER_COUNTS[kind]
     assert card["training"]["steps"] == steps and card["training"]["windows_seen"] == steps
+    assert card["training"]["precision"] == resolve_precision("auto", "cpu")
     assert isinstance(model, {"convlstm": ConvLSTMBaseline, "phydnet": PhyDNetBaseline}.get(kind, type(model)))
     if kind == "phydnet":
         assert "moment" in card["training"]["loss"] and isinstance(model.cfg, PhyDNetConfig)
