@@ -191,6 +191,8 @@ def test_oracle_forks_the_simulator_and_sees_exactly_the_frames_that_follow():
     p = torch.from_numpy(np.stack([f.pose for f in win]).astype(np.float32))[None]
     v = torch.from_numpy(np.stack([f.velocity for f in win]).astype(np.float32))[None]
     pred = oracle.predict(r, layout, p, v, horizon=3, return_steps=True)
+    # its frame is the one the shared pipeline predicts in (the oracle skips only gridding the window)
+    torch.testing.assert_close(pred.observation.reference, oracle.base.observe(r, layout, p, v, 3).reference)
     fut_scans, fut_poses = oracle.future(3)
     truth = oracle.base.targets(torch.from_numpy(fut_scans)[None], layout, torch.from_numpy(fut_poses)[None],
                                 pred.observation.reference)

@@ -15,7 +15,7 @@ counts.
 """
 import json
 import sys
-from dataclasses import asdict, fields
+from dataclasses import fields
 
 import numpy as np
 import torch

@@ -17,7 +17,6 @@ import sys
 
 import numpy as np
 import torch
-from scipy.optimize import linear_sum_assignment
 
 from sogmp_ros.core import metrics as M
 from sogmp_ros.core.pipeline import resolve_precision
@@ -29,17 +28,12 @@ C = 10.0
 
 
 def parts(X, Y):
-    """OSPA (p = 1, c = 10) between point sets -> (total, localisation term, cardinality term)."""
+    """OSPA (p = 1, c = 10) between point sets -> (total, localisation term, cardinality term). With p = 1 the
+    total (core.metrics.ospa_sets) is the sum of the two terms, and the cardinality term is c |m - n| / max(m, n)."""
     m, n = len(X), len(Y)
-    if m == 0 and n == 0:
-        return 0.0, 0.0, 0.0
-    if m == 0 or n == 0:
-        return C, 0.0, C
-    d = np.minimum(np.linalg.norm(X[:, None] - Y[None], axis=-1), C)
-    r, c = linear_sum_assignment(d)
-    big = max(m, n)
-    loc, card = d[r, c].sum() / big, C * (big - min(m, n)) / big
-    return loc + card, loc, card
+    total = M.ospa_sets(X, Y, c=C)
+    card = C * abs(m - n) / max(m, n) if max(m, n) else 0.0
+    return total, total - card, card
 
 
 data_dir, model = sys.argv[1], sys.argv[2]

@@ -103,6 +103,21 @@ def load_predictor(model_path=None, device: str = "cpu", log=print, precision: s
     return Predictor(model, device=device, precision=precision, engine=engine), str(model_path)
 
 
+def settings_only_predictor(history: int = 10, device: str = "cpu"):
+    """A :class:`~sogmp_ros.core.pipeline.Predictor` over a weightless module that carries only the
+    observation settings (history, compensation, no map): the shared pipeline of the predictors in the
+    loop that are not networks (:class:`TrivialPredictor`, planner/oracle.py)."""
+    from types import SimpleNamespace
+
+    import torch
+
+    from ..core.pipeline import Predictor
+
+    model = torch.nn.Module()
+    model.cfg = SimpleNamespace(history=history, use_map=False, compensate=True)
+    return Predictor(model, device=device)
+
+
 class TrivialPredictor:
     """A trivial predictor with the :class:`~sogmp_ros.core.pipeline.Predictor` API the loop uses
     (``predict``, ``grid``, ``model.cfg.history``): ``last-frame`` takes the newest observed grid,
@@ -110,20 +125,13 @@ class TrivialPredictor:
     with std 0 (``local-map`` / ``last-or-map``: see :func:`~sogmp_ros.core.pipeline.trivial_grid`)."""
 
     def __init__(self, name: str = "last-frame", history: int = 10, device: str = "cpu"):
-        from types import SimpleNamespace
-
-        import torch
-
-        from ..core.pipeline import TRIVIAL_GRIDS, Predictor
+        from ..core.pipeline import TRIVIAL_GRIDS
 
         if name not in TRIVIAL_GRIDS:
             raise ValueError(f"unknown trivial predictor {name!r}: expected one of {', '.join(TRIVIAL_GRIDS)}")
         self.name = name
-        self.model = torch.nn.Module()   # no weights: carries the observation settings only
-        self.model.cfg = SimpleNamespace(history=history, use_map=False, compensate=True)
-        self.base = Predictor(self.model, device=device)
-        self.grid = self.base.grid
-        self.dt = self.base.dt
+        self.base = settings_only_predictor(history, device)
+        self.model, self.grid, self.dt = self.base.model, self.base.grid, self.base.dt
 
     def predict(self, ranges, layout, poses, velocities, horizon: int = 6, num_samples: int = 8, generator=None,
                 return_steps: bool = False):
@@ -284,10 +292,11 @@ def contact_record(before: list, after_pose: np.ndarray, fov_deg: float) -> dict
     f = before[-1]
     ped = int(np.argmin(np.hypot(*(f.pedestrians - after_pose[None, :2]).T)))
 
+    from ..sim.robot import wrap_angle
+
     def bearing(fr):
         d = fr.pedestrians[ped] - fr.true_pose[:2]
-        return float(np.degrees(np.arctan2(np.sin(np.arctan2(d[1], d[0]) - fr.true_pose[2]),
-                                           np.cos(np.arctan2(d[1], d[0]) - fr.true_pose[2]))))
+        return float(np.degrees(wrap_angle(np.arctan2(d[1], d[0]) - fr.true_pose[2])))
 
     d = f.pedestrians[ped] - f.true_pose[:2]
     u = d / max(float(np.hypot(*d)), 1e-9)                      # robot -> pedestrian

@@ -16,8 +16,6 @@ It is a benchmark instrument only: it needs the simulator, so it exists in ``sog
 from __future__ import annotations
 
 import copy
-from types import SimpleNamespace
-
 import numpy as np
 
 ORACLES = ("oracle",)
@@ -29,15 +27,11 @@ class OraclePredictor:
     API the loop uses (``predict``, ``grid``, ``dt``, ``model.cfg.history``)."""
 
     def __init__(self, sim, history: int = 10, device: str = "cpu"):
-        import torch
-
-        from ..core.pipeline import Predictor
+        from .navigate import settings_only_predictor
 
         self.sim = sim
-        self.model = torch.nn.Module()   # no weights: carries the observation settings only
-        self.model.cfg = SimpleNamespace(history=history, use_map=False, compensate=True)
-        self.base = Predictor(self.model, device=device)
-        self.grid, self.dt = self.base.grid, self.base.dt
+        self.base = settings_only_predictor(history, device)
+        self.model, self.grid, self.dt = self.base.model, self.base.grid, self.base.dt
 
     def future(self, horizon: int) -> tuple[np.ndarray, np.ndarray]:
         """Scans [F, N] and odometry poses [F, 3] of the next ``horizon`` periods, robot at constant
@@ -59,15 +53,20 @@ class OraclePredictor:
                 return_steps: bool = False):
         import torch
 
-        from ..core.pipeline import Prediction
+        from ..core.motion import predict_pose
+        from ..core.pipeline import Observation, Prediction
 
         if ranges.shape[0] != 1:
             raise ValueError("the oracle predicts for the one simulator it forks (batch 1)")
-        obs = self.base.observe(ranges, layout, poses, velocities, horizon)
+        # the frame of the prediction: the newest pose moved on at its velocity (what observe() computes,
+        # without gridding the window, which the oracle does not read)
+        poses, velocities = poses.to(torch.float32), velocities.to(torch.float32)
+        reference = predict_pose(poses[:, -1], velocities[:, -1], horizon, self.dt)         # [1, 3]
         scans, fposes = self.future(horizon)
         truth = self.base.targets(torch.from_numpy(scans)[None], layout, torch.from_numpy(fposes)[None],
-                                  obs.reference).float()                             # [1, F, X, Y]
+                                  reference).float()                                       # [1, F, X, Y]
         mean = truth[:, -1]
+        obs = Observation(grids=truth[:, :0], local_map=None, reference=reference)  # no observed window
         return Prediction(samples=mean[:, None], mean=mean, std=torch.zeros_like(mean), observation=obs,
                           mean_steps=truth if return_steps else None,
                           std_steps=torch.zeros_like(truth) if return_steps else None)
