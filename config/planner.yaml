@@ -57,3 +57,5 @@ sogmp_planner:
     prediction_timing: "horizon"  # horizon (the paper's: every trajectory pose meets the t + 0.6 s grids) |
                               # matched (each pose meets the prediction step of its time; needs the
                               # predictor's per-step topics, publish_steps: true)
+    prediction_reject_time: 0.0   # s, with "matched": poses up to this far ahead that fall inside the footprint
+                              # of an obstacle predicted for their time are inadmissible, like observed ones (0 = off)

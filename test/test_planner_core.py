@@ -255,6 +255,52 @@ def test_dwa_scores_each_pose_at_the_time_it_is_reached():
     assert now.terms["obstacle"][straight(now)] > 0 and later.terms["obstacle"][straight(later)] == 0
 
 
+def test_reject_time_makes_poses_inadmissible_only_inside_the_footprint_predicted_for_their_time():
+    # the same crossing person as above: disc of 0.2 m at (2.0, -1.2 + 0.3 k) at stamp + 0.1 k, k = 1..6
+    pose, stamp = [0.0, 0.0, 0.0], 10.0
+    ys = -1.2 + 0.3 * np.arange(1, 7)
+    steps = [blob_grids((2.0, y), 0.2) for y in ys]
+    means, stds = [m for m, _ in steps], [s for _, s in steps]
+    times = stamp + 0.1 * np.arange(1, 7)
+    cfg = CostmapConfig(prediction_timing="matched", prediction_reject_time=0.3)        # steps 1..3 reject
+    cm = CostmapBuilder(cfg, "dwa_p").build(pose, None, None, means[-1], stds[-1], steps=(means, stds, times))
+    assert cm.timed_block.shape == (3, 160, 160)
+    # the mask of step k: cells within robot_radius 0.3 of the disc's cells, i.e. within ~0.5 m of its centre
+    for k in range(3):
+        assert cm.timed_block[k][cm.world_to_index(2.0, ys[k] + 0.45)[:2]]
+        assert not cm.timed_block[k][cm.world_to_index(2.0, ys[k] + 0.6)[:2]]
+    # a pose 0.45 m behind the step-1 centre at t + 0.1 s is rejected; the same place 0.2 s later is not
+    # (the person has moved on by 0.6 m); step 2's position rejects at t + 0.24 s, within half a step of its stamp
+    x = np.full((1, 4), 2.0)
+    y = np.array([[ys[0] - 0.45, ys[0] - 0.45, ys[1] - 0.45, ys[1] - 0.45]])
+    got = cm.trajectory_cost(x, y, [stamp + 0.1, stamp + 0.3, stamp + 0.24, stamp + 0.26])
+    assert got[0, 0] == INSCRIBED and got[0, 1] < INSCRIBED
+    assert got[0, 2] == INSCRIBED and got[0, 3] < INSCRIBED          # 0.26 s is nearer step 3 (stamp + 0.3)
+    # steps beyond the reject time (4..6) and poses beyond the horizon never reject: only the Gaussian costs
+    far = cm.trajectory_cost(np.full((1, 2), 2.0), np.array([[ys[4], ys[5]]]), [stamp + 0.5, stamp + 1.5])
+    assert far.tolist() == [[200, 200]]
+    # the planner: a 0.5 m/s robot whose straight trajectory meets the step-2 person at t + 0.2 s loses it
+    pcfg = DWAConfig(max_vel_x=0.5, min_vel_x=0.5, vx_samples=1, vtheta_samples=5)
+    block = [blob_grids((0.1, 0.0), 0.1)[0] if k == 1 else blob_grids((9.0, 9.0), 0.1)[0] for k in range(6)]
+    zero = to_grid_message(np.zeros((64, 64)), [0.0, 0.0, 0.0], encoding="std")
+    rej = CostmapBuilder(CostmapConfig(prediction_timing="matched", prediction_reject_time=0.6), "dwa_p").build(
+        [0.0, 0.0, 0.0], None, None, block[-1], zero, steps=(block, [zero] * 6, 0.1 * np.arange(1, 7)))
+    soft = CostmapBuilder(CostmapConfig(prediction_timing="matched"), "dwa_p").build(
+        [0.0, 0.0, 0.0], None, None, block[-1], zero, steps=(block, [zero] * 6, 0.1 * np.arange(1, 7)))
+    assert soft.timed_block is None and DWAPlanner(pcfg).plan([0, 0, 0], [0.5, 0.0], soft, [4.0, 0.0], 0.0).admissible.all()
+    res = DWAPlanner(pcfg).plan([0, 0, 0], [0.5, 0.0], rej, [4.0, 0.0], 0.0)
+    assert not res.admissible.all()
+    assert not res.admissible[np.flatnonzero(res.samples[:, 1] == 0.0)[0]]      # straight ahead: rejected
+    # 5 s later the same costmap's steps lie in the past: nothing is rejected
+    assert DWAPlanner(pcfg).plan([0, 0, 0], [0.5, 0.0], rej, [4.0, 0.0], 5.0).admissible.all()
+    # off by default; needs matched timing; negative is an error
+    assert CostmapConfig().prediction_reject_time == 0.0
+    with pytest.raises(ValueError, match="needs prediction_timing: matched"):
+        CostmapConfig(prediction_reject_time=0.6)
+    with pytest.raises(ValueError, match="prediction_reject_time"):
+        CostmapConfig(prediction_timing="matched", prediction_reject_time=-1.0)
+
+
 # ------------------------------------------------------------------------------------------ DWA behaviour
 def test_reaches_a_goal_around_a_static_wall():
     seg = wall(2.0, -1.5, 2.0, 1.5)                 # 3 m wall across the straight line to the goal

@@ -46,6 +46,8 @@ _DESCRIPTIONS = {
     "prediction_timing": "horizon (the paper's: every trajectory pose meets the t + horizon grids) | matched "
                          "(each pose meets the step of its time; the node reads prediction/step_<k>/*: the predictor's "
                          "publish_steps)",
+    "prediction_reject_time": "with matched timing: trajectory poses up to this far ahead (s) inside the footprint of "
+                              "an obstacle predicted for their time are inadmissible (0 = off, the paper's layers)",
 }
 _CHOICES = {"obstacle_score": "mean, max", "prediction_timing": "horizon, matched"}
 

@@ -54,6 +54,15 @@ Prediction / uncertainty layers (Gaussian, below lethal)
     stays the horizon's. It needs every step's grids: the navigation simulator has them, the ROS
     topics carry only the horizon's.
 
+    ``prediction_reject_time`` r > 0 (ours; 0 = off; needs ``matched``): a predicted obstacle also makes
+    poses inadmissible, but only at its own time. For each prediction step k with k dt <= r, the cells
+    within ``robot_radius`` of a cell predicted occupied at step k (p > ``prediction_threshold``, after
+    ``prediction_clearance``) form a footprint mask, and a trajectory pose whose time is within dt / 2 of
+    step k's stamp costs INSCRIBED (253) there, so dwa.py rejects it. A pose later than r, or between
+    steps, is never rejected by a prediction. The planner then keeps out of where a person will be
+    when it would be there, and, when every trajectory meets one, stops (dwa.py's recovery turns in
+    place) instead of driving into them. Uncertainty never rejects.
+
 Layers combine by the cell-wise maximum. Modes (``MODES``): ``dwa`` observed only, ``dwa_p`` +
 prediction, ``dwa_pu`` + prediction + uncertainty; nothing else differs between them.
 """
@@ -103,6 +112,8 @@ class CostmapConfig:
                                           # no Gaussian (the observed layer already costs them); 0 = off
     prediction_timing: str = "horizon"    # horizon (the paper's) | matched: each trajectory pose costed by the
                                           # prediction step of its time (module docstring)
+    prediction_reject_time: float = 0.0   # s: with matched timing, poses up to this far ahead are inadmissible
+                                          # inside the footprint of an obstacle predicted for their time; 0 = off
 
     def __post_init__(self):
         if self.prediction_timing not in TIMINGS:
@@ -123,6 +134,11 @@ class CostmapConfig:
             raise ValueError("costmap gaussian_covariance must be > 0 and cost_scaling_factor >= 0")
         if self.prediction_clearance < 0:
             raise ValueError(f"prediction_clearance must be >= 0 m, got {self.prediction_clearance}")
+        if self.prediction_reject_time < 0:
+            raise ValueError(f"prediction_reject_time must be >= 0 s, got {self.prediction_reject_time}")
+        if self.prediction_reject_time > 0 and self.prediction_timing != "matched":
+            raise ValueError("prediction_reject_time > 0 rejects poses by the prediction step of their time: it needs "
+                             f"prediction_timing: matched (got {self.prediction_timing!r})")
         if not 0 <= self.gaussian_amplitude <= MAX_NON_OBSTACLE:
             raise ValueError(f"gaussian_amplitude must be in 0..{MAX_NON_OBSTACLE} (below inscribed/lethal), "
                              f"got {self.gaussian_amplitude}")
@@ -147,6 +163,9 @@ class Costmap:
     layers: dict = field(default_factory=dict)   # name -> uint8 [n, n]
     timed: np.ndarray | None = None       # uint8 [K, n, n]: prediction (+ uncertainty) cost of step k (``matched``)
     timed_stamps: np.ndarray | None = None  # [K] s: the time each timed layer predicts
+    timed_block: np.ndarray | None = None  # bool [R, n, n]: footprint of the obstacles predicted at step r
+                                          # (``prediction_reject_time``), for poses within half a step of
+                                          # ``timed_stamps[r]``
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -184,6 +203,16 @@ class Costmap:
         step = np.broadcast_to(step, i.shape)
         out = np.zeros(i.shape, dtype=np.int16)
         out[inside] = self.timed[step[inside], i[inside], j[inside]]
+        if self.timed_block is not None and len(self.timed_block):
+            half = 0.5 * (float(np.diff(self.timed_stamps).min()) if len(self.timed_stamps) > 1 else 0.1) + 1e-6
+            tb = np.asarray(t, np.float64)
+            near = np.abs(tb[:, None] - self.timed_stamps[None, :len(self.timed_block)])          # [T, R]
+            k = near.argmin(axis=1)
+            on = np.broadcast_to(near[np.arange(len(tb)), k] <= half, i.shape) & inside
+            k = np.broadcast_to(k, i.shape)
+            hit = np.zeros(i.shape, dtype=bool)
+            hit[on] = self.timed_block[k[on], i[on], j[on]]
+            out = np.where(hit, INSCRIBED, out)
         return np.maximum(self.lookup(x, y, layer="observed"), out)
 
     def to_grid_message(self) -> GridMessage:
@@ -241,6 +270,13 @@ def gaussian_layer(occupied: np.ndarray, resolution: float, cfg: CostmapConfig) 
     return np.rint(cost).astype(np.uint8)
 
 
+def footprint(occupied: np.ndarray, resolution: float, radius: float) -> np.ndarray:
+    """Cells whose centre is within ``radius`` of an occupied cell centre (bool [n, n], one EDT)."""
+    if not occupied.any():
+        return np.zeros(occupied.shape, dtype=bool)
+    return ndimage.distance_transform_edt(~occupied) * resolution <= radius + 1e-9
+
+
 class CostmapBuilder:
     """Builds the rolling costmap for one planner mode (module docstring)."""
 
@@ -284,11 +320,12 @@ class CostmapBuilder:
         if cfg.prediction_clearance > 0 and d_obs is not None and want:
             near = d_obs <= cfg.prediction_clearance + 1e-9
         centers = []                                    # the cell centres, computed once when a grid needs them
-        done = {}                                       # (id(grid), enc, thr) -> layer: the horizon's grid is also the last step
+        done = {}                                       # (id(grid), enc, thr) -> (occupied, layer): the horizon's
+                                                        # grid is also the last step
 
-        def layer(msg, enc, thr):
+        def occupied_and_layer(msg, enc, thr):
             if msg is None:
-                return np.zeros((n, n), dtype=np.uint8)
+                return np.zeros((n, n), dtype=bool), np.zeros((n, n), dtype=np.uint8)
             key = (id(msg), enc, thr)
             if key in done:
                 return done[key]
@@ -298,8 +335,11 @@ class CostmapBuilder:
             occupied = np.nan_to_num(vals, nan=-1.0) > thr
             if near is not None:
                 occupied &= ~near
-            done[key] = out = gaussian_layer(occupied, cfg.resolution, cfg)
+            done[key] = out = occupied, gaussian_layer(occupied, cfg.resolution, cfg)
             return out
+
+        def layer(msg, enc, thr):
+            return occupied_and_layer(msg, enc, thr)[1]
 
         kinds = {"prediction": ("probability", cfg.prediction_threshold),
                  "uncertainty": ("std", cfg.uncertainty_threshold)}
@@ -315,6 +355,12 @@ class CostmapBuilder:
                                                     in (("prediction", m_k), ("uncertainty", s_k)) if name in want])
                                  for m_k, s_k in zip(means, stds)])
             cm.timed_stamps = np.asarray(stamps, dtype=np.float64)
+            if cfg.prediction_reject_time > 0:
+                dt = float(np.diff(cm.timed_stamps).min()) if len(means) > 1 else 0.1
+                k_max = min(len(means), int(math.floor(cfg.prediction_reject_time / dt + 1e-6)))
+                cm.timed_block = np.stack([footprint(occupied_and_layer(m_k, *kinds["prediction"])[0],
+                                                     cfg.resolution, cfg.robot_radius)
+                                           for m_k in means[:k_max]]) if k_max else None
 
         cm.cost = np.maximum.reduce([cm.layers[k] for k in cm.layers])
         return cm
