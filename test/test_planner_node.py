@@ -180,7 +180,8 @@ def test_prediction_grids_enter_the_costmap_unless_stale(harness):
 
 def test_matched_timing_reads_every_step_of_one_prediction(harness):
     K = 3
-    h = harness(mode="dwa_p", prediction_timing="matched", prediction_steps=K, prediction_dt=0.2, prediction_timeout=5.0)
+    h = harness(mode="dwa_p", prediction_timing="matched", prediction_steps=K, prediction_dt=0.2, prediction_timeout=5.0,
+                prediction_reject_time=0.4)
     assert sorted(h.node.step_names) == ["mean"]                # dwa_p: no std steps
     pubs = [h.io.create_publisher(OccupancyGrid, f"prediction/step_{k}/mean", GRID_QOS) for k in range(1, K + 1)]
     assert wait_for(lambda: all(p.get_subscription_count() >= 1 for p in pubs), 5.0)
@@ -213,6 +214,12 @@ def test_matched_timing_reads_every_step_of_one_prediction(harness):
         peaks = [cm.timed[k - 1][cm.world_to_index(np.array([1.0 + 0.5 * j - 0.05]), np.array([0.0]))[:2]].max()
                  for j in range(1, K + 1)]
         assert peaks[k - 1] == 200 and all(v < 200 for j, v in enumerate(peaks) if j != k - 1), (k, peaks)
+    # prediction_reject_time 0.4 s = steps 1 and 2 (dt 0.2): their persons' footprints reject poses at their times
+    assert cm.timed_block.shape[0] == 2
+    at = lambda k, x: bool(cm.timed_block[k][cm.world_to_index(np.array([x]), np.array([0.0]))[:2]][0])  # noqa: E731
+    assert at(0, 1.45) and at(1, 1.95) and not at(0, 2.3) and not at(1, 1.2)
+    t1 = ns * 1e-9 + 0.2
+    assert cm.trajectory_cost(np.array([[1.45, 1.45]]), np.zeros((1, 2)), [t1, t1 + 0.2]).tolist()[0][0] == 253
 
 
 def test_matched_timing_takes_the_step_times_the_grids_carry_and_one_warning_for_stale_steps(harness):
@@ -274,7 +281,7 @@ def test_parameters_have_descriptors_and_the_config_file_loads():
     finally:
         h.close()
     for bad in ({"mode": "fast"}, {"max_vel_x": 0.0}, {"gaussian_amplitude": 254.0}, {"prediction_timing": "later"},
-                {"prediction_steps": 0}):
+                {"prediction_steps": 0}, {"prediction_reject_time": 0.6}):   # (the last needs matched timing)
         ctx = Context()
         rclpy.init(context=ctx)
         try:
