@@ -209,13 +209,17 @@ def test_prediction_clearance_drops_predicted_cells_at_observed_obstacles_only()
         CostmapConfig(prediction_clearance=-0.1)
 
 
-def test_matched_timing_costs_each_pose_by_the_prediction_step_of_its_time():
-    # a person predicted to cross in front of the robot: at (2.0, -1.2 + 0.3 k) at stamp + 0.1 k, k = 1..6
-    pose, stamp = [0.0, 0.0, 0.0], 10.0
+def crossing_person(stamp=10.0):
+    """A person predicted to cross in front of a robot at the origin: a 0.2 m disc at (2.0, -1.2 + 0.3 k) at
+    stamp + 0.1 k, k = 1..6 -> (their y [6], mean grids, std grids, step times [6])."""
     ys = -1.2 + 0.3 * np.arange(1, 7)
     steps = [blob_grids((2.0, y), 0.2) for y in ys]
-    means, stds = [m for m, _ in steps], [s for _, s in steps]
-    times = stamp + 0.1 * np.arange(1, 7)
+    return ys, [m for m, _ in steps], [s for _, s in steps], stamp + 0.1 * np.arange(1, 7)
+
+
+def test_matched_timing_costs_each_pose_by_the_prediction_step_of_its_time():
+    pose, stamp = [0.0, 0.0, 0.0], 10.0
+    ys, means, stds, times = crossing_person(stamp)
     hor = CostmapBuilder(CostmapConfig(), "dwa_p").build(pose, None, None, means[-1], stds[-1],
                                                           steps=(means, stds, times))
     mat = CostmapBuilder(CostmapConfig(prediction_timing="matched"), "dwa_p").build(pose, None, None, means[-1],
@@ -256,12 +260,8 @@ def test_dwa_scores_each_pose_at_the_time_it_is_reached():
 
 
 def test_reject_time_makes_poses_inadmissible_only_inside_the_footprint_predicted_for_their_time():
-    # the same crossing person as above: disc of 0.2 m at (2.0, -1.2 + 0.3 k) at stamp + 0.1 k, k = 1..6
     pose, stamp = [0.0, 0.0, 0.0], 10.0
-    ys = -1.2 + 0.3 * np.arange(1, 7)
-    steps = [blob_grids((2.0, y), 0.2) for y in ys]
-    means, stds = [m for m, _ in steps], [s for _, s in steps]
-    times = stamp + 0.1 * np.arange(1, 7)
+    ys, means, stds, times = crossing_person(stamp)
     cfg = CostmapConfig(prediction_timing="matched", prediction_reject_time=0.3)        # steps 1..3 reject
     cm = CostmapBuilder(cfg, "dwa_p").build(pose, None, None, means[-1], stds[-1], steps=(means, stds, times))
     assert cm.timed_block.shape == (3, 160, 160)
