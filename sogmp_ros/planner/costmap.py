@@ -204,7 +204,7 @@ class Costmap:
         out = np.zeros(i.shape, dtype=np.int16)
         out[inside] = self.timed[step[inside], i[inside], j[inside]]
         if self.timed_block is not None and len(self.timed_block):
-            half = 0.5 * (float(np.diff(self.timed_stamps).min()) if len(self.timed_stamps) > 1 else 0.1) + 1e-6
+            half = 0.5 * step_spacing(self.timed_stamps) + 1e-6
             tb = np.asarray(t, np.float64)
             near = np.abs(tb[:, None] - self.timed_stamps[None, :len(self.timed_block)])          # [T, R]
             k = near.argmin(axis=1)
@@ -268,6 +268,11 @@ def gaussian_layer(occupied: np.ndarray, resolution: float, cfg: CostmapConfig) 
     cost = cfg.gaussian_amplitude * np.exp(-(d * d) / (2.0 * cfg.gaussian_covariance))
     cost = np.where(cost >= cfg.gaussian_cutoff, np.minimum(cost, MAX_NON_OBSTACLE), 0.0)
     return np.rint(cost).astype(np.uint8)
+
+
+def step_spacing(stamps: np.ndarray) -> float:
+    """Time between prediction steps (s): the smallest gap of ``stamps``, 0.1 s (the predictor's dt) for one step."""
+    return float(np.diff(stamps).min()) if len(stamps) > 1 else 0.1
 
 
 def footprint(occupied: np.ndarray, resolution: float, radius: float) -> np.ndarray:
@@ -356,8 +361,8 @@ class CostmapBuilder:
                                  for m_k, s_k in zip(means, stds)])
             cm.timed_stamps = np.asarray(stamps, dtype=np.float64)
             if cfg.prediction_reject_time > 0:
-                dt = float(np.diff(cm.timed_stamps).min()) if len(means) > 1 else 0.1
-                k_max = min(len(means), int(math.floor(cfg.prediction_reject_time / dt + 1e-6)))
+                k_max = min(len(means), int(math.floor(cfg.prediction_reject_time / step_spacing(cm.timed_stamps)
+                                                       + 1e-6)))
                 cm.timed_block = np.stack([footprint(occupied_and_layer(m_k, *kinds["prediction"])[0],
                                                      cfg.resolution, cfg.robot_radius)
                                            for m_k in means[:k_max]]) if k_max else None
