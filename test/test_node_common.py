@@ -1,4 +1,8 @@
 """nodes/common.run_node: how a node executable ends."""
+import os
+import signal
+import time
+
 import pytest
 import rclpy
 
@@ -21,6 +25,24 @@ def test_an_rclpy_error_after_sigint_shut_the_context_down_is_a_clean_exit():
     # what SIGINT does: rclpy's handler shuts the context down while a take()/publish() is in flight,
     # which then fails with an unrelated-looking RuntimeError out of executor.spin()
     assert run_node(_node_whose_timer(lambda: rclpy.shutdown()), "sogmp_test_run_node") == 0
+    assert not rclpy.ok()
+
+
+def test_a_real_sigint_that_breaks_a_callback_is_a_clean_exit():
+    # the CI failure: the KeyboardInterrupt lands inside rclpy's message conversion, which turns it
+    # into a RuntimeError; rclpy shuts the context down a moment later, from its own thread
+    def make():
+        node = rclpy.create_node("sogmp_test_run_node")
+
+        def tick():
+            try:
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(5.0)
+            except KeyboardInterrupt:
+                raise RuntimeError("Unable to convert call argument '0' to Python object") from None
+        node.create_timer(0.01, tick)
+        return node
+    assert run_node(make, "sogmp_test_run_node") == 0
     assert not rclpy.ok()
 
 

@@ -349,6 +349,8 @@ def test_planner_with_matched_timing_uses_the_predictors_steps(harness):
             assert any(abs(stamp_s(m) + 0.1 - cm.timed_stamps[0]) < 1e-6 for m in h.got["mean"])
     finally:
         h.ex.remove_node(planner)
+        idle = h.ex.create_task(lambda: None)   # runs after a planner callback already in flight
+        wait_for(idle.done, 5)
         planner.destroy_node()
 
 

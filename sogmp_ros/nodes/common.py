@@ -70,6 +70,19 @@ class Throttle:
         return False, 0
 
 
+def _shut_down_soon(rclpy, context, wait: float = 2.0) -> bool:
+    """Whether ``context`` (None: the default) is shut down, or goes down within ``wait`` s. After a
+    SIGINT rclpy shuts contexts down from a helper thread that needs the GIL, so right after the
+    KeyboardInterrupt (or an error it caused) the context still reads as up (measured: it goes
+    down within microseconds once this thread sleeps)."""
+    deadline = time.monotonic() + wait
+    while rclpy.ok(context=context):
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
 def run_node(make_node, node_name: str, args=None, fatal=(StartupError,), on_stop=None) -> int:
     """``main()`` of a node executable: init, build the node (an exception in ``fatal`` -> one FATAL
     line, exit code 1), spin a SingleThreadedExecutor until SIGINT / external shutdown (exit 0),
@@ -90,7 +103,7 @@ def run_node(make_node, node_name: str, args=None, fatal=(StartupError,), on_sto
         rclpy.try_shutdown()
         return 0
     except Exception:
-        if not rclpy.ok():          # SIGINT during start-up shut the context down under us
+        if _shut_down_soon(rclpy, None):    # SIGINT during start-up shut the context down under us
             return 0
         raise
     executor = SingleThreadedExecutor()
@@ -100,10 +113,11 @@ def run_node(make_node, node_name: str, args=None, fatal=(StartupError,), on_sto
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
-        # SIGINT shuts the context down from the signal handler; a take() or publish() that was in
-        # flight then fails inside rclpy with an unrelated-looking error (seen: pybind11 "Unable to
-        # convert call argument"). That is a clean stop; with the context still up it is a bug.
-        if rclpy.ok(context=node.context):
+        # A SIGINT that lands in a take() or publish() in flight fails inside rclpy with an
+        # unrelated-looking error (seen in CI: pybind11 "Unable to convert call argument" when the
+        # KeyboardInterrupt hit a message's conversion). A clean stop if the context goes down
+        # soon after; with the context still up it is a bug.
+        if not _shut_down_soon(rclpy, node.context):
             raise
     finally:
         if on_stop is not None:
