@@ -133,3 +133,21 @@ def test_unknown_what_is_an_error(capsys):
     from sogmp_ros.cli.main import main
     assert main(["bench", "--what", "mapping,predictoin"]) == 2
     assert "unknown --what predictoin" in capsys.readouterr().err
+
+
+def test_precisions_default_to_what_the_cpu_runs_natively_and_bad_ones_are_one_line_errors(capsys, monkeypatch):
+    import sogmp_ros.core.pipeline as pipeline
+    from sogmp_ros.cli.bench import alternating_rounds, bench_precisions
+    from sogmp_ros.cli.main import main
+    monkeypatch.setattr(pipeline, "native_bf16", lambda device: False)     # an AVX2-only CPU
+    assert bench_precisions("auto") == ("fp32",)
+    monkeypatch.setattr(pipeline, "native_bf16", lambda device: True)      # AMX
+    assert bench_precisions("auto") == ("fp32", "bf16")
+    assert bench_precisions("bf16") == ("fp32", "bf16")                   # fp32 always: the ratios' reference
+    assert main(["bench", "--what", "prediction", "--precisions", "fp32,fp8"]) == 2
+    assert "--precisions: unknown fp8" in capsys.readouterr().err
+    calls = []
+    times = alternating_rounds({"a": lambda: calls.append("a"), "b": lambda: calls.append("b")}, 3, warmup=1,
+                               progress="test")
+    assert calls == ["a", "b"] + ["a", "b"] * 3 and [len(t) for t in times.values()] == [3, 3]
+    assert "test" in capsys.readouterr().err                               # the bar went to stderr

@@ -19,6 +19,9 @@ def test_profiles_match_their_devices_and_unknown_names_are_one_line_errors():
     vlp = P.SENSORS["velodyne-vlp16-2d"]
     assert vlp.full_circle and abs(vlp.angle_increment - np.deg2rad(0.2)) < 1e-12
     assert P.SENSORS["rplidar-a2"].full_circle and P.SENSORS["rplidar-a2"].range_max == 12.0
+    tim, x4 = P.SENSORS["sick-tim571"], P.SENSORS["ydlidar-x4"]
+    assert tim.num_beams == 811 and abs(np.rad2deg(tim.angle_increment) - 1 / 3) < 1e-9 and tim.range_max == 25.0
+    assert x4.full_circle and abs(np.rad2deg(x4.angle_increment) - 0.72) < 1e-9 and x4.range_max == 10.0
     assert [P.ROBOTS[n].max_v for n in ("turtlebot2", "jackal", "spot")] == [0.8, 2.0, 1.6]
     assert P.resolve_profiles("random", "sensor") == list(P.SENSORS)
     with pytest.raises(P.ProfileError, match="unknown robot profile roomba .*turtlebot2"):

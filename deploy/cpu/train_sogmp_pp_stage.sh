@@ -10,6 +10,9 @@
 #         bash deploy/cpu/train_sogmp_pp_stage.sh                                            (session 13)
 #     D=/work/data OUT=/work/ckpt/s15 STEPS=1100 LIMIT=4300 LR=6e-5 SEED=51 FT_STEPS=0 \
 #         bash deploy/cpu/train_sogmp_pp_stage.sh                                            (session 15)
+#     D=/work/data OUT=/work/ckpt/s17 STEPS=1000 LIMIT=3500 LR=6e-5 SEED=71 FT_STEPS=0 WIDE=1 \
+#         bash deploy/cpu/train_sogmp_pp_stage.sh                                            (session 17)
+# WIDE=1 adds the session-17 sensors (sick-tim571, ydlidar-x4) in the office and lobby worlds to the mix.
 # FT_STEPS=0 skips the fine-tune and its replay. PREC (default auto) is --precision of both stages: auto trains in
 # bf16 only on a CPU that runs it natively (AMX / AVX-512 BF16), else fp32 (session 14: bf16 on an AVX2-only CPU is
 # many times slower than fp32).
@@ -19,7 +22,7 @@ D=${D:-/work/data}
 OUT=${OUT:-/work/ckpt/s12}
 STEPS=${STEPS:-5500}; LIMIT=${LIMIT:-6300}; FT_STEPS=${FT_STEPS:-500}; FT_LIMIT=${FT_LIMIT:-900}
 # Peak learning rate and seeds of the generic stage and the fine-tune (session 12: 3e-4, 23, 24).
-LR=${LR:-3e-4}; SEED=${SEED:-23}; FT_SEED=${FT_SEED:-24}; PREC=${PREC:-auto}
+LR=${LR:-3e-4}; SEED=${SEED:-23}; FT_SEED=${FT_SEED:-24}; PREC=${PREC:-auto}; WIDE=${WIDE:-0}
 mkdir -p "$OUT"
 SOGMP="python -m sogmp_ros.cli.main"
 export PYTHONUNBUFFERED=1
@@ -32,10 +35,17 @@ P=hokuyo-urg-04lx,hokuyo-utm-30lx,velodyne-vlp16-2d
 [ -d $D/lobby ]        || $SOGMP sim --scenario lobby --frames 94891 --seed 0 --out $D/lobby --workers 2
 [ -d $D/mines2 ]       || $SOGMP extract data/real/mines_exp2.bag --out $D/mines2
 [ -d $D/heldout_indoor_rplidar ] || $SOGMP sim --scenario indoor --profile rplidar-a2 --robot spot --frames 3000 --episode-frames 500 --seed 21 --split-fractions 0 0 1 --out $D/heldout_indoor_rplidar
+MIX=""
+if [ "$WIDE" = 1 ]; then
+W=sick-tim571,ydlidar-x4
+[ -d $D/office_wide ] || $SOGMP sim --scenario office --profile $W --robot random --dark 0.45 --frames 12000 --episode-frames 300,900 --seed 61 --out $D/office_wide --workers 2
+[ -d $D/lobby_wide ]  || $SOGMP sim --scenario lobby  --profile $W --robot random --dark 0.3 --frames 6000 --episode-frames 300,900 --seed 62 --out $D/lobby_wide --workers 2
+MIX="--data $D/office_wide --weight 1.5 --data $D/lobby_wide --weight 0.75"
+fi
 
 log "generic stage: $STEPS steps, limit $LIMIT s"
 $SOGMP train --model sogmp++ --skip --init models/sogmp_pp.pt --data $D/office_legs --weight 2 --data $D/lobby_dark --weight 1 \
-    --data $D/outdoor_dark --weight 0.5 --data $D/sim_urg --weight 1 --data $D/lobby --weight 0.5 --val $D/office_legs \
+    --data $D/outdoor_dark --weight 0.5 --data $D/sim_urg --weight 1 --data $D/lobby --weight 0.5 $MIX --val $D/office_legs \
     --steps $STEPS --batch-size 16 --lr $LR --lr-final 1e-5 --seed $SEED --val-every 1000 --val-windows 256 --ckpt-every 250 \
     --time-limit $LIMIT --precision $PREC --threads 2 --no-progress --out $OUT/generic.ckpt --export $OUT/sogmp_pp.pt > $OUT/train.log 2>&1
 log "generic stage rc $?: $(tail -n 2 $OUT/train.log | tr '\n' ' ')"

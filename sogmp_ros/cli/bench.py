@@ -5,7 +5,8 @@
 - ``prediction``: the node's job (8 samples, horizon 6, mapping included) for SOGMP and SOGMP++:
   the authors' algorithm (samples batched, window re-run every step), the per-sample loop, and the
   fast exact rollout on every engine (torch eager and compiled, onnxruntime, openvino) at fp32 and
-  bf16, alternating in rounds; ratios at the same precision and against fp32.
+  bf16 (``--precisions``; by default bf16 only where the CPU runs it natively), alternating in rounds,
+  with a progress bar on stderr; ratios at the same precision and against fp32.
 - ``training``: windows/s of a full training step (input pipeline, forward, loss, backward, Adam),
   fp32 vs bf16 autocast, batch 16, SOGMP and SOGMP++.
 - ``models``: the paper's Table 1 ("Inference Speed and Model Size"): per model type (SOGMP, SOGMP++,
@@ -49,6 +50,9 @@ def add_arguments(p):
     p.add_argument("--odom-topic", default="/jackal_velocity_controller/odom", help="node: odometry topic in --bag")
     p.add_argument("--loops", type=int, default=2, help="node: times the bag is played per configuration")
     p.add_argument("--repeats", type=int, default=20, help="timed repetitions per figure (median reported)")
+    p.add_argument("--precisions", default="auto",
+                   help="prediction: CPU precisions, a comma list of fp32, bf16; auto (default): fp32, plus bf16 "
+                        "where the CPU runs it natively (AMX / AVX-512 BF16; emulated it is ~5x slower)")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch default)")
     p.add_argument("--out", default=None, help="directory to write bench.json into")
     s = p.add_argument_group("soak (--what soak): one node, a looping bag, minutes of wall time")
@@ -76,10 +80,17 @@ def timeit(fn, repeats: int, warmup: int = 2) -> float:
 BENCH_WHATS = ("mapping", "prediction", "cuda", "training", "models", "node", "soak")
 
 
-def alternating_rounds(jobs: dict, repeats: int, warmup: int = 1, errors: dict | None = None) -> dict:
+def alternating_rounds(jobs: dict, repeats: int, warmup: int = 1, errors: dict | None = None,
+                       progress: str | None = None) -> dict:
     """{name: fn} -> {name: [ms per round]}: ``warmup`` untimed calls of each, then ``repeats`` rounds that
     time every job once, in turn (this VM's speed drifts within a minute; ratios are taken per round).
-    With ``errors`` (a dict), a job that raises is dropped and its error recorded there instead."""
+    With ``errors`` (a dict), a job that raises is dropped and its error recorded there instead.
+    ``progress``: a label for a tqdm bar on stderr over the warm-up and the rounds (one tick per call)."""
+    bar = None
+    if progress is not None:
+        from tqdm import tqdm
+        bar = tqdm(total=len(jobs) * (warmup + repeats), desc=progress, unit="call", file=sys.stderr, leave=False)
+    tick = bar.update if bar is not None else (lambda n=1: None)
     def failed(k, e):
         if errors is None:
             raise e
@@ -89,6 +100,7 @@ def alternating_rounds(jobs: dict, repeats: int, warmup: int = 1, errors: dict |
         try:
             for _ in range(warmup):
                 fn()
+                tick()
             times[k] = []
         except Exception as e:  # noqa: BLE001 - one job's failure is reported, the rest run
             failed(k, e)
@@ -98,10 +110,27 @@ def alternating_rounds(jobs: dict, repeats: int, warmup: int = 1, errors: dict |
                 t0 = time.perf_counter()
                 jobs[k]()
                 times[k].append((time.perf_counter() - t0) * 1e3)
+                tick()
             except Exception as e:  # noqa: BLE001
                 failed(k, e)
                 del times[k]
+    if bar is not None:
+        bar.close()
     return times
+
+
+def bench_precisions(spec: str = "auto") -> tuple[str, ...]:
+    """``--precisions``: "auto" -> fp32, plus bf16 where the CPU runs it natively (AMX / AVX-512 BF16;
+    emulated bf16 on an AVX2-only CPU is ~5x slower than fp32 and would make the prediction bench take
+    hours); else a comma list of fp32 / bf16. fp32 is always included (every ratio has an fp32 column)."""
+    from ..core.pipeline import native_bf16
+    if spec == "auto":
+        return ("fp32", "bf16") if native_bf16("cpu") else ("fp32",)
+    names = [x.strip() for x in spec.split(",") if x.strip()]
+    bad = [x for x in names if x not in ("fp32", "bf16")]
+    if bad or not names:
+        raise ValueError(f"--precisions: unknown {', '.join(bad) or repr(spec)}; expected auto or a list of fp32, bf16")
+    return tuple(dict.fromkeys(["fp32"] + names))
 
 
 def synthetic_window(batch: int, seed: int = 0):
@@ -188,7 +217,8 @@ def bench_mapping(repeats: int) -> dict:
     return res
 
 
-def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino")) -> dict:
+def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino"), precisions=("fp32", "bf16"),
+                     progress: bool = False) -> dict:
     """The node's job (compensation, grids, mapping, 8 samples x horizon 6) for SOGMP and SOGMP++.
 
     Variants, each timed once per round, rounds alternating the variants (this VM's speed drifts by
@@ -209,7 +239,8 @@ def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino"))
       (core/models/student.py) doing the same job: not exact, it predicts the mean and std directly.
 
     ``vs_authors_same_precision`` compares with ``authors`` at the variant's own precision (the
-    like-with-like figure); ``vs_authors_fp32`` with the fp32 authors' run."""
+    like-with-like figure); ``vs_authors_fp32`` with the fp32 authors' run. ``precisions``: the CPU
+    precisions to run (fp32 first, always); ``progress``: tqdm bars on stderr."""
     import copy
 
     from ..core.engines import EngineError
@@ -222,7 +253,7 @@ def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino"))
         torch.manual_seed(0)
         model = SOGMP(ModelConfig(model_type=mtype))
         preds, compile_s = {}, {}
-        for precision in ("fp32", "bf16"):
+        for precision in precisions:
             preds[f"torch/{precision}"] = Predictor(model, precision=precision, device="cpu")
             t0 = time.perf_counter()
             pc = Predictor(copy.deepcopy(model), precision=precision, device="cpu", compile=True)
@@ -231,10 +262,10 @@ def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino"))
                 preds[f"compiled/{precision}"] = pc
             else:
                 out["errors"]["compile"] = pc.compile_error
-        for engine, precisions in (("onnxruntime", ("fp32",)), ("openvino", ("fp32", "bf16"))):
+        for engine, engine_precisions in (("onnxruntime", ("fp32",)), ("openvino", ("fp32", "bf16"))):
             if engine not in engines:
                 continue
-            for precision in precisions:
+            for precision in (x for x in engine_precisions if x in precisions):
                 try:
                     preds[f"{engine}/{precision}"] = Predictor(copy.deepcopy(model), precision=precision,
                                                                device="cpu", engine=engine)
@@ -249,7 +280,7 @@ def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino"))
             torch.manual_seed(0)
             student = SOGMPStudent()
             skip = SOGMP(ModelConfig(model_type=mtype, skip=True))
-            for precision in ("fp32", "bf16"):
+            for precision in precisions:
                 preds[f"skip-head torch/{precision}"] = Predictor(skip, precision=precision, device="cpu")
                 if "openvino" in engines:
                     try:
@@ -266,12 +297,13 @@ def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino"))
             return lambda: pr.predict(r, L, p, v, horizon=6, num_samples=8,
                                       generator=torch.Generator().manual_seed(0), naive=how)
         jobs = {}
-        for precision in ("fp32", "bf16"):
+        for precision in precisions:
             jobs[f"authors {precision}"] = job(preds[f"torch/{precision}"], "authors")
             jobs[f"per-sample {precision}"] = job(preds[f"torch/{precision}"], True)
         jobs.update({f"fast {k}": job(pr, False) for k, pr in preds.items()})
         jobs.update({f"student {k}": job(pr, False) for k, pr in students.items()})
-        times = alternating_rounds(jobs, repeats, warmup=1)             # warm-up: oneDNN primitives, caches
+        times = alternating_rounds(jobs, repeats, warmup=1,             # warm-up: oneDNN primitives, caches
+                                   progress=f"bench prediction {mtype}" if progress else None)
         res = {}
         for k, ts in times.items():
             prec = k.rsplit("/", 1)[-1] if "/" in k else k.split()[-1]
@@ -282,6 +314,7 @@ def bench_prediction(repeats: int, engines=("torch", "onnxruntime", "openvino"))
         res["compile_s"] = compile_s
         out[mtype] = res
     out["rounds"] = repeats
+    out["precisions"] = list(precisions)
     out["job"] = "one window: compensation + grids (+ local map for SOGMP++) + 8 samples x 6 steps"
     return out
 
@@ -468,12 +501,17 @@ def run(args) -> int:
         print(f"sogmp bench: unknown --what {', '.join(unknown)}; expected some of {', '.join(BENCH_WHATS)}",
               file=sys.stderr)
         return 2
+    try:
+        precisions = bench_precisions(args.precisions)
+    except ValueError as e:
+        print(f"sogmp bench: {e}", file=sys.stderr)
+        return 2
     report = {"machine": {"cpu": platform.processor() or platform.machine(), "torch": torch.__version__,
                           "threads": torch.get_num_threads()}}
     if "mapping" in what:
         report["mapping"] = bench_mapping(args.repeats)
     if "prediction" in what:
-        report["prediction"] = bench_prediction(max(3, args.repeats // 2))
+        report["prediction"] = bench_prediction(max(3, args.repeats // 2), precisions=precisions, progress=True)
     if ("prediction" in what or "cuda" in what) and torch.cuda.is_available():
         report["prediction_cuda"] = bench_prediction_cuda(max(3, args.repeats // 2))   # the same job on the GPU
     if "training" in what:

@@ -53,7 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="world and robot: lobby (Turtlebot2), outdoor (Jackal), indoor (Spot), office (Turtlebot2; "
                         "rooms, doorways, furniture, glass, standing people); default lobby")
     g.add_argument("--profile", default=None, metavar="SENSOR|LIST|random",
-                   help="sensor profile: hokuyo-urg-04lx, hokuyo-utm-30lx, velodyne-vlp16-2d, rplidar-a2; a "
+                   help="sensor profile: hokuyo-urg-04lx, hokuyo-utm-30lx, velodyne-vlp16-2d, rplidar-a2, sick-tim571, ydlidar-x4; a "
                         "comma-separated list or 'random' draws one per episode (default: the scenario's lidar)")
     g.add_argument("--robot", default=None, metavar="ROBOT|LIST|random",
                    help="robot profile with odometry noise and bias drift: turtlebot2, jackal, spot; a list or "

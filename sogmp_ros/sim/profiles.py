@@ -11,6 +11,8 @@ data-sheet values where they exist; noise, invalid rate and jitter are typical o
 | ``hokuyo-utm-30lx`` | 1081 | 270 deg | 0.1-30 m | 15 mm | 0.3 % | 3 ms | 8 m |
 | ``velodyne-vlp16-2d`` | 1800 | 360 deg | 0.4-100 m | 20 mm | 1 % | 2 ms | 20 m |
 | ``rplidar-a2`` | 800 | 360 deg | 0.15-12 m | 25 mm | 3 % | 10 ms | 4 m |
+| ``sick-tim571`` | 811 | 270 deg | 0.05-25 m | 20 mm | 1 % | 5 ms | 8 m |
+| ``ydlidar-x4`` | 500 | 360 deg | 0.12-10 m | 30 mm | 5 % | 15 ms | 3 m |
 
 (The shipped URG-04LX recordings have only ~50 % valid returns in the central beams, in runs of
 10-150 missing beams: corridors longer than 5.6 m and dark surfaces. The dark-surface ranges are
@@ -18,7 +20,11 @@ rough figures for ~10 % reflectance, below the data sheets' white-paper ranges.)
 
 ``velodyne-vlp16-2d`` is the horizontal ring of a VLP-16 published as a LaserScan (SCAND Jackal's
 ``/velodyne_2dscan``: 0.2 deg steps at 10 Hz); ``rplidar-a2`` stands for the RPLidar class of
-low-cost 360 degree scanners.
+low-cost 360 degree scanners. ``sick-tim571`` is the 270 degree, 0.33 deg industrial scanner of many
+warehouse and research bases; ``ydlidar-x4`` a sparse hobby-grade 360 degree scanner (5 kHz sampling
+run at 10 Hz: 500 beams, 0.72 deg apart; its walls come back as dotted lines). The last two were
+added in session 17 to widen the training mix around the held-out ``rplidar-a2`` (0.45 deg, between
+the 0.72 deg of ``ydlidar-x4`` and the 0.2 deg of ``velodyne-vlp16-2d``).
 
 A **robot profile** is a :class:`~.world.RobotProfile`: disc radius, speed / acceleration limits and
 odometry errors (white noise on the measured v, w and a slowly drifting scale / yaw-rate bias).
@@ -48,6 +54,10 @@ SENSORS: dict[str, LidarConfig] = {
                                      name="velodyne-vlp16-2d"),
     "rplidar-a2": LidarConfig(num_beams=800, fov_deg=360.0, range_min=0.15, range_max=12.0, noise_std=0.025,
                               invalid_rate=0.03, stamp_jitter=0.01, dark_range=4.0, name="rplidar-a2"),
+    "sick-tim571": LidarConfig(num_beams=811, fov_deg=270.0, range_min=0.05, range_max=25.0, noise_std=0.02,
+                               invalid_rate=0.01, stamp_jitter=0.005, dark_range=8.0, name="sick-tim571"),
+    "ydlidar-x4": LidarConfig(num_beams=500, fov_deg=360.0, range_min=0.12, range_max=10.0, noise_std=0.03,
+                              invalid_rate=0.05, stamp_jitter=0.015, dark_range=3.0, name="ydlidar-x4"),
 }
 
 ROBOTS: dict[str, RobotProfile] = {
