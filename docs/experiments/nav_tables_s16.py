@@ -24,7 +24,8 @@ CELLS = [
      ["table2_reject_lastframe_35.json", "table2_reject_lastframe_45.json"], "dwa_p:last-frame"),
     ("DWA-PU, student, matched timing + narrow Gaussian", "planner_matched_narrow.yaml",
      ["table2_r03_matched_narrow_student.json"], "dwa_pu:student"),
-    ("DWA-P, student, + rejection", "planner_matched_reject.yaml", ["table2_reject_student_p_35.json"], "dwa_p:student"),
+    ("DWA-P, student, + rejection", "planner_matched_reject.yaml",
+     ["table2_reject_student_p_35.json", "table2_reject_student_p_45.json"], "dwa_p:student"),
     ("DWA-PU, student, + rejection", "planner_matched_reject.yaml",
      ["table2_reject_student_pu_35.json", "table2_reject_student_pu_45.json"], "dwa_pu:student"),
 ]
