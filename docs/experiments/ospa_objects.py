@@ -7,6 +7,12 @@ many clusters there are per map and how they split by size (cells per cluster), 
 each size have a predicted cluster within 3 cells.
 
     python docs/experiments/ospa_objects.py DATA_DIR [MODEL.pt] [WINDOWS]
+
+On a simulated dataset with pedestrian positions (``pedestrians.npy``) it also splits the true clusters into
+pedestrians' (centre within 4 cells, 0.4 m, of a pedestrian at the step-1 time, in the frame the prediction was
+made in) and the rest (walls, pillars, furniture): per map, how many of each the model loses (no predicted cluster
+within 3 cells) and how many it merges (found, but sharing its nearest predicted cluster with another true
+cluster of the same kind) (session 17).
 """
 import sys
 
@@ -41,6 +47,18 @@ idx = np.linspace(0, len(win) - 1, W).round().astype(int)
 L = ScanLayout.from_meta(d.meta)
 pred = Predictor(model if model is not None else load_model("models/sogmp_pp.pt")[0], engine="auto")
 count = {s: [0, 0] for s in SIZES}                           # size bin -> [true clusters, found by the model]
+peds = d.extras.get("pedestrians")
+by_kind = {"pedestrian": [0, 0, 0], "static": [0, 0, 0]}     # kind -> [true clusters, found, merged into another]
+peds_in_view = []
+
+
+def pedestrian_cells(frame: int, ref) -> np.ndarray:
+    """Pedestrian centres at ``frame`` in the grid frame of pose ``ref`` (x, y, yaw), as float cell indices [K, 2]."""
+    q = np.asarray(peds[frame], np.float64)
+    q = q[np.isfinite(q).all(1)] - np.asarray(ref[:2], np.float64)
+    c, s_ = np.cos(float(ref[2])), np.sin(float(ref[2]))
+    x, y = c * q[:, 0] + s_ * q[:, 1], -s_ * q[:, 0] + c * q[:, 1]
+    return np.stack([x / 0.1 - 0.5, (y + 3.2) / 0.1 - 0.5], -1)
 n_true, n_pred = [], []
 for s in range(0, len(idx), 8):
     b = {k: torch.from_numpy(v) for k, v in win.batch(idx[s:s + 8]).items()}
@@ -57,6 +75,19 @@ for s in range(0, len(idx), 8):
             sel = (z_t >= lo) & (z_t <= hi)
             count[lo, hi][0] += int(sel.sum())
             count[lo, hi][1] += int(near[sel].sum())
+        if peds is not None and len(z_t):
+            pc = pedestrian_cells(int(win.starts[idx[s + i]]) + 10, obs.reference[i].tolist())
+            inside = (pc[:, 0] >= 0) & (pc[:, 0] < 64) & (pc[:, 1] >= 0) & (pc[:, 1] < 64)
+            peds_in_view.append(int(inside.sum()))
+            is_ped = (np.linalg.norm(c_t[:, None] - pc[None], axis=-1).min(1) <= 4.0) if len(pc) else np.zeros(len(z_t), bool)
+            # a found true cluster whose nearest predicted cluster is also the nearest of another found one of
+            # its kind was merged with it: found - distinct nearest predicted clusters
+            nearest = np.linalg.norm(c_t[:, None] - c_p[None], axis=-1).argmin(1) if len(c_p) else np.zeros(len(z_t), int)
+            for kind, sel in (("pedestrian", is_ped), ("static", ~is_ped)):
+                f = sel & near
+                by_kind[kind][0] += int(sel.sum())
+                by_kind[kind][1] += int(f.sum())
+                by_kind[kind][2] += int(f.sum()) - len(np.unique(nearest[f]))
 print(f"{len(n_true)} windows of {sys.argv[1]}: {np.mean(n_true):.1f} true clusters per map at step 1"
       + (f", {np.mean(n_pred):.1f} in the model's mean map" if model is not None else ""))
 tot = sum(v[0] for v in count.values())
@@ -66,3 +97,11 @@ for (lo, hi), (n, found) in count.items():
     if model is not None:
         line += f", {100 * found / max(n, 1):5.1f} % of them with a predicted cluster within 3 cells"
     print(line)
+if peds is not None:
+    print(f"  pedestrians inside the grid: {np.mean(peds_in_view):.2f} per map")
+    for kind, (n, found, merged) in by_kind.items():
+        line = f"  {kind:>10} clusters: {n / len(n_true):5.2f} per map"
+        if model is not None:
+            line += (f", {100 * found / max(n, 1):5.1f} % found; per map lost {(n - found) / len(n_true):.2f},"
+                     f" merged into another of its kind {merged / len(n_true):.2f}")
+        print(line)
