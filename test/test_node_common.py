@@ -31,6 +31,8 @@ def test_an_rclpy_error_after_sigint_shut_the_context_down_is_a_clean_exit():
 def test_a_real_sigint_that_breaks_a_callback_is_a_clean_exit():
     # the CI failure: the KeyboardInterrupt lands inside rclpy's message conversion, which turns it
     # into a RuntimeError; rclpy shuts the context down a moment later, from its own thread
+    interrupted = []
+
     def make():
         node = rclpy.create_node("sogmp_test_run_node")
 
@@ -39,10 +41,12 @@ def test_a_real_sigint_that_breaks_a_callback_is_a_clean_exit():
                 os.kill(os.getpid(), signal.SIGINT)
                 time.sleep(5.0)
             except KeyboardInterrupt:
+                interrupted.append(rclpy.ok())
                 raise RuntimeError("Unable to convert call argument '0' to Python object") from None
         node.create_timer(0.01, tick)
         return node
     assert run_node(make, "sogmp_test_run_node") == 0
+    assert interrupted == [True]             # the error came while the context still read as up: the race
     assert not rclpy.ok()
 
 

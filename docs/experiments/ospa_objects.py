@@ -20,9 +20,11 @@ import numpy as np
 import torch
 from sklearn.cluster import DBSCAN
 
+from sogmp_ros.core.grid import DEFAULT_GRID
 from sogmp_ros.core.models import load_model
 from sogmp_ros.core.pipeline import Predictor, seeded_generator
 from sogmp_ros.core.scan import ScanLayout
+from sogmp_ros.core.transforms import se2_inverse_apply
 from sogmp_ros.data.dataset import WindowIndex, load_dataset
 
 SIZES = ((1, 1), (2, 3), (4, 9), (10, 10 ** 6))
@@ -52,13 +54,14 @@ by_kind = {"pedestrian": [0, 0, 0], "static": [0, 0, 0]}     # kind -> [true clu
 peds_in_view = []
 
 
-def pedestrian_cells(frame: int, ref) -> np.ndarray:
-    """Pedestrian centres at ``frame`` in the grid frame of pose ``ref`` (x, y, yaw), as float cell indices [K, 2]."""
-    q = np.asarray(peds[frame], np.float64)
-    q = q[np.isfinite(q).all(1)] - np.asarray(ref[:2], np.float64)
-    c, s_ = np.cos(float(ref[2])), np.sin(float(ref[2]))
-    x, y = c * q[:, 0] + s_ * q[:, 1], -s_ * q[:, 0] + c * q[:, 1]
-    return np.stack([x / 0.1 - 0.5, (y + 3.2) / 0.1 - 0.5], -1)
+def pedestrian_cells(frame: int, ref: torch.Tensor) -> np.ndarray:
+    """Pedestrian centres at ``frame`` in the grid frame of pose ``ref`` [3], as float cell indices [K, 2]."""
+    q = torch.from_numpy(np.asarray(peds[frame], np.float32))
+    q = q[torch.isfinite(q).all(1)]
+    local = se2_inverse_apply(ref.float(), torch.cat([q, torch.zeros(len(q), 1)], 1))       # [K, 3]
+    g = DEFAULT_GRID
+    return torch.stack([(local[:, 0] - g.x_min) / g.resolution - 0.5,
+                        (local[:, 1] - g.y_min) / g.resolution - 0.5], -1).numpy()
 n_true, n_pred = [], []
 for s in range(0, len(idx), 8):
     b = {k: torch.from_numpy(v) for k, v in win.batch(idx[s:s + 8]).items()}
@@ -76,8 +79,8 @@ for s in range(0, len(idx), 8):
             count[lo, hi][0] += int(sel.sum())
             count[lo, hi][1] += int(near[sel].sum())
         if peds is not None and len(z_t):
-            pc = pedestrian_cells(int(win.starts[idx[s + i]]) + 10, obs.reference[i].tolist())
-            inside = (pc[:, 0] >= 0) & (pc[:, 0] < 64) & (pc[:, 1] >= 0) & (pc[:, 1] < 64)
+            pc = pedestrian_cells(int(win.starts[idx[s + i]]) + 10, obs.reference[i])
+            inside = ((pc >= -0.5) & (pc < np.array(DEFAULT_GRID.shape) - 0.5)).all(1)
             peds_in_view.append(int(inside.sum()))
             is_ped = (np.linalg.norm(c_t[:, None] - pc[None], axis=-1).min(1) <= 4.0) if len(pc) else np.zeros(len(z_t), bool)
             # a found true cluster whose nearest predicted cluster is also the nearest of another found one of

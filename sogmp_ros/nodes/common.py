@@ -74,7 +74,7 @@ def _shut_down_soon(rclpy, context, wait: float = 2.0) -> bool:
     """Whether ``context`` (None: the default) is shut down, or goes down within ``wait`` s. After a
     SIGINT rclpy shuts contexts down from a helper thread that needs the GIL, so right after the
     KeyboardInterrupt (or an error it caused) the context still reads as up (measured: it goes
-    down within microseconds once this thread sleeps)."""
+    down within 0.2 ms once this thread sleeps: docs/experiments/sigint_context.py)."""
     deadline = time.monotonic() + wait
     while rclpy.ok(context=context):
         if time.monotonic() >= deadline:
