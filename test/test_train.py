@@ -232,3 +232,47 @@ def test_precision_auto_is_bf16_only_where_the_device_runs_it_natively(tiny_data
         tr = train_mod.Trainer(cfg(tiny_dataset, tmp_path / f"{want}.ckpt", precision="auto"), progress=False)
         assert tr.cfg.precision == want                      # what the steps autocast to, and what the card records
         tr.train_step(np.array([0, 7]))
+
+
+def test_rollout_training_trains_the_rollout_that_eval_scores(tiny_dataset, tmp_path, monkeypatch):
+    """--rollout-steps K: the loss is the mean per-step BCE of the K-step rollout that eval runs at
+    horizon K (inputs, map and targets in the frame of t+K, each step fed the previous predictions)."""
+    from sogmp_ros.core.models import SOGMP
+    from sogmp_ros.learn.train import OBSERVED
+    monkeypatch.setattr(SOGMP, "reparameterize", staticmethod(lambda mu, logvar, eps=None: mu))   # z = mu
+    shipped = os.path.join(os.path.dirname(__file__), "..", "models", "sogmp_pp.pt")   # a model whose steps differ
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "r.ckpt", model_type="sogmp++", rollout_steps=3, lr=0.0,
+                     init=shipped), progress=False)
+    idx = np.array([0, 7, 20, 33])
+    grids, m, target = make_batch(tr.pred, tr.train, idx, steps=3)
+    assert grids.shape == (4, 10, 64, 64) and m.shape == (4, 64, 64) and target.shape == (4, 3, 64, 64)
+    # the evaluation's path, written independently: observe at horizon 3, targets t+1..t+3, the fast rollout
+    (layout, b), = list(tr.train.groups(idx))
+    obs = tr.pred.observe(b["scans"][:, :OBSERVED], layout, b["poses"][:, :OBSERVED],
+                          b["velocities"][:, :OBSERVED], horizon=3)
+    truth = tr.pred.targets(b["scans"][:, OBSERVED:OBSERVED + 3], layout, b["poses"][:, OBSERVED:OBSERVED + 3],
+                            obs.reference)
+    assert torch.equal(obs.grids, grids) and torch.equal(truth, target)
+    one = make_batch(tr.pred, tr.train, idx)[2]
+    assert not torch.equal(one, target[:, 0])              # t+1 in the frame of t+1 differs from it in t+3's
+    tr.model.eval()                                        # batch-norm statistics as the rollout uses them
+    monkeypatch.setattr(tr.net, "train", lambda mode=True: tr.net)
+    p = tr.pred.rollout(obs, 3, 1, eps=torch.zeros((3, 4, 1, 2, 16, 16)), return_steps=True)[:, :, 0]  # [B,3,X,Y]
+    bce = torch.nn.functional.binary_cross_entropy(p.clamp(1e-7, 1 - 1e-7), truth, reduction="sum") / (4 * 3)
+    out = tr.train_step(idx)
+    assert out["bce"] == pytest.approx(float(bce), rel=1e-3)
+    # the mean over the steps is not the first step's loss: later steps of the rollout are harder
+    assert out["bce"] > 1.1 * float(torch.nn.functional.binary_cross_entropy(
+        p[:, 0].clamp(1e-7, 1 - 1e-7), truth[:, 0], reduction="sum") / 4)
+
+
+def test_rollout_steps_are_checked_and_recorded(tiny_dataset, tmp_path):
+    with pytest.raises(ValueError, match="rollout steps must be 1..10"):
+        Trainer(cfg(tiny_dataset, tmp_path / "a.ckpt", rollout_steps=11), progress=False)
+    with pytest.raises(ValueError, match="trains one step"):
+        Trainer(cfg(tiny_dataset, tmp_path / "b.ckpt", model_type="convlstm", rollout_steps=2), progress=False)
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "c.ckpt", rollout_steps=2, max_steps=2), progress=False)
+    tr.fit()
+    import json
+    card = json.loads((tr.export(tmp_path / "c.pt").with_suffix(".json")).read_text())
+    assert card["training"]["rollout_steps"] == 2 and card["training"]["steps"] == 2

@@ -9,6 +9,15 @@ mean over the batch, + beta KL (beta = 0.01). Optional, ours (``ssim_weight`` > 
 ssim_weight x (1 - SSIM(p, target)) averaged over the batch (the metric of core/metrics.py, eq. 16), a
 sharpness term: BCE alone rewards a blurred but calibrated map, which SSIM scores below a sharp last scan.
 
+Optional, ours (``rollout_steps`` K > 1, off by default; the paper trains one step): every training window
+becomes the K-step rollout that ``sogmp eval``, replay and the node run at horizon K. The observed frames,
+the local map and the targets t+1 .. t+K are put into the frame of t+K (``make_batch(steps=K)``); step k
+feeds the window with the model's own probabilities of steps < k, as ``Predictor.rollout_authors`` does,
+with gradients through them; the loss is the mean over the K steps of the per-step negative ELBO. The
+one-step model never sees its own blurred output as input, and fades in a rollout (docs/results.md,
+session 9: from step 2-3 on it puts too little probability where the last scan saw something).
+Validation stays one step, so its numbers compare with earlier stages.
+
 The baselines train on the same windows, inputs and t+1 targets (``make_batch``), one step, teacher-forced:
 loss = the same BCE (no KL: they are deterministic) + PhyDNet's moment regulariser
 (``baselines.baseline_loss``); the optional SSIM term applies to them too. ``--skip`` / ``--skip-last``
@@ -72,6 +81,7 @@ class TrainConfig:
     skip_last: bool = False                      # ... reading the newest frame too (ModelConfig.skip_last)
     ssim_weight: float = 0.0                     # + ssim_weight * (1 - SSIM) per window (module docstring)
     time_limit: float = 0.0                      # s of fit(); > 0: stop at the first step boundary past it
+    rollout_steps: int = 1                       # SOGMP: > 1 trains K-step rollouts (module docstring)
 
 
 def describe_source(path, d, split: str | None) -> dict:
@@ -141,17 +151,24 @@ class Windows:
             yield self.layouts[k], {n: torch.from_numpy(v) for n, v in b.items()}
 
 
-def make_batch(pred: Predictor, windows: Windows, indices: np.ndarray):
-    """Model inputs and t+1 targets of the windows ``indices`` through the shared pipeline."""
+def make_batch(pred: Predictor, windows: Windows, indices: np.ndarray, steps: int = 1):
+    """Model inputs and targets of the windows ``indices`` through the shared pipeline.
+
+    steps 1: the t+1 target [B, X, Y], inputs compensated into the frame of t+1. steps K > 1: the targets
+    t+1 .. t+K [B, K, X, Y], inputs and targets in the frame of t+K, as a K-step rollout of eval / the node
+    sees them."""
     grids, maps, targets = [], [], []
     for layout, b in windows.groups(indices):
+        if b["scans"].shape[1] < OBSERVED + steps:
+            raise ValueError(f"{steps} rollout steps need windows of {OBSERVED + steps} frames, "
+                             f"these have {b['scans'].shape[1]}")
         obs = pred.observe(b["scans"][:, :OBSERVED], layout, b["poses"][:, :OBSERVED],
-                           b["velocities"][:, :OBSERVED], horizon=1)
-        tgt = pred.targets(b["scans"][:, OBSERVED:OBSERVED + 1], layout, b["poses"][:, OBSERVED:OBSERVED + 1],
+                           b["velocities"][:, :OBSERVED], horizon=steps)
+        tgt = pred.targets(b["scans"][:, OBSERVED:OBSERVED + steps], layout, b["poses"][:, OBSERVED:OBSERVED + steps],
                            obs.reference)
         grids.append(obs.grids)
         maps.append(obs.local_map)
-        targets.append(tgt[:, 0])
+        targets.append(tgt[:, 0] if steps == 1 else tgt)
     m = None if maps[0] is None else torch.cat(maps)
     return torch.cat(grids), m, torch.cat(targets)
 
@@ -176,11 +193,15 @@ class Trainer:
             torch.distributed.init_process_group("nccl" if self.device.type == "cuda" else "gloo")
         if cfg.batch_size % self.world:
             raise ValueError(f"batch size {cfg.batch_size} is not divisible by the {self.world} ranks")
+        if not 1 <= cfg.rollout_steps <= 10:
+            raise ValueError(f"rollout steps must be 1..10 (the windows' future frames), got {cfg.rollout_steps}")
         torch.manual_seed(cfg.seed)                                  # same initial weights on every rank
         self.baseline = cfg.model_type in BASELINE_TYPES
         if self.baseline:
             if cfg.skip or cfg.skip_last:
                 raise ValueError(f"--skip / --skip-last are SOGMP heads; model {cfg.model_type!r} has none")
+            if cfg.rollout_steps != 1:
+                raise ValueError(f"--rollout-steps trains SOGMP rollouts; model {cfg.model_type!r} trains one step")
             self.model = build_model({"model_type": cfg.model_type}).to(self.device)
         else:
             # a warm start from a model with the skip head keeps it (--skip adds one to a model without)
@@ -350,22 +371,37 @@ class Trainer:
         lr = self.lr_at(self.step)
         for group in self.opt.param_groups:                 # overrides the lr a checkpoint restored
             group["lr"] = lr
-        grids, m, target = make_batch(self.pred, self.train, mine)
+        K = cfg.rollout_steps
+        grids, m, target = make_batch(self.pred, self.train, mine, steps=K)
         self.net.train()
         if self.baseline:                                   # one step, teacher-forced (module docstring)
             with autocast_context(self.device, cfg.precision):
                 logits = self.net(grids, m, return_logits=True)
             loss, bce, terms = baseline_loss(self.model, logits, target)
             parts = {k: float(v.detach()) for k, v in terms.items()}       # PhyDNet: the moment loss
-        else:
+            step_logits, step_targets = [logits], [target]
+        elif K == 1:
             with autocast_context(self.device, cfg.precision):
                 logits, mu, logvar = self.net(grids, m, return_logits=True)
             loss, bce, kl = loss_fn(logits, target, mu, logvar, cfg.beta, from_logits=True)
             parts = {"kl": float(kl.detach())}
+            step_logits, step_targets = [logits], [target]
+        else:                                               # K-step rollout, fed its own predictions
+            window, step_logits, step_targets = grids, [], list(target.unbind(1))
+            loss = bce = kl = 0.0
+            for k in range(K):
+                with autocast_context(self.device, cfg.precision):
+                    logits, mu, logvar = self.net(window, m, return_logits=True)
+                l_k, b_k, kl_k = loss_fn(logits, step_targets[k], mu, logvar, cfg.beta, from_logits=True)
+                loss, bce, kl = loss + l_k / K, bce + b_k / K, kl + kl_k / K
+                step_logits.append(logits)
+                window = torch.cat([window[:, 1:], torch.sigmoid(logits.float()).unsqueeze(1)], 1)
+            parts = {"kl": float(kl.detach())}
         extra = {}
         if cfg.ssim_weight:
             with torch.autocast(device_type=self.device.type, enabled=False):
-                dissim = (1.0 - ssim(torch.sigmoid(logits.float()), target.float())).mean()
+                dissim = torch.stack([(1.0 - ssim(torch.sigmoid(lg.float()), tg.float())).mean()
+                                      for lg, tg in zip(step_logits, step_targets)]).mean()
             loss = loss + cfg.ssim_weight * dissim
             extra["dssim"] = float(dissim.detach())
         self.opt.zero_grad(set_to_none=True)
@@ -496,6 +532,7 @@ class Trainer:
                                         if self.cfg.model_type == "phydnet" else "")}
                             if self.baseline else {"beta": self.cfg.beta}),
                          **({"ssim_weight": self.cfg.ssim_weight} if self.cfg.ssim_weight else {}),
+                         **({"rollout_steps": self.cfg.rollout_steps} if self.cfg.rollout_steps > 1 else {}),
                          "precision": self.cfg.precision, "seed": self.cfg.seed,
                          **({"stopped_early": self.stopped_early} if self.stopped_early else {})},
             **({"init": {"path": str(self.cfg.init), "training": self.init_card.get("training"),
