@@ -8,6 +8,8 @@
 # Written in session 9; checked end to end on the CPU with DRY=1 (tiny data, 3 steps), NOT YET RUN on a GPU.
 # Session 17: the mix is now that of the CPU stages (session 13's five sets plus session 17's two wider-lidar sets,
 # which kept the held-out sensor from drifting); DRY=1 re-checked.
+# Session 18: ROLL=K trains the generic stage on K-step rollouts (sogmp train --rollout-steps; default 1, the paper's
+# one-step training; docs/results.md, session 18); DRY=1 ROLL=3 checked on the CPU.
 # It competes with deploy/gpu/session.sh (issue 14) for a session's 15 device minutes: run one per session.
 #
 # With the device tool, from the repository root, in one call (timeout_s 600):
@@ -18,7 +20,7 @@
 # Then here: copy the .pt/.json pairs into models/ only if replay.txt and a lobby eval say they are better.
 set -u
 OUT=${OUT:-/tmp/gpu_out}
-DRY=${DRY:-0}
+DRY=${DRY:-0}; ROLL=${ROLL:-1}
 mkdir -p "$OUT"
 export PYTHONPATH=$PWD PYTHONUNBUFFERED=1
 SOGMP="python -m sogmp_ros.cli.main"
@@ -54,7 +56,7 @@ $SOGMP train --model sogmp++ --skip --init models/sogmp_pp.pt --data $D/office_l
     --data $D/outdoor_dark --weight 0.5 --data $D/sim_urg --weight 1 --data $D/lobby --weight 0.5 \
     --data $D/office_wide --weight 1.5 --data $D/lobby_wide --weight 0.75 --val $D/office_legs --steps $STEPS --batch-size $BS \
     --lr 3e-4 --lr-final 1e-5 --seed 21 --device $DEV --precision bf16 --val-every 1000 --val-windows 512 --ckpt-every 1000 \
-    --time-limit $LIMIT --no-progress --out $OUT/sogmp_pp_gpu.ckpt --export $OUT/sogmp_pp_gpu.pt > /tmp/train.log 2>&1
+    --rollout-steps $ROLL --time-limit $LIMIT --no-progress --out $OUT/sogmp_pp_gpu.ckpt --export $OUT/sogmp_pp_gpu.pt > /tmp/train.log 2>&1
 log "generic stage rc $?: $(tail -n 2 /tmp/train.log | tr '\n' ' ')"
 
 # 3. the README's adapt-to-your-robot fine-tune, from the new generic model (mines_exp2 + simulated URG-04LX)
