@@ -308,7 +308,7 @@ def test_node_takes_an_engine_and_stops_with_one_line_for_an_unusable_one(tmp_pa
             node.close()
             node.destroy_node()
     finally:
-        rclpy.shutdown(context=ctx)
+        rclpy.shutdown(context=ctx, uninstall_handlers=True)   # as the default context does
 
 
 def test_export_form_of_the_cell_is_the_same_step(models):

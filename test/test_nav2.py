@@ -151,4 +151,4 @@ def test_nav2_yaml_loads_as_ros2_parameters():
         assert get("resolution") == pytest.approx(0.05)
         node.destroy_node()
     finally:
-        rclpy.shutdown(context=ctx)
+        rclpy.shutdown(context=ctx, uninstall_handlers=True)   # as the default context does: the next init installs afresh

@@ -1,6 +1,7 @@
 """nodes/common.run_node: how a node executable ends."""
 import os
 import signal
+import threading
 import time
 
 import pytest
@@ -28,10 +29,31 @@ def test_an_rclpy_error_after_sigint_shut_the_context_down_is_a_clean_exit():
     assert not rclpy.ok()
 
 
+def test_an_error_a_moment_before_the_context_goes_down_is_a_clean_exit():
+    # the race of the CI failure, made deterministic: a SIGINT broke a message conversion (pybind11 turned
+    # the KeyboardInterrupt into this RuntimeError) and rclpy shut the context down a moment later, from
+    # its own thread. An immediate check of rclpy.ok() sees a live context and re-raises (the old code).
+    def make():
+        node = rclpy.create_node("sogmp_test_run_node")
+
+        def tick():
+            threading.Timer(0.1, rclpy.shutdown).start()
+            raise RuntimeError("Unable to convert call argument '0' to Python object")
+        node.create_timer(0.01, tick)
+        return node
+    assert run_node(make, "sogmp_test_run_node") == 0
+    assert not rclpy.ok()
+
+
 def test_a_real_sigint_that_breaks_a_callback_is_a_clean_exit():
-    # the CI failure: the KeyboardInterrupt lands inside rclpy's message conversion, which turns it
-    # into a RuntimeError; rclpy shuts the context down a moment later, from its own thread
-    interrupted = []
+    # the same with a real SIGINT: whether rclpy's thread or the KeyboardInterrupt comes first varies
+    # from run to run (measured: both orders occur), and in the full suite the KeyboardInterrupt does not
+    # always reach the callback at all (the process's signal handlers differ); either way the node exits 0
+    from rclpy.signals import uninstall_signal_handlers
+    # rclpy's handlers as a fresh node process has them: an earlier test's shutdown of its own context
+    # leaves them installed (rclpy uninstalls them only with the default context), and a SIGINT then
+    # may never reach the callback as a KeyboardInterrupt (seen with test_nav2 before this test)
+    uninstall_signal_handlers()
 
     def make():
         node = rclpy.create_node("sogmp_test_run_node")
@@ -41,12 +63,10 @@ def test_a_real_sigint_that_breaks_a_callback_is_a_clean_exit():
                 os.kill(os.getpid(), signal.SIGINT)
                 time.sleep(5.0)
             except KeyboardInterrupt:
-                interrupted.append(rclpy.ok())
                 raise RuntimeError("Unable to convert call argument '0' to Python object") from None
         node.create_timer(0.01, tick)
         return node
     assert run_node(make, "sogmp_test_run_node") == 0
-    assert interrupted == [True]             # the error came while the context still read as up: the race
     assert not rclpy.ok()
 
 

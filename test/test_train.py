@@ -266,11 +266,15 @@ def test_rollout_training_trains_the_rollout_that_eval_scores(tiny_dataset, tmp_
         p[:, 0].clamp(1e-7, 1 - 1e-7), truth[:, 0], reduction="sum") / 4)
 
 
-def test_rollout_steps_are_checked_and_recorded(tiny_dataset, tmp_path):
+def test_rollout_steps_are_checked_and_recorded(tiny_dataset, tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="rollout steps must be 1..10"):
         Trainer(cfg(tiny_dataset, tmp_path / "a.ckpt", rollout_steps=11), progress=False)
     with pytest.raises(ValueError, match="trains one step"):
         Trainer(cfg(tiny_dataset, tmp_path / "b.ckpt", model_type="convlstm", rollout_steps=2), progress=False)
+    with monkeypatch.context() as mp:
+        mp.setenv("WORLD_SIZE", "2")
+        with pytest.raises(ValueError, match="not supported under torchrun"):
+            Trainer(cfg(tiny_dataset, tmp_path / "d.ckpt", rollout_steps=2), progress=False)
     tr = Trainer(cfg(tiny_dataset, tmp_path / "c.ckpt", rollout_steps=2, max_steps=2), progress=False)
     tr.fit()
     import json

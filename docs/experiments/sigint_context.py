@@ -1,7 +1,9 @@
 """How long after a SIGINT rclpy's context still reads as up (session 17, the CI failure of session 16).
 
-rclpy shuts contexts down from its own signal thread, which needs the GIL. This sends SIGINT to itself, catches the
-KeyboardInterrupt, prints ``rclpy.ok()`` right then, and the time until it turns False once this thread sleeps.
+rclpy shuts contexts down from its own signal thread. This sends SIGINT to itself, catches the KeyboardInterrupt,
+prints ``rclpy.ok()`` right then, and the time until it turns False once this thread sleeps. Session 18: which
+comes first varies from run to run; in some runs ``rclpy.ok()`` is already False at the KeyboardInterrupt, even
+with the main thread holding the GIL (so session 17's "the thread needs the GIL" was not what decides it).
 
     python docs/experiments/sigint_context.py
 """

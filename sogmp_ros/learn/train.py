@@ -189,6 +189,8 @@ class Trainer:
             dev = cfg.device
         self.device = torch.device(dev)
         self.cfg = cfg = replace(cfg, precision=resolve_precision(cfg.precision, self.device))  # the card says which
+        if self.world > 1 and cfg.rollout_steps != 1:   # K forwards per backward: not run or tested under DDP
+            raise ValueError("--rollout-steps > 1 runs in one process; it is not supported under torchrun yet")
         if self.world > 1 and not torch.distributed.is_initialized():
             torch.distributed.init_process_group("nccl" if self.device.type == "cuda" else "gloo")
         if cfg.batch_size % self.world:

@@ -72,9 +72,9 @@ class Throttle:
 
 def _shut_down_soon(rclpy, context, wait: float = 2.0) -> bool:
     """Whether ``context`` (None: the default) is shut down, or goes down within ``wait`` s. After a
-    SIGINT rclpy shuts contexts down from a helper thread that needs the GIL, so right after the
-    KeyboardInterrupt (or an error it caused) the context still reads as up (measured: it goes
-    down within 0.2 ms once this thread sleeps: docs/experiments/sigint_context.py)."""
+    SIGINT rclpy shuts contexts down from a helper thread, so right after the KeyboardInterrupt (or an
+    error it caused) the context may still read as up: which comes first varies from run to run
+    (test_node_common.py; docs/experiments/sigint_context.py measured it down within 0.2 ms)."""
     deadline = time.monotonic() + wait
     while rclpy.ok(context=context):
         if time.monotonic() >= deadline:
