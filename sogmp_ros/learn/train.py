@@ -382,14 +382,9 @@ class Trainer:
             loss, bce, terms = baseline_loss(self.model, logits, target)
             parts = {k: float(v.detach()) for k, v in terms.items()}       # PhyDNet: the moment loss
             step_logits, step_targets = [logits], [target]
-        elif K == 1:
-            with autocast_context(self.device, cfg.precision):
-                logits, mu, logvar = self.net(grids, m, return_logits=True)
-            loss, bce, kl = loss_fn(logits, target, mu, logvar, cfg.beta, from_logits=True)
-            parts = {"kl": float(kl.detach())}
-            step_logits, step_targets = [logits], [target]
-        else:                                               # K-step rollout, fed its own predictions
-            window, step_logits, step_targets = grids, [], list(target.unbind(1))
+        else:                                               # K steps (K = 1: the paper's one step), each fed
+            window, step_logits = grids, []                 # the model's own probabilities of the steps before
+            step_targets = [target] if K == 1 else list(target.unbind(1))
             loss = bce = kl = 0.0
             for k in range(K):
                 with autocast_context(self.device, cfg.precision):
@@ -397,7 +392,8 @@ class Trainer:
                 l_k, b_k, kl_k = loss_fn(logits, step_targets[k], mu, logvar, cfg.beta, from_logits=True)
                 loss, bce, kl = loss + l_k / K, bce + b_k / K, kl + kl_k / K
                 step_logits.append(logits)
-                window = torch.cat([window[:, 1:], torch.sigmoid(logits.float()).unsqueeze(1)], 1)
+                if k + 1 < K:
+                    window = torch.cat([window[:, 1:], torch.sigmoid(logits.float()).unsqueeze(1)], 1)
             parts = {"kl": float(kl.detach())}
         extra = {}
         if cfg.ssim_weight:
