@@ -22,7 +22,14 @@ from sogmp_ros.tools.play import _to_ros
 pytestmark = pytest.mark.timeout(180)
 
 
-def test_replay_and_node_agree(tmp_path):
+# the same run as seen by the lidar at the robot's origin, by one mounted off-centre, turned and upside down
+# (its scans mirrored, the mount given to both), and by a lidar in another frame with no mount given (both warn)
+CASES = {"origin": ("base_link", None), "mounted": ("laser", (0.15, -0.05, 0.3)), "unmounted": ("laser", None)}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_replay_and_node_agree(tmp_path, case):
+    scan_frame, mount = CASES[case]
     torch.manual_seed(1)
     model = SOGMP(ModelConfig(model_type="sogmp++"))
     with torch.no_grad():
@@ -33,14 +40,19 @@ def test_replay_and_node_agree(tmp_path):
     sim.reset(episode=0, length=13)
     a = stack_frames(list(sim.frames(13)))
     bag = tmp_path / "b"
-    with BagWriter(bag, "mcap", lidar=sim.lidar, pedestrians=False) as w:
+    if scan_frame != "base_link":
+        a = {**a, "scans": np.ascontiguousarray(a["scans"][:, ::-1])}   # upside down: beams mirrored
+    with BagWriter(bag, "mcap", lidar=sim.lidar, pedestrians=False, scan_frame=scan_frame) as w:
         w.write_arrays(a)
+    mount_params = [] if mount is None else [Parameter("sensor_mount", value=list(mount)),
+                                             Parameter("sensor_upside_down", value=True)]
+    mount_args = [] if mount is None else ["--sensor-mount", *map(str, mount), "--upside-down"]
 
     ctx = Context()
     rclpy.init(context=ctx)
     node = PredictorNode(context=ctx, parameter_overrides=[
         Parameter("model_path", value=str(mpath)), Parameter("model_type", value="sogmp++"),
-        Parameter("num_samples", value=3), Parameter("horizon", value=2), Parameter("seed", value=11)])
+        Parameter("num_samples", value=3), Parameter("horizon", value=2), Parameter("seed", value=11), *mount_params])
     io = rclpy.create_node("sogmp_test_agree", context=ctx)
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import LaserScan
@@ -72,6 +84,7 @@ def test_replay_and_node_agree(tmp_path):
                         time.sleep(0.02)
             else:
                 time.sleep(0.02)
+        warned = node.counts["scan_frame"]
     finally:
         node.close()
         ex.shutdown()
@@ -80,10 +93,13 @@ def test_replay_and_node_agree(tmp_path):
         io.destroy_node()
         rclpy.shutdown(context=ctx)
     assert len(got) == 4, sorted(got)
+    assert (warned > 0) == (case == "unmounted")         # a scan frame the mount does not account for
 
     out = tmp_path / "replay"
     assert sogmp(["replay", str(bag), "--out", str(out), "--model", str(mpath), "--samples", "3", "--horizon", "2",
-                  "--seed", "11", "--no-progress"]) == 0
+                  "--seed", "11", "--no-progress", *mount_args]) == 0
+    import json
+    assert ("mount_unknown" in json.loads((out / "metrics.json").read_text())["warnings"]) == (case == "unmounted")
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
     replayed = {}
@@ -100,3 +116,15 @@ def test_replay_and_node_agree(tmp_path):
         assert live.info.origin.position.y == pytest.approx(rep.info.origin.position.y, abs=1e-9)
         spread += int(np.ptp(np.asarray(live.data, dtype=np.int16)))
     assert spread > 0, "grids must carry information for the comparison to mean anything"
+    if mount is not None:   # the grids sit at the lidar's predicted pose: the robot's, moved by the mount
+        from sogmp_ros.core.occgrid import grid_origin
+        from sogmp_ros.core.transforms import quaternion_to_yaw
+        last = max(got)
+        x, y, th = a["poses"][-1].astype(np.float64)
+        v, w_ = a["velocities"][-1].astype(np.float64)
+        rx, ry, rth = x + v * np.cos(th) * 0.2, y + v * np.sin(th) * 0.2, th + w_ * 0.2
+        ref = (rx + np.cos(rth) * mount[0] - np.sin(rth) * mount[1], ry + np.sin(rth) * mount[0] + np.cos(rth) * mount[1],
+               rth + mount[2])
+        o = got[last].info.origin
+        assert (o.position.x, o.position.y, quaternion_to_yaw(o.orientation.x, o.orientation.y, o.orientation.z,
+                                                             o.orientation.w)) == pytest.approx(grid_origin(ref), abs=1e-4)

@@ -16,7 +16,26 @@ EXPLAIN = {
     "bad_scan": "malformed scans skipped",
     "intensities_mismatch": "scans whose intensities and ranges differ in length: skipped",
     "bad_layout": "scans with an invalid beam layout: skipped",
+    "mount_unknown": "the scans' frame is not the odometry's child frame and the bag has no transform between them: "
+                     "the lidar was taken to be at the robot's origin (give --sensor-mount X Y YAW [--upside-down])",
 }
+
+
+def add_mount_arguments(p):
+    """--sensor-mount / --upside-down (replay and extract): the lidar's pose on the robot."""
+    p.add_argument("--sensor-mount", nargs=3, type=float, metavar=("X", "Y", "YAW"), default=None,
+                   help="the lidar's pose on the robot: x, y (m), yaw (rad) of the scan's frame in the odometry's "
+                        "child frame (default: from the bag's /tf_static, else the robot's origin)")
+    p.add_argument("--upside-down", action="store_true", help="the lidar is mounted upside down (rolled by pi)")
+
+
+def mount_from_args(args):
+    """SensorMount from --sensor-mount / --upside-down, or None (look it up in the bag)."""
+    from ..core.scan import SensorMount
+    if args.sensor_mount is None and not args.upside_down:
+        return None
+    x, y, yaw = args.sensor_mount or (0.0, 0.0, 0.0)
+    return SensorMount(x, y, yaw, args.upside_down)
 
 
 def add_arguments(p):
@@ -27,6 +46,7 @@ def add_arguments(p):
     p.add_argument("--scan-topic", default=None, help="LaserScan topic (default /scan, or the preset's)")
     p.add_argument("--odom-topic", default=None, help="Odometry topic (default /odom, or the preset's)")
     p.add_argument("--twist-in-odom-frame", action="store_true", help="rotate the odometry twist into the robot frame")
+    add_mount_arguments(p)
     p.add_argument("--model", default="sogmp++", help="model file or packaged name: sogmp, sogmp++ (default)")
     p.add_argument("--samples", type=int, default=8)
     p.add_argument("--horizon", type=int, default=6)
@@ -54,6 +74,7 @@ def run(args) -> int:
     scan_topic = args.scan_topic or preset.get("scan_topic", "/scan")
     odom_topic = args.odom_topic or preset.get("odom_topic", "/odom")
     try:
+        mount = mount_from_args(args)
         model, _ = load_model(resolve_model_path(args.model), device=args.device)
         pred = Predictor(model, device=args.device, precision=args.precision, compile=args.compile,
                          engine=args.engine)
@@ -63,7 +84,7 @@ def run(args) -> int:
                      twist_in_odom_frame=args.twist_in_odom_frame or preset.get("twist_in_odom_frame", False),
                      samples=args.samples, horizon=args.horizon, seed=args.seed, debug_topics=args.debug_topics,
                      start=args.start, duration=args.duration, every=args.every,
-                     preview_frames=args.preview_frames, progress=not args.no_progress)
+                     preview_frames=args.preview_frames, progress=not args.no_progress, mount=mount)
     except (ModelLoadError, EngineError, ReplayError, ValueError) as e:
         print(f"sogmp replay: {e}", file=sys.stderr)
         return 2
@@ -73,6 +94,7 @@ def run(args) -> int:
         print(f"sogmp replay: {args.bag}: no full buffer of 10 frames at 0.1 s (frames {res.frames}, "
               f"warnings {res.warnings})", file=sys.stderr)
         return 1
+    print(f"lidar: {res.metrics['sensor_mount']['note']} ({res.metrics['sensor_mount']['source']})")
     print(summary_line(res))
     print("wrote " + ", ".join(str(f) for f in res.files))
     return 0

@@ -65,19 +65,26 @@ def compensate(ranges: torch.Tensor, layout: ScanLayout, poses: torch.Tensor, ve
     odometry poses, into the frame a prediction was made in: the training and evaluation targets).
     ``compensate=False`` is the SOGMP_NEMC ablation: every scan stays in its own robot frame
     (reference = the newest pose, sensor poses all zero).
+
+    ``poses`` and ``velocities`` are the odometry's (its child frame, the robot). A lidar mounted
+    elsewhere (``layout.mount``) is handled by moving the poses to the lidar after eq. 10 predicted the
+    robot's pose: the reference and the grids are then the lidar's frame, where its beams start. A
+    ``reference`` passed in is already such a frame (the one an observation returned).
     """
     layout.check(ranges)
     valid = layout.valid(ranges)
     r = torch.where(valid, ranges, torch.zeros((), dtype=ranges.dtype, device=ranges.device))
-    b = layout.angles(device=ranges.device, dtype=ranges.dtype)               # [N]
+    b = layout.bearings(device=ranges.device, dtype=ranges.dtype)             # [N], seen from above
+    mount = layout.mount
     if compensate:
         if reference is None:
             ref = predict_pose(poses[:, -1], velocities[:, -1], horizon, dt, noise_std, generator)  # [B, 3]
+            ref = mount.apply(ref)
         else:
             ref = reference
-        rel = se2_inverse_apply(ref[:, None, :], poses)                          # [B, T, 3]  eq. 11
+        rel = se2_inverse_apply(ref[:, None, :], mount.apply(poses))             # [B, T, 3]  eq. 11
     else:
-        ref = poses[:, -1].clone()
+        ref = mount.apply(poses[:, -1]).clone()
         rel = torch.zeros_like(poses)
     ang = b + rel[..., 2:3]                                                     # [B, T, N]
     x = rel[..., 0:1] + r * torch.cos(ang)                                       # eq. 12

@@ -156,6 +156,30 @@ class Prepared:
     model_path: str
     costmap_cfg: object     # planner.costmap.CostmapConfig, or None without prediction/costmap
     device_note: str        # e.g. "cpu bf16 compiled (auto: no CUDA device)"
+    mount: object = None    # core.scan.SensorMount of the lidar (parameters sensor_mount, sensor_upside_down)
+
+
+def sensor_mount(values, upside_down: bool):
+    """The lidar's SensorMount from the parameters ``sensor_mount`` [x, y, yaw] and ``sensor_upside_down``;
+    StartupError (one line) for anything but three finite numbers."""
+    from .scan import SensorMount
+    v = list(values)
+    if len(v) != 3:
+        raise StartupError(f"parameter sensor_mount: expected [x, y, yaw] (m, m, rad), got {v}")
+    try:
+        return SensorMount(float(v[0]), float(v[1]), float(v[2]), bool(upside_down))
+    except (TypeError, ValueError) as e:
+        raise StartupError(f"parameter sensor_mount: {e}") from None
+
+
+def scan_frame_warning(scan_frame: str, base_frame: str, mount) -> str | None:
+    """The line to warn with when a scan comes in a frame other than the odometry's child frame while the
+    lidar is taken to be at the robot's origin (no mount given): predictions would be off by the mount."""
+    if not scan_frame or not base_frame or scan_frame.lstrip("/") == base_frame.lstrip("/") or not mount.identity:
+        return None
+    return (f"scans are in frame {scan_frame!r}, the odometry's child frame is {base_frame!r}, and no sensor mount is "
+            f"set: the lidar is taken to be at {base_frame!r}'s origin, facing forward, upright; set sensor_mount "
+            f"[x, y, yaw] (and sensor_upside_down) from its static transform")
 
 
 def prepare_predictor(c: dict, warn, cuda_available: bool | None = None) -> Prepared:
@@ -190,6 +214,7 @@ def prepare_predictor(c: dict, warn, cuda_available: bool | None = None) -> Prep
     trained = getattr(model.cfg, "history", c["history"])
     if trained != c["history"]:
         warn(f"parameter history={c['history']} but {path} was trained with history={trained}")
+    mount = sensor_mount(c["sensor_mount"], c["sensor_upside_down"])
     try:
         predictor = Predictor(model, DEFAULT_GRID, history=c["history"], dt=c["dt"], device=dev, precision=prec,
                               compile=c["compile"], engine=engine)
@@ -212,4 +237,4 @@ def prepare_predictor(c: dict, warn, cuda_available: bool | None = None) -> Prep
         warn(f"parameter compile=true but the gates are not compiled, running eager: {predictor.compile_error}")
     return Prepared(predictor, card, path, costmap_cfg,
                     f"{dev} {prec}{'' if engine == 'torch' else ' ' + engine}"
-                    f"{' compiled' if predictor.compiled else ''} ({note})")
+                    f"{' compiled' if predictor.compiled else ''} ({note})", mount)

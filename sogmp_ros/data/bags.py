@@ -135,6 +135,29 @@ class BagWriter:
         data = self.ts.serialize_ros1(msg, msgtype) if self.ros1 else self.ts.serialize_cdr(msg, msgtype)
         self.writer.write(self.conn[key], t_ns, data)
 
+    def write_static_transforms(self, stamp: float, transforms) -> None:
+        """One ``/tf_static`` message (tf2_msgs/TFMessage) at ``stamp``: ``transforms`` is a list of
+        (parent, child, (x, y, z), quaternion (x, y, z, w)), e.g. where the lidar sits on the robot."""
+        T = self.T
+        if "tf_static" not in self.conn:
+            if "tf2_msgs/msg/TFMessage" not in T:     # rosbags' ROS 1 store lacks it: the one-line definition
+                from rosbags.typesys import get_types_from_msg
+                self.ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
+                                                    "tf2_msgs/msg/TFMessage"))
+                T = self.T = self.ts.types
+            self.conn["tf_static"] = self.writer.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=self.ts)
+        sec, nsec = _stamp_parts(stamp)
+        out = []
+        for parent, child, xyz, q in transforms:
+            out.append(T["geometry_msgs/msg/TransformStamped"](
+                header=self._header(sec, nsec, parent), child_frame_id=child,
+                transform=T["geometry_msgs/msg/Transform"](
+                    translation=T["geometry_msgs/msg/Vector3"](x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2])),
+                    rotation=T["geometry_msgs/msg/Quaternion"](x=float(q[0]), y=float(q[1]), z=float(q[2]),
+                                                               w=float(q[3])))))
+        self._put("tf_static", T["tf2_msgs/msg/TFMessage"](transforms=out), "tf2_msgs/msg/TFMessage",
+                  sec * 10 ** 9 + nsec)
+
     def write_scan(self, stamp: float, scan: np.ndarray) -> None:
         """One LaserScan at ``stamp`` (s), ranges float32 [B] in the writer's lidar layout."""
         T, lid = self.T, self.lidar
@@ -257,6 +280,127 @@ def odom_pose_velocity(msg) -> tuple[np.ndarray, np.ndarray]:
 
 def header_stamp(msg) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+TFMESSAGE = {"tf2_msgs/msg/TFMessage", "tf2_msgs/TFMessage"}
+
+
+@dataclass
+class MountLookup:
+    """Where a bag's lidar sits on the robot (:func:`find_sensor_mount`)."""
+    scan_frame: str               # the first scan's header.frame_id
+    base_frame: str               # the first odometry's child_frame_id
+    mount: object | None          # core.scan.SensorMount, or None: no transform between the two frames
+    message: str                  # one line saying what was found
+
+
+def _matrix(translation, rotation) -> np.ndarray:
+    """4 x 4 homogeneous matrix of a transform (translation x, y, z; quaternion x, y, z, w)."""
+    x, y, z, w = (float(v) for v in rotation)
+    n = math.sqrt(x * x + y * y + z * z + w * w) or 1.0
+    x, y, z, w = x / n, y / n, z / n, w / n
+    T = np.eye(4)
+    T[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                 [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                 [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+    T[:3, 3] = [float(v) for v in translation]
+    return T
+
+
+def _quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
+    """Rotation matrix [3, 3] -> quaternion (x, y, z, w) (Shepperd's method)."""
+    t = np.trace(R)
+    if t > 0:
+        s = 2.0 * math.sqrt(1.0 + t)
+        return (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s
+    i = int(np.argmax(np.diag(R)))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    s = 2.0 * math.sqrt(max(1.0 + R[i, i] - R[j, j] - R[k, k], 1e-12))
+    q = [0.0, 0.0, 0.0, 0.0]
+    q[i] = 0.25 * s
+    q[j] = (R[j, i] + R[i, j]) / s
+    q[k] = (R[k, i] + R[i, k]) / s
+    q[3] = (R[k, j] - R[j, k]) / s
+    return q[0], q[1], q[2], q[3]
+
+
+def find_sensor_mount(path: str | os.PathLike, scan_topic: str = "/scan", odom_topic: str = "/odom", *,
+                      tf_messages: int = 2000) -> MountLookup:
+    """The lidar's pose on the robot from a bag's static transforms (no tf2 here: read from the bag).
+
+    The scan's frame (its first message's ``header.frame_id``) is looked up from the odometry's child
+    frame (``child_frame_id``) through the transforms of ``/tf_static`` (and, for frames it lacks, the
+    first of each among the first ``tf_messages`` of ``/tf``; the odometry frame's own transform is
+    never used). Same frame: the
+    lidar is at the robot's origin. Frames that differ with no chain between them: ``mount`` None
+    (the caller warns and assumes the robot's origin). A tilted lidar raises :class:`BagError`.
+    """
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    from ..core.scan import ROBOT_ORIGIN, SensorMount
+
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f"{path}: bag not found")
+    reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+    try:
+        reader.open()
+    except Exception as e:  # noqa: BLE001 - any reader error: the bag is unusable
+        raise BagError(f"{path}: cannot open bag, truncated or not a bag? ({type(e).__name__}: "
+                       f"{str(e).splitlines()[0] if str(e) else ''})") from None
+    scan_frame = base_frame = odom_frame = ""
+    edges: dict[str, tuple[str, np.ndarray]] = {}          # child -> (parent, parent_T_child)
+    try:
+        for topic, attr in ((scan_topic, "scan"), (odom_topic, "odom")):
+            conns = [c for c in reader.connections if c.topic == topic]
+            for conn, _, raw in reader.messages(connections=conns) if conns else ():   # none: not all topics
+                msg = reader.deserialize(raw, conn.msgtype)
+                if attr == "scan":
+                    scan_frame = msg.header.frame_id.lstrip("/")
+                else:
+                    base_frame, odom_frame = msg.child_frame_id.lstrip("/"), msg.header.frame_id.lstrip("/")
+                break
+        for topic in ("/tf_static", "/tf"):
+            conns = [c for c in reader.connections if c.topic == topic and c.msgtype in TFMESSAGE]
+            for n, (conn, _, raw) in enumerate(reader.messages(connections=conns) if conns else ()):
+                if n >= tf_messages:                        # /tf of a long bag: its start has the mounts
+                    break
+                for tf in reader.deserialize(raw, conn.msgtype).transforms:
+                    child, parent = tf.child_frame_id.lstrip("/"), tf.header.frame_id.lstrip("/")
+                    if child in edges or child == base_frame and parent == odom_frame:
+                        continue                            # first wins; odom -> base moves
+                    tr, q = tf.transform.translation, tf.transform.rotation
+                    edges[child] = (parent, _matrix((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w)))
+    except Exception as e:  # noqa: BLE001
+        raise BagError(f"{path}: cannot read its transforms ({type(e).__name__}: {e})") from None
+    finally:
+        reader.close()
+    if not scan_frame or not base_frame or scan_frame == base_frame:
+        return MountLookup(scan_frame, base_frame, ROBOT_ORIGIN,
+                           f"scan frame {scan_frame or '(none)'!r} is the odometry's child frame: lidar at the robot's origin")
+
+    def to_root(frame):                                      # root_T_frame and the chain's root
+        T, seen = np.eye(4), set()
+        while frame in edges and frame not in seen:
+            seen.add(frame)
+            parent, pTc = edges[frame]
+            T = pTc @ T
+            frame = parent
+        return frame, T
+    root_s, T_s = to_root(scan_frame)
+    root_b, T_b = to_root(base_frame)
+    if root_s != root_b:
+        return MountLookup(scan_frame, base_frame, None,
+                           f"scan frame {scan_frame!r} differs from the odometry's child frame {base_frame!r} and the "
+                           f"bag's transforms do not connect them")
+    bTs = np.linalg.inv(T_b) @ T_s
+    try:
+        mount = SensorMount.from_transform(bTs[:3, 3], _quaternion(bTs[:3, :3]))
+    except ValueError as e:
+        raise BagError(f"{path}: lidar frame {scan_frame!r}: {e}") from None
+    return MountLookup(scan_frame, base_frame, mount,
+                       f"lidar frame {scan_frame!r} in {base_frame!r} from the bag's transforms: {mount}")
 
 
 _TYPE_ALIASES = {LASERSCAN: {LASERSCAN, "sensor_msgs/LaserScan"}, ODOMETRY: {ODOMETRY, "nav_msgs/Odometry"}}

@@ -29,7 +29,7 @@ from collections import Counter
 import numpy as np
 
 from ..core.runtime import (Job, LatencyLog, LatestSlot, StartupError, choose_device,  # noqa: F401 (re-exported)
-                            diagnostic_summary, prepare_predictor, stats_line)
+                            diagnostic_summary, prepare_predictor, scan_frame_warning, stats_line)
 from .common import Throttle, declare_read_only, occupancy_grid_msg, run_node, stamp_to_ns, step_topic
 from .predictor_params import predictor_parameters
 
@@ -68,6 +68,7 @@ class PredictorNode(_Node):
             raise
         self.predictor, self.card, self.model_path = run.predictor, run.card, run.model_path
         self.costmap_cfg, self.device_note, self.grid = run.costmap_cfg, run.device_note, DEFAULT_GRID
+        self.mount, self._base_frame = run.mount, ""   # the lidar on the robot; the odometry's child frame
         self.buffer = FrameBuffer(history=c["history"], dt=c["dt"], max_odom_gap=c["max_odom_gap"],
                                   twist_in_odom_frame=c["twist_in_odom_frame"])
         self.counts: Counter = Counter()       # warnings and events by code (buffer codes + node codes)
@@ -76,7 +77,7 @@ class PredictorNode(_Node):
         self.latency = LatencyLog(maxlen=50)
         self._last_warning = ""
         self._odom_frame = "odom"
-        self._last_stats_log = time.monotonic()
+        self._stats_throttle = Throttle(10.0)
 
         grid_qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -122,10 +123,13 @@ class PredictorNode(_Node):
                                                    f"intensities rejected")
                 return
             try:
-                layout = ScanLayout.from_fields(msg.angle_min, msg.angle_increment, n, msg.range_min, msg.range_max)
+                layout = ScanLayout.from_fields(msg.angle_min, msg.angle_increment, n, msg.range_min, msg.range_max,
+                                                mount=self.mount)
             except ValueError as e:
                 self._warn("bad_layout", f"{topic}: LaserScan rejected: {e}")
                 return
+            if (line := scan_frame_warning(msg.header.frame_id, self._base_frame, self.mount)) is not None:
+                self._warn("scan_frame", f"{topic}: {line}")   # used as it is: a mount cannot be guessed
             ns = stamp_to_ns(msg.header.stamp)
             up = self.buffer.add_scan(ns * 1e-9, np.asarray(msg.ranges, dtype=np.float32), layout, stamp_ns=ns)
             self._handle(up, topic)
@@ -141,6 +145,7 @@ class PredictorNode(_Node):
             ns = stamp_to_ns(msg.header.stamp)
             if msg.header.frame_id:
                 self._odom_frame = msg.header.frame_id
+            self._base_frame = msg.child_frame_id
             up = self.buffer.add_odom(ns * 1e-9, [p.x, p.y, yaw], [tw.linear.x, tw.linear.y, tw.angular.z])
             self._handle(up, topic)
         except Exception as e:
@@ -215,11 +220,8 @@ class PredictorNode(_Node):
                 "frames": len(self.buffer), "latency_samples": len(self.latency)}
 
     def _log_stats(self) -> None:
-        now = time.monotonic()
-        if now - self._last_stats_log < 10.0:
-            return
-        self._last_stats_log = now
-        self.get_logger().info(stats_line(self.stats(), len(self.latency)))
+        if self._stats_throttle("stats")[0]:                   # one line per 10 s
+            self.get_logger().info(stats_line(self.stats(), len(self.latency)))
 
     def _publish_diagnostics(self) -> None:
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue

@@ -20,13 +20,20 @@ class ExtractError(RuntimeError):
 
 
 def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_frame=False, dt=0.1,
-            overwrite=False, progress=True, tolerance=None) -> dict:
+            overwrite=False, progress=True, tolerance=None, mount=None) -> dict:
+    """``mount``: the lidar's SensorMount; None: each bag's static transforms (``tools.replay.bag_mount``).
+    It is stored in the dataset's meta.json, so training and evaluation move the scans as replay does."""
     from tqdm import tqdm
 
     from ..core.scan import ScanLayout
+    from .replay import bag_mount
     scans, poses, vels, stamps, episodes = [], [], [], [], []
-    layout0, episode, warnings = None, -1, {}
+    layout0, episode, warnings, notes = None, -1, {}, []
     for bag in bags:
+        bag_lidar, info, code = bag_mount(bag, scan_topic, odom_topic, mount)
+        notes.append(info)
+        if code:
+            warnings[code] = warnings.get(code, 0) + 1
         buf = FrameBuffer(history=16, dt=dt, twist_in_odom_frame=twist_in_odom_frame, tolerance=tolerance)
         episode += 1
         for m in tqdm(iter_scan_odom(bag, scan_topic, odom_topic), disable=not progress, desc=Path(bag).name,
@@ -38,7 +45,7 @@ def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_fra
             else:
                 r = scan_ranges(m.msg)
                 layout = ScanLayout.from_fields(m.msg.angle_min, m.msg.angle_increment, len(r), m.msg.range_min,
-                                                m.msg.range_max)
+                                                m.msg.range_max, bag_lidar)
                 if layout0 is None:
                     layout0 = layout
                 elif layout != layout0:
@@ -71,9 +78,11 @@ def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_fra
     _, ep = np.unique(ep, return_inverse=True)            # episode ids 0..E-1 in order
     meta = {"angle_min": layout0.angle_min, "angle_increment": layout0.angle_increment,
             "num_beams": layout0.num_beams, "range_min": layout0.range_min, "range_max": layout0.range_max,
-            "dt": dt, "scenario": "extracted", "robot": "unknown",
+            "dt": dt, "scenario": "extracted", "robot": "unknown", "mount": layout0.mount.to_meta(),
             "source": {"bags": [str(b) for b in bags], "scan_topic": scan_topic, "odom_topic": odom_topic,
-                       "twist_in_odom_frame": twist_in_odom_frame, "tool": "sogmp extract", "warnings": warnings}}
+                       "twist_in_odom_frame": twist_in_odom_frame, "tool": "sogmp extract", "warnings": warnings,
+                       "sensor_mount": notes}}
     write_dataset(out, np.stack(scans), np.stack(poses).astype(np.float32), np.stack(vels).astype(np.float32),
                   np.asarray(stamps, dtype=np.float64), ep.astype(np.int32), meta, overwrite=overwrite)
-    return {"frames": len(scans), "episodes": int(ep.max()) + 1, "warnings": warnings, "out": str(out)}
+    return {"frames": len(scans), "episodes": int(ep.max()) + 1, "warnings": warnings, "out": str(out),
+            "mount": str(layout0.mount)}

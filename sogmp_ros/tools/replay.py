@@ -32,7 +32,7 @@ from ..core.pipeline import TRIVIAL_GRIDS, Observation, Predictor, seeded_genera
 from ..core.scan import ScanLayout
 from ..core.stream import FrameBuffer, Window
 from ..core.transforms import yaw_to_quaternion
-from ..data.bags import BagError, iter_scan_odom, odom_pose_velocity, scan_ranges
+from ..data.bags import BagError, find_sensor_mount, iter_scan_odom, odom_pose_velocity, scan_ranges
 
 PRESETS = {
     # SCAND Jackal: ROS 1, no /tf, odometry ~50-80 Hz, 2D scan from the Velodyne ~10 Hz, 360 degrees
@@ -115,18 +115,37 @@ class PredictionBagWriter:
         self.writer.close()
 
 
+def bag_mount(bag, scan_topic: str, odom_topic: str, mount=None):
+    """(SensorMount, {"mount": ..., "source": ..., "note": ...}, warning code or None) for a bag's lidar:
+    ``mount`` when given, else the bag's static transforms (``data.bags.find_sensor_mount``); frames that
+    differ with no transform between them: the robot's origin, with the warning ``mount_unknown``."""
+    from ..core.scan import ROBOT_ORIGIN
+    if mount is not None:
+        return mount, {"mount": mount.to_meta(), "source": "given", "note": str(mount)}, None
+    found = find_sensor_mount(bag, scan_topic, odom_topic)
+    info = {"scan_frame": found.scan_frame, "base_frame": found.base_frame, "note": found.message}
+    if found.mount is None:
+        return ROBOT_ORIGIN, {**info, "mount": ROBOT_ORIGIN.to_meta(), "source": "assumed (no transform)"}, "mount_unknown"
+    return found.mount, {**info, "mount": found.mount.to_meta(), "source": "bag transforms"}, None
+
+
 def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/odom", twist_in_odom_frame=False,
            samples=8, horizon=6, seed=0, debug_topics=False, start=0.0, duration=0.0, every=1,
-           preview_frames=80, progress=True) -> ReplayResult:
+           preview_frames=80, progress=True, mount=None) -> ReplayResult:
+    """``mount``: the lidar's SensorMount on the robot; None: from the bag's static transforms (``bag_mount``)."""
     from tqdm import tqdm
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if horizon < 1 or samples < 1 or every < 1:
         raise ValueError("horizon, samples and every must be >= 1")
+    try:
+        mount, mount_info, mount_warning = bag_mount(bag, scan_topic, odom_topic, mount)
+    except BagError as e:
+        raise ReplayError(str(e)) from None
     buf = FrameBuffer(history=predictor.history, dt=predictor.dt, twist_in_odom_frame=twist_in_odom_frame)
     frames: list[Frame] = []
     records: list[Record] = []
-    warnings: dict[str, int] = {}
+    warnings: dict[str, int] = {mount_warning: 1} if mount_warning else {}
     epoch, full, odom_frame, t0, scans_in = 0, 0, "odom", None, 0
     topics = ["prediction/mean", "prediction/std"] + (["prediction/input", "prediction/local_map"]
                                                       if debug_topics else [])
@@ -206,7 +225,7 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
                     continue
                 try:
                     layout = ScanLayout.from_fields(msg.angle_min, msg.angle_increment, len(ranges),
-                                                    msg.range_min, msg.range_max)
+                                                    msg.range_min, msg.range_max, mount)
                 except ValueError:
                     warnings["bad_layout"] = warnings.get("bad_layout", 0) + 1
                     continue
@@ -226,6 +245,7 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
                            "horizon": horizon, "seed": seed, "every": every, "scans": scans_in,
                            "frames": len(frames), "kept_fraction": round(len(frames) / max(scans_in, 1), 4),
                            "full_buffers": full, "predictions": len(records), "warnings": warnings,
+                           "sensor_mount": mount_info,
                            "written": writer.count})
     (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2) + "\n")
     result.files = [out / "predictions", out / "metrics.json"]
