@@ -103,6 +103,22 @@ def test_rolling_window_snaps_to_the_resolution():
     assert cm.lookup(1.23 + math.cos(0.3), -0.51 + math.sin(0.3)) == LETHAL
 
 
+
+def test_a_mounted_lidars_hit_is_placed_where_the_lidar_saw_it():
+    """Robot at (1, 2) heading +y; lidar 0.3 m ahead, upside down: its beam at +0.5 rad points at -0.5 rad
+    seen from above, so a 1 m hit lies at (1, 2.3) + (cos(pi/2 - 0.5), sin(pi/2 - 0.5)) = (1.479, 3.178)."""
+    from sogmp_ros.core.scan import SensorMount
+    pose, r, a = [1.0, 2.0, math.pi / 2], np.array([1.0]), np.array([0.5])
+    want = (1.0 + math.cos(math.pi / 2 - 0.5), 2.3 + math.sin(math.pi / 2 - 0.5))
+    b = CostmapBuilder(CostmapConfig(inflation_radius=0.0, robot_radius=0.0), "dwa")
+    cm = b.build(pose, r, a, mount=SensorMount(0.3, 0.0, 0.0, upside_down=True))
+    lethal = np.argwhere(cm.layers["observed"] == LETHAL)
+    i, j, inside = cm.world_to_index(np.array([want[0]]), np.array([want[1]]))
+    assert inside[0] and lethal.tolist() == [[int(i[0]), int(j[0])]]
+    plain = np.argwhere(b.build(pose, r, a).layers["observed"] == LETHAL)      # at the robot's origin: elsewhere
+    assert plain.tolist() != lethal.tolist()
+
+
 # ------------------------------------------------------------------------------------------ layers
 def test_gaussian_prediction_layer_values_and_never_lethal():
     mean, std = blob_grids((2.0, 0.0), 0.2)

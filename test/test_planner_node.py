@@ -281,7 +281,8 @@ def test_parameters_have_descriptors_and_the_config_file_loads():
     finally:
         h.close()
     for bad in ({"mode": "fast"}, {"max_vel_x": 0.0}, {"gaussian_amplitude": 254.0}, {"prediction_timing": "later"},
-                {"prediction_steps": 0}, {"prediction_reject_time": 0.6}):   # (the last needs matched timing)
+                {"prediction_steps": 0}, {"prediction_reject_time": 0.6},     # (this one needs matched timing)
+                {"sensor_mount": [0.1, 0.2, 0.3, 0.4]}):
         ctx = Context()
         rclpy.init(context=ctx)
         try:

@@ -30,23 +30,16 @@ if [ "$DRY" = 1 ]; then   # CPU check of the whole script: tiny data, a few step
 else
     K=1; STEPS=8000; FT_STEPS=800; LIMIT=330; FT_LIMIT=60; BS=64; DEV=cuda; WORKERS=16; EVERY=10
 fi
-n() { python -c "print(max(300, int($1 * $K)))"; }
 log "$(python -c 'import torch; print(torch.__version__, torch.cuda.get_device_name() if torch.cuda.is_available() else "cpu")')"
 
-# 1. the data of the shipped generic model (docs/results.md, session 5), regenerated: byte-identical for any
-#    worker count; and the two real bags as dataset directories
+# 1. the data of the shipped generic model (docs/results.md, sessions 5, 13 and 17; the recipes of
+#    deploy/datasets.sh, shared with the CPU stage), regenerated: byte-identical for any worker count; and the
+#    real bag for the fine-tune as a dataset directory
 D=/tmp/s11
-P=hokuyo-urg-04lx,hokuyo-utm-30lx,velodyne-vlp16-2d
-$SOGMP sim --scenario office  --profile $P --robot random --dark 0.45 --frames $(n 30000) --episode-frames 300,900 --seed 43 --out $D/office_legs --workers $WORKERS --overwrite > /tmp/sim1.log 2>&1 &
-$SOGMP sim --scenario lobby   --profile $P --robot random --dark 0.3 --frames $(n 15000) --episode-frames 300,900 --seed 41 --out $D/lobby_dark --workers $WORKERS --overwrite > /tmp/sim2.log 2>&1 &
-$SOGMP sim --scenario outdoor --profile $P --robot random --dark 0.3 --frames $(n 8000) --episode-frames 300,900 --seed 42 --out $D/outdoor_dark --workers $WORKERS --overwrite > /tmp/sim3.log 2>&1 &
-$SOGMP sim --scenario office --profile hokuyo-urg-04lx --robot turtlebot2 --frames $(n 20000) --episode-frames 300,900 --seed 31 --out $D/sim_urg --workers $WORKERS --overwrite > /tmp/sim4.log 2>&1 &
-# session 17: the lobby train split (in the mix since session 13) and the wider lidar mix (sick-tim571, ydlidar-x4),
-# as deploy/cpu/train_sogmp_pp_stage.sh with WIDE=1 generates them
-W=sick-tim571,ydlidar-x4
-$SOGMP sim --scenario lobby --frames $(n 94891) --seed 0 --out $D/lobby --workers $WORKERS --overwrite > /tmp/sim5.log 2>&1 &
-$SOGMP sim --scenario office --profile $W --robot random --dark 0.45 --frames $(n 12000) --episode-frames 300,900 --seed 61 --out $D/office_wide --workers $WORKERS --overwrite > /tmp/sim6.log 2>&1 &
-$SOGMP sim --scenario lobby  --profile $W --robot random --dark 0.3 --frames $(n 6000) --episode-frames 300,900 --seed 62 --out $D/lobby_wide --workers $WORKERS --overwrite > /tmp/sim7.log 2>&1 &
+. deploy/datasets.sh
+for name in office_legs lobby_dark outdoor_dark sim_urg lobby office_wide lobby_wide; do
+    sim_dataset $name $D/$name $WORKERS $K --overwrite > /tmp/sim_$name.log 2>&1 &
+done
 wait
 $SOGMP extract data/real/mines_exp2.bag --out $D/mines2 --overwrite > /tmp/extract.log 2>&1
 log "data: $(du -sh $D | cut -f1) ($(ls $D | tr '\n' ' '))"

@@ -12,9 +12,9 @@ ROS glue around the ROS-free planner core (:mod:`sogmp_ros.planner`):
 * QoS: odom and scan with the sensor-data profile; the prediction grids reliable + transient-local
   depth 1 (as the predictor publishes them); goal_pose reliable depth 10.
 * Frames: grids, goal and the costmap are in the odometry frame (the Odometry header's frame_id);
-  a goal or grid in another frame is rejected with a warning (no TF lookups). The scan is taken to
-  be in the robot frame at the robot's centre (as the predictor assumes) and is placed at the
-  latest odometry pose.
+  a goal or grid in another frame is rejected with a warning (no TF lookups). The scan is placed at
+  the latest odometry pose moved by ``sensor_mount`` / ``sensor_upside_down`` (as the predictor's:
+  where the lidar sits on the robot; default its origin).
 * Safety: zero twist when the goal is reached (the goal is then cleared), when odometry or the scan
   is missing for more than ``input_timeout`` (0.5 s, node clock, i.e. receipt time) while a goal is
   active, and when no admissible trajectory exists (after at most ``recovery_time`` s of rotating in
@@ -32,14 +32,14 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 
 import numpy as np
 
 from ..planner.costmap import MODES, CostmapBuilder, CostmapConfig
 from ..planner.dwa import DWAConfig, DWAPlanner
-from .common import (StartupError, declare_read_only, grid_from_msg, occupancy_grid_msg, run_node, stamp_seconds,
-                     step_times, step_topic)
+from ..core.runtime import sensor_mount
+from .common import (StartupError, Throttle, declare_read_only, grid_from_msg, occupancy_grid_msg, run_node,
+                     stamp_seconds, step_times, step_topic)
 from .planner_params import planner_parameters
 
 NODE_NAME = "sogmp_planner"
@@ -68,6 +68,7 @@ class PlannerNode(_Node):
             try:
                 self.dwa_cfg = DWAConfig.from_dict(p)
                 self.costmap_cfg = CostmapConfig.from_dict(p)
+                self.mount = sensor_mount(p["sensor_mount"], p["sensor_upside_down"])   # where the lidar sits
             except ValueError as e:
                 raise StartupError(str(e)) from None
         except Exception:
@@ -85,7 +86,7 @@ class PlannerNode(_Node):
                            for kind in kinds if self.costmap_cfg.prediction_timing == "matched"}
         self.goal, self.state = None, "idle"   # goal [2]; state: idle | driving | stale | recovery | blocked
         self.last_result = self.last_costmap = None
-        self.counts, self._last_warn = {}, {}
+        self.counts, self._throttle = {}, Throttle(5.0)
 
         grid_qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -103,11 +104,9 @@ class PlannerNode(_Node):
                                f"costmap {self.costmap_cfg.size} m at {self.costmap_cfg.resolution} m")
 
     # ------------------------------------------------------------------ input
-    def _warn(self, code: str, message: str, period: float = 5.0) -> None:
+    def _warn(self, code: str, message: str) -> None:
         self.counts[code] = self.counts.get(code, 0) + 1
-        now = time.monotonic()
-        if now - self._last_warn.get(code, -math.inf) >= period:
-            self._last_warn[code] = now
+        if self._throttle(code)[0]:                          # one line per code and 5 s
             self.get_logger().warning(message)
 
     def _now(self) -> float:
@@ -222,7 +221,7 @@ class PlannerNode(_Node):
         mean = self._fresh_grid("mean", scan_stamp, frame) if "prediction" in MODES[self.mode] else None
         std = self._fresh_grid("std", scan_stamp, frame) if "uncertainty" in MODES[self.mode] else None
         cm = self.builder.build(pose, ranges, angles, mean, std, range_min=rmin, range_max=rmax,
-                                steps=self._steps(scan_stamp, frame))
+                                steps=self._steps(scan_stamp, frame), mount=self.mount)
         self.last_costmap = cm
         self.last_result = res = self.planner.plan(pose, vel, cm, self.goal, now)
         self._publish(res.v, res.w)

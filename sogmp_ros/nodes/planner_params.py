@@ -1,6 +1,7 @@
 """The ``sogmp_planner`` node's parameters: one table, declared read-only with descriptions and ranges
 (``nodes/common.declare_read_only``); defaults also in config/planner.yaml: ``mode``, ``control_frequency``,
-``input_timeout``, ``prediction_timeout``, ``publish_costmap``, ``prediction_steps``, ``prediction_dt`` and every field of
+``input_timeout``, ``prediction_timeout``, ``publish_costmap``, ``prediction_steps``, ``prediction_dt``, the predictor's
+``sensor_mount`` / ``sensor_upside_down`` (where the lidar sits) and every field of
 :class:`~sogmp_ros.planner.dwa.DWAConfig` and :class:`~sogmp_ros.planner.costmap.CostmapConfig`."""
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from dataclasses import fields
 from ..planner.costmap import CostmapConfig
 from ..planner.dwa import DWAConfig
 from .common import float_range, int_range
+from .predictor_params import SENSOR_MOUNT_PARAMETERS
 
 _DESCRIPTIONS = {
     "max_vel_x": "maximum forward speed (m/s)", "min_vel_x": "minimum forward speed (m/s; 0: no reversing)",
@@ -68,6 +70,7 @@ def planner_parameters() -> list:
         ("prediction_dt", 0.1, "with prediction_timing matched: the predictor's dt (s); step k predicts grid stamp + "
                                "k dt where its info.map_load_time is unset (a warning if they disagree)",
          float_range(0.01, 2.0)),
+        *SENSOR_MOUNT_PARAMETERS,
     ]
     for cls in (DWAConfig, CostmapConfig):
         for f in fields(cls):

@@ -58,7 +58,14 @@ def predictor_parameters() -> list:
         ("gaussian_cutoff", 10.0, "Gaussian costs below this are dropped", float_range(0.0, 252.0)),
         ("max_odom_gap", 0.5, "skip a scan when the odometry it is paired with is further than this (s)", float_range(0.01, 10.0)),
         ("twist_in_odom_frame", False, "the odometry twist is in the odometry frame (e.g. Spot), not the robot frame", {}),
-        ("sensor_mount", [0.0, 0.0, 0.0], "the lidar's pose on the robot: x, y (m) and yaw (rad) of the scan's frame in the "
-                                          "odometry's child frame, as its static transform says (no tf2 lookup here)", {}),
-        ("sensor_upside_down", False, "the lidar is mounted upside down (rolled by pi): its beams turn clockwise seen from above", {}),
+        *SENSOR_MOUNT_PARAMETERS,
     ]
+
+
+# where the lidar sits on the robot (core/scan.py SensorMount): the predictor's and the planner's
+SENSOR_MOUNT_PARAMETERS = [
+    ("sensor_mount", [0.0, 0.0, 0.0], "the lidar's pose on the robot: x, y (m) and yaw (rad) of the scan's frame in the "
+                                      "odometry's child frame, as its static transform says (no tf2 lookup here)", {}),
+    ("sensor_upside_down", False, "the lidar is mounted upside down (rolled by pi): its beams turn clockwise seen "
+                                  "from above", {}),
+]

@@ -291,11 +291,12 @@ class CostmapBuilder:
 
     def build(self, pose, ranges: np.ndarray | None, angles: np.ndarray | None, mean: GridMessage | None = None,
               std: GridMessage | None = None, range_min: float = 0.0, range_max: float = math.inf,
-              steps: tuple | None = None) -> Costmap:
+              steps: tuple | None = None, mount=None) -> Costmap:
         """Costmap around ``pose`` [x, y, theta] (odometry frame, where the scan was taken).
 
-        ranges/angles [N]: the latest scan in the robot frame (invalid returns -- non-finite, outside
-        [range_min, range_max] or <= 0 -- are skipped; None: no observed obstacles); ``mean`` /
+        ranges/angles [N]: the latest scan in the lidar's frame (invalid returns -- non-finite, outside
+        [range_min, range_max] or <= 0 -- are skipped; None: no observed obstacles), the lidar at ``mount``
+        (core.scan.SensorMount; None: at the robot's origin, facing forward, upright); ``mean`` /
         ``std``: prediction grids (docs/interfaces.md encoding) or None; the mode decides which are used.
         ``steps`` (``prediction_timing: matched``): (mean grids, std grids, stamps [s]) of every prediction
         step, which become ``Costmap.timed``; ignored with ``horizon`` timing.
@@ -313,8 +314,12 @@ class CostmapBuilder:
             if r.shape != a.shape:
                 raise ValueError(f"scan has {r.size} ranges but {a.size} angles")
             ok = np.isfinite(r) & (r > 0) & (r >= range_min) & (r <= range_max) & (r <= cfg.obstacle_range)
-            px = x + r[ok] * np.cos(th + a[ok])
-            py = y + r[ok] * np.sin(th + a[ok])
+            lx, ly, lth = x, y, th                               # the lidar's pose
+            if mount is not None and not mount.identity:
+                lx, ly = x + math.cos(th) * mount.x - math.sin(th) * mount.y, y + math.sin(th) * mount.x + math.cos(th) * mount.y
+                lth, a = th + mount.yaw, (-a if mount.upside_down else a)
+            px = lx + r[ok] * np.cos(lth + a[ok])
+            py = ly + r[ok] * np.sin(lth + a[ok])
             i, j, inside = cm.world_to_index(px, py)
             lethal[i[inside], j[inside]] = True
         d_obs = ndimage.distance_transform_edt(~lethal) * cfg.resolution if lethal.any() else None

@@ -1,0 +1,44 @@
+"""The prepared training scripts (deploy/): one set of dataset recipes (deploy/datasets.sh), shared by the CPU
+stage and the GPU run, each a valid `sogmp sim` command line."""
+import os
+import shlex
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from sogmp_ros.cli.main import build_parser
+
+REPO = Path(__file__).resolve().parents[1]
+SCRIPTS = ["deploy/cpu/train_sogmp_pp_stage.sh", "deploy/gpu/train_sogmp_pp.sh"]
+
+
+def recipes():
+    """{name: argv of `sogmp sim`} from deploy/datasets.sh, with SOGMP=echo (nothing runs)."""
+    out = subprocess.run(["bash", "-c", '. deploy/datasets.sh; for n in $SIM_DATASETS; do echo "$n $(sim_dataset $n '
+                          'OUT/$n 2)"; done'], cwd=REPO, env={**os.environ, "SOGMP": "echo"},
+                         capture_output=True, text=True, check=True)
+    return {line.split()[0]: shlex.split(line)[1:] for line in out.stdout.splitlines()}
+
+
+def test_every_dataset_recipe_is_a_valid_sim_command():
+    r = recipes()
+    assert {"office_legs", "lobby", "sim_urg", "heldout_indoor_rplidar"} <= set(r)
+    for name, argv in r.items():
+        assert argv[0] == "sim", name
+        args = build_parser("sim").parse_args(argv)
+        assert str(args.out) == f"OUT/{name}" and args.workers == 2 and args.frames >= 300, name
+    assert build_parser("sim").parse_args(r["office_legs"]).seed == 43        # the shipped mix, session 5
+
+
+def test_an_unknown_recipe_is_an_error():
+    p = subprocess.run(["bash", "-c", ". deploy/datasets.sh; sim_dataset nope OUT 2"], cwd=REPO,
+                       env={**os.environ, "SOGMP": "echo"}, capture_output=True, text=True)
+    assert p.returncode == 1 and "unknown dataset nope" in p.stderr
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_the_training_scripts_take_their_data_from_the_shared_recipes(script):
+    text = (REPO / script).read_text()
+    assert ". deploy/datasets.sh" in text and "sim_dataset " in text
+    assert "sim --scenario" not in text, "a dataset recipe belongs in deploy/datasets.sh"
