@@ -19,7 +19,7 @@
 # FT_STEPS=0 skips the fine-tune and its replay. PREC (default auto) is --precision of both stages: auto trains in
 # bf16 only on a CPU that runs it natively (AMX / AVX-512 BF16), else fp32 (session 14: bf16 on an AVX2-only CPU is
 # many times slower than fp32).
-# D holds the datasets; a missing one is generated with the committed command (docs/results.md, sessions 3-5).
+# D holds the datasets; a missing one is generated with its recipe in deploy/datasets.sh (docs/results.md, sessions 3-17).
 set -u
 D=${D:-/work/data}
 OUT=${OUT:-/work/ckpt/s12}
@@ -30,20 +30,15 @@ mkdir -p "$OUT"
 SOGMP="python -m sogmp_ros.cli.main"
 export PYTHONUNBUFFERED=1
 log() { echo "[$(date +%T)] $*" | tee -a "$OUT/stage.log"; }
-P=hokuyo-urg-04lx,hokuyo-utm-30lx,velodyne-vlp16-2d
-[ -d $D/office_legs ]  || $SOGMP sim --scenario office  --profile $P --robot random --dark 0.45 --frames 30000 --episode-frames 300,900 --seed 43 --out $D/office_legs --workers 2
-[ -d $D/lobby_dark ]   || $SOGMP sim --scenario lobby   --profile $P --robot random --dark 0.3 --frames 15000 --episode-frames 300,900 --seed 41 --out $D/lobby_dark --workers 2
-[ -d $D/outdoor_dark ] || $SOGMP sim --scenario outdoor --profile $P --robot random --dark 0.3 --frames 8000 --episode-frames 300,900 --seed 42 --out $D/outdoor_dark --workers 2
-[ -d $D/sim_urg ]      || $SOGMP sim --scenario office --profile hokuyo-urg-04lx --robot turtlebot2 --frames 20000 --episode-frames 300,900 --seed 31 --out $D/sim_urg --workers 2
-[ -d $D/lobby ]        || $SOGMP sim --scenario lobby --frames 94891 --seed 0 --out $D/lobby --workers 2
-[ -d $D/mines2 ]       || $SOGMP extract data/real/mines_exp2.bag --out $D/mines2
-[ -d $D/heldout_indoor_rplidar ] || $SOGMP sim --scenario indoor --profile rplidar-a2 --robot spot --frames 3000 --episode-frames 500 --seed 21 --split-fractions 0 0 1 --out $D/heldout_indoor_rplidar
+. deploy/datasets.sh          # the recipes shared with deploy/gpu/train_sogmp_pp.sh
+for name in office_legs lobby_dark outdoor_dark sim_urg lobby heldout_indoor_rplidar; do
+    [ -d $D/$name ] || sim_dataset $name $D/$name 2
+done
+[ -d $D/mines2 ] || $SOGMP extract data/real/mines_exp2.bag --out $D/mines2
 MIX=""
 if [ "$WIDE" = 1 ]; then
-W=sick-tim571,ydlidar-x4
-[ -d $D/office_wide ] || $SOGMP sim --scenario office --profile $W --robot random --dark 0.45 --frames 12000 --episode-frames 300,900 --seed 61 --out $D/office_wide --workers 2
-[ -d $D/lobby_wide ]  || $SOGMP sim --scenario lobby  --profile $W --robot random --dark 0.3 --frames 6000 --episode-frames 300,900 --seed 62 --out $D/lobby_wide --workers 2
-MIX="--data $D/office_wide --weight 1.5 --data $D/lobby_wide --weight 0.75"
+    for name in office_wide lobby_wide; do [ -d $D/$name ] || sim_dataset $name $D/$name 2; done
+    MIX="--data $D/office_wide --weight 1.5 --data $D/lobby_wide --weight 0.75"
 fi
 
 log "generic stage: $STEPS steps, limit $LIMIT s"
