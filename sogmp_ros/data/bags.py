@@ -295,33 +295,12 @@ class MountLookup:
 
 
 def _matrix(translation, rotation) -> np.ndarray:
-    """4 x 4 homogeneous matrix of a transform (translation x, y, z; quaternion x, y, z, w)."""
-    x, y, z, w = (float(v) for v in rotation)
-    n = math.sqrt(x * x + y * y + z * z + w * w) or 1.0
-    x, y, z, w = x / n, y / n, z / n, w / n
+    """4 x 4 homogeneous matrix of a transform (translation x, y, z; quaternion x, y, z, w, normalised)."""
+    from scipy.spatial.transform import Rotation
     T = np.eye(4)
-    T[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                 [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                 [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+    T[:3, :3] = Rotation.from_quat([float(v) for v in rotation]).as_matrix()
     T[:3, 3] = [float(v) for v in translation]
     return T
-
-
-def _quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
-    """Rotation matrix [3, 3] -> quaternion (x, y, z, w) (Shepperd's method)."""
-    t = np.trace(R)
-    if t > 0:
-        s = 2.0 * math.sqrt(1.0 + t)
-        return (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s
-    i = int(np.argmax(np.diag(R)))
-    j, k = (i + 1) % 3, (i + 2) % 3
-    s = 2.0 * math.sqrt(max(1.0 + R[i, i] - R[j, j] - R[k, k], 1e-12))
-    q = [0.0, 0.0, 0.0, 0.0]
-    q[i] = 0.25 * s
-    q[j] = (R[j, i] + R[i, j]) / s
-    q[k] = (R[k, i] + R[i, k]) / s
-    q[3] = (R[k, j] - R[j, k]) / s
-    return q[0], q[1], q[2], q[3]
 
 
 def find_sensor_mount(path: str | os.PathLike, scan_topic: str = "/scan", odom_topic: str = "/odom", *,
@@ -371,14 +350,20 @@ def find_sensor_mount(path: str | os.PathLike, scan_topic: str = "/scan", odom_t
                     if child in edges or child == base_frame and parent == odom_frame:
                         continue                            # first wins; odom -> base moves
                     tr, q = tf.transform.translation, tf.transform.rotation
-                    edges[child] = (parent, _matrix((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w)))
+                    try:
+                        edges[child] = (parent, _matrix((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w)))
+                    except ValueError:                      # a zero / non-finite quaternion: not a transform
+                        continue
     except Exception as e:  # noqa: BLE001
         raise BagError(f"{path}: cannot read its transforms ({type(e).__name__}: {e})") from None
     finally:
         reader.close()
-    if not scan_frame or not base_frame or scan_frame == base_frame:
+    if not scan_frame or not base_frame:
+        return MountLookup(scan_frame, base_frame, ROBOT_ORIGIN, "no frame ids to compare (scan "
+                           f"{scan_frame or '(none)'!r}, odometry child {base_frame or '(none)'!r}): lidar at the robot's origin")
+    if scan_frame == base_frame:
         return MountLookup(scan_frame, base_frame, ROBOT_ORIGIN,
-                           f"scan frame {scan_frame or '(none)'!r} is the odometry's child frame: lidar at the robot's origin")
+                           f"scan frame {scan_frame!r} is the odometry's child frame: lidar at the robot's origin")
 
     def to_root(frame):                                      # root_T_frame and the chain's root
         T, seen = np.eye(4), set()
@@ -396,7 +381,8 @@ def find_sensor_mount(path: str | os.PathLike, scan_topic: str = "/scan", odom_t
                            f"bag's transforms do not connect them")
     bTs = np.linalg.inv(T_b) @ T_s
     try:
-        mount = SensorMount.from_transform(bTs[:3, 3], _quaternion(bTs[:3, :3]))
+        from scipy.spatial.transform import Rotation
+        mount = SensorMount.from_transform(bTs[:3, 3], Rotation.from_matrix(bTs[:3, :3]).as_quat())
     except ValueError as e:
         raise BagError(f"{path}: lidar frame {scan_frame!r}: {e}") from None
     return MountLookup(scan_frame, base_frame, mount,

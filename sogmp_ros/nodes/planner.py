@@ -104,9 +104,9 @@ class PlannerNode(_Node):
                                f"costmap {self.costmap_cfg.size} m at {self.costmap_cfg.resolution} m")
 
     # ------------------------------------------------------------------ input
-    def _warn(self, code: str, message: str) -> None:
+    def _warn(self, code: str, message: str, throttle: bool = True) -> None:
         self.counts[code] = self.counts.get(code, 0) + 1
-        if self._throttle(code)[0]:                          # one line per code and 5 s
+        if not throttle or self._throttle(code)[0]:          # one line per code and 5 s, or each (rare events)
             self.get_logger().warning(message)
 
     def _now(self) -> float:
@@ -141,11 +141,11 @@ class PlannerNode(_Node):
         odom_frame = self.odom[2] if self.odom is not None else None
         if frame and odom_frame and frame != odom_frame:
             self._warn("goal_frame", f"{self.resolve_topic_name('goal_pose')}: goal in frame {frame!r} rejected; "
-                                     f"expected the odometry frame {odom_frame!r} (no TF lookups)", 0.0)
+                                     f"expected the odometry frame {odom_frame!r} (no TF lookups)", throttle=False)
             return
         g = np.array([msg.pose.position.x, msg.pose.position.y], dtype=np.float64)
         if not np.all(np.isfinite(g)):
-            self._warn("goal_nonfinite", f"{self.resolve_topic_name('goal_pose')}: non-finite goal rejected", 0.0)
+            self._warn("goal_nonfinite", f"{self.resolve_topic_name('goal_pose')}: non-finite goal rejected", throttle=False)
             return
         self.goal = g
         self.planner.reset()
