@@ -12,6 +12,8 @@ import time
 from collections import deque
 from dataclasses import dataclass
 
+from .scan import ROBOT_ORIGIN
+
 DEVICES = ("auto", "cpu", "cuda")
 PRECISIONS = ("fp32", "bf16", "fp16")
 COSTMAP_KEYS = ("prediction_threshold", "uncertainty_threshold", "gaussian_amplitude",
@@ -156,7 +158,7 @@ class Prepared:
     model_path: str
     costmap_cfg: object     # planner.costmap.CostmapConfig, or None without prediction/costmap
     device_note: str        # e.g. "cpu bf16 compiled (auto: no CUDA device)"
-    mount: object = None    # core.scan.SensorMount of the lidar (parameters sensor_mount, sensor_upside_down)
+    mount: object = ROBOT_ORIGIN   # core.scan.SensorMount of the lidar (parameters sensor_mount, sensor_upside_down)
 
 
 def sensor_mount(values, upside_down: bool):

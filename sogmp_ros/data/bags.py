@@ -282,6 +282,23 @@ def header_stamp(msg) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
+def open_reader(path: Path):
+    """An opened ``rosbags`` AnyReader of a ROS 1 or ROS 2 bag (Jazzy types where the bag has none);
+    :class:`BagError` (one line) for a missing or unreadable bag."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    if not path.exists():
+        raise BagError(f"{path}: bag not found")
+    reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+    try:
+        reader.open()
+    except Exception as e:  # rosbags raises several reader errors; all mean "unusable file"
+        raise BagError(f"{path}: cannot open bag, truncated or not a bag? ({type(e).__name__}: "
+                       f"{str(e).splitlines()[0] if str(e) else ''})") from None
+    return reader
+
+
 TFMESSAGE = {"tf2_msgs/msg/TFMessage", "tf2_msgs/TFMessage"}
 
 
@@ -314,20 +331,10 @@ def find_sensor_mount(path: str | os.PathLike, scan_topic: str = "/scan", odom_t
     lidar is at the robot's origin. Frames that differ with no chain between them: ``mount`` None
     (the caller warns and assumes the robot's origin). A tilted lidar raises :class:`BagError`.
     """
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
     from ..core.scan import ROBOT_ORIGIN, SensorMount
 
     path = Path(path)
-    if not path.exists():
-        raise BagError(f"{path}: bag not found")
-    reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
-    try:
-        reader.open()
-    except Exception as e:  # noqa: BLE001 - any reader error: the bag is unusable
-        raise BagError(f"{path}: cannot open bag, truncated or not a bag? ({type(e).__name__}: "
-                       f"{str(e).splitlines()[0] if str(e) else ''})") from None
+    reader = open_reader(path)
     scan_frame = base_frame = odom_frame = ""
     edges: dict[str, tuple[str, np.ndarray]] = {}          # child -> (parent, parent_T_child)
     try:
@@ -403,18 +410,8 @@ def iter_scan_odom(path: str | os.PathLike, scan_topic: str = "/scan", odom_topi
     missing bag or topic, a topic of the wrong type, a topic without messages and a truncated or
     corrupt file.
     """
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
     path = Path(path)
-    if not path.exists():
-        raise BagError(f"{path}: bag not found")
-    reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
-    try:
-        reader.open()
-    except Exception as e:  # rosbags raises several reader errors; all mean "unusable file"
-        raise BagError(f"{path}: cannot open bag, truncated or not a bag? ({type(e).__name__}: "
-                       f"{str(e).splitlines()[0] if str(e) else ''})") from None
+    reader = open_reader(path)
     try:
         topics = {c.topic: c for c in reader.connections}
         wanted = {}
