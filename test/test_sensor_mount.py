@@ -208,7 +208,6 @@ def test_replay_of_an_upside_down_lidar_predicts_what_the_upright_one_does(tmp_p
     """The same run, its scans mirrored as an upside-down lidar reports them, with the roll in /tf_static,
     or given as --upside-down: the same predictions, grid for grid. Without either: a warning, other grids."""
     from sogmp_ros.cli.main import main as sogmp
-    from sogmp_ros.data.bags import BagWriter  # noqa: F401 (writer used by write_bag)
     from test_replay import metrics, read_grids
     up = write_bag(tmp_path / "up", "mcap", frames)
     down_tf = write_bag(tmp_path / "down_tf", "mcap", frames, flip=True, scan_frame="laser",
@@ -260,3 +259,11 @@ def test_extract_keeps_the_mount_so_training_windows_are_the_upright_lidars(tmp_
                   "--sensor-mount", "0.1", "0", "0"]) == 0
     assert load_dataset(tmp_path / "d_x").meta["mount"] == {"x": 0.1, "y": 0.0, "yaw": 0.0, "upside_down": False}
     assert sogmp(["extract", str(up), str(down), "--out", str(tmp_path / "d_mix"), "--no-progress"]) == 2
+
+
+def test_one_pose_and_a_batch_are_moved_alike():
+    m = SensorMount(0.3, -0.2, 2.5)
+    poses = torch.tensor([[1.0, -2.0, 0.7], [0.0, 0.5, -3.0]], dtype=torch.float64)
+    for p, q in zip(poses.tolist(), m.apply(poses).tolist()):
+        x, y, th = m.place(*p)
+        assert (x, y) == pytest.approx(q[:2]) and abs(math.remainder(th - q[2], 2 * math.pi)) < 1e-12

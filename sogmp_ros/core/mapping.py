@@ -50,15 +50,12 @@ def scan_updates(comp: Compensated, layout: ScanLayout, grid: GridSpec = DEFAULT
     sp = comp.sensor_poses[..., None, None]                                           # [B,T,3,1,1]
     dx, dy = cx - sp[:, :, 0], cy - sp[:, :, 1]                                       # [B,T,X,Y]
     rc = torch.hypot(dx, dy)
-    inc = abs(layout.angle_increment)
-    sign = 1.0 if layout.angle_increment > 0 else -1.0
-    # bearing of the cell in the sensor frame (mirrored for a lidar mounted upside down), measured
-    # from angle_min in the beam direction, in [-inc/2, 2 pi - inc/2) so that round() gives the
-    # nearest beam index
-    phi = torch.atan2(dy, dx) - sp[:, :, 2]
-    if layout.mount.upside_down:
-        phi = -phi
-    rel = sign * (phi - layout.angle_min)
+    a0, inc_s = layout.seen_from_above          # the beams seen from above (mirrored if upside down)
+    inc = abs(inc_s)
+    sign = 1.0 if inc_s > 0 else -1.0
+    # bearing of the cell in the sensor frame, measured from the first beam in the beam direction,
+    # in [-inc/2, 2 pi - inc/2) so that round() gives the nearest beam index
+    rel = sign * (torch.atan2(dy, dx) - sp[:, :, 2] - a0)
     rel = torch.remainder(rel + 0.5 * inc, 2.0 * math.pi) - 0.5 * inc
     k = torch.round(rel / inc).long()
     if layout.full_circle:

@@ -56,6 +56,11 @@ class SensorMount:
         yaw = math.atan2(2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz))   # heading of its x axis
         return cls(float(translation[0]), float(translation[1]), yaw, r22 < 0.0)
 
+    def place(self, x: float, y: float, theta: float) -> tuple[float, float, float]:
+        """One robot pose (floats) -> the lidar's pose; ``apply`` for batched tensors."""
+        c, s = math.cos(theta), math.sin(theta)
+        return x + c * self.x - s * self.y, y + s * self.x + c * self.y, theta + self.yaw
+
     def apply(self, poses: torch.Tensor) -> torch.Tensor:
         """Robot poses [..., 3] (x, y, theta in the odometry frame) -> the lidar's poses [..., 3]."""
         if self.x == 0.0 and self.y == 0.0 and self.yaw == 0.0:
@@ -128,11 +133,19 @@ class ScanLayout:
         k = torch.arange(self.num_beams, device=device, dtype=torch.float64)
         return (self.angle_min + k * self.angle_increment).to(dtype)
 
+    @property
+    def seen_from_above(self) -> tuple[float, float]:
+        """(first bearing, increment) of the beams seen from above in the lidar's own frame: the scan's
+        ``angle_min`` / ``angle_increment``, both negated for a lidar mounted upside down (its yaw and
+        position are applied to the poses, ``SensorMount.apply``)."""
+        s = -1.0 if self.mount.upside_down else 1.0
+        return s * self.angle_min, s * self.angle_increment
+
     def bearings(self, device=None, dtype=torch.float32) -> torch.Tensor:
-        """Beam bearings [N] seen from above in the lidar's own frame: ``angles`` mirrored for a lidar
-        mounted upside down (its yaw and position are applied to the poses, ``SensorMount.apply``)."""
-        a = self.angles(device=device, dtype=torch.float64)
-        return (-a if self.mount.upside_down else a).to(dtype)
+        """Beam bearings [N] seen from above in the lidar's own frame (``seen_from_above``)."""
+        a0, inc = self.seen_from_above
+        k = torch.arange(self.num_beams, device=device, dtype=torch.float64)
+        return (a0 + k * inc).to(dtype)
 
     def valid(self, ranges: torch.Tensor) -> torch.Tensor:
         """Boolean mask of valid returns, same shape as ``ranges`` [..., N]."""

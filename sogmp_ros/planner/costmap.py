@@ -314,10 +314,9 @@ class CostmapBuilder:
             if r.shape != a.shape:
                 raise ValueError(f"scan has {r.size} ranges but {a.size} angles")
             ok = np.isfinite(r) & (r > 0) & (r >= range_min) & (r <= range_max) & (r <= cfg.obstacle_range)
-            lx, ly, lth = x, y, th                               # the lidar's pose
-            if mount is not None and not mount.identity:
-                lx, ly = x + math.cos(th) * mount.x - math.sin(th) * mount.y, y + math.sin(th) * mount.x + math.cos(th) * mount.y
-                lth, a = th + mount.yaw, (-a if mount.upside_down else a)
+            lx, ly, lth = (x, y, th) if mount is None else mount.place(x, y, th)   # the lidar's pose
+            if mount is not None and mount.upside_down:
+                a = -a                                           # its beams seen from above
             px = lx + r[ok] * np.cos(lth + a[ok])
             py = ly + r[ok] * np.sin(lth + a[ok])
             i, j, inside = cm.world_to_index(px, py)
