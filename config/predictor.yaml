@@ -28,6 +28,8 @@ sogmp_predictor:
     gaussian_cutoff: 10.0
     max_odom_gap: 0.5         # s: odometry farther than this from a scan is stale (scan skipped)
     twist_in_odom_frame: false  # true when the driver publishes the twist in the odom frame (Spot)
+    velocity_source: twist    # eq. 10's velocity: twist, or poses (the odometry poses' motion) when the twist is
+                              # zero or wrong (the node warns twist_mismatch when twist and poses disagree)
     # where the lidar sits: x, y (m), yaw (rad) of the scan's frame in the odometry's child frame (its static
     # transform; there is no tf2 lookup). A scan frame other than that child frame with the default is warned about.
     sensor_mount: [0.0, 0.0, 0.0]

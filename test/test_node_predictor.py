@@ -518,6 +518,8 @@ def test_bad_model_or_parameters_fail_with_one_line(model_files, tmp_path):
                  ({"model_path": str(model_files["sogmp++"]), "num_samples": 0}, StartupError, "num_samples"),
                  ({"model_path": str(model_files["sogmp++"]), "dt": 1}, StartupError, "dt"),
                  ({"model_path": str(model_files["sogmp++"]), "device": "tpu"}, StartupError, "device"),
+                 ({"model_path": str(model_files["sogmp++"]), "velocity_source": "gps"}, StartupError,
+                  "velocity_source"),
                  ({"model_path": str(model_files["sogmp++"]), "sensor_mount": [0.3, 0.0]}, StartupError, "sensor_mount"),
                  ({"model_path": str(model_files["sogmp++"]), "sensor_mount": [0.3, float("nan"), 0.0]}, StartupError,
                   "sensor_mount"),

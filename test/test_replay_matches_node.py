@@ -23,8 +23,10 @@ pytestmark = pytest.mark.timeout(180)
 
 
 # the same run as seen by the lidar at the robot's origin, by one mounted off-centre, turned and upside down
-# (its scans mirrored, the mount given to both), and by a lidar in another frame with no mount given (both warn)
-CASES = {"origin": ("base_link", None), "mounted": ("laser", (0.15, -0.05, 0.3)), "unmounted": ("laser", None)}
+# (its scans mirrored, the mount given to both), and by a lidar in another frame with no mount given (both warn);
+# "poses": odometry with a zero twist, both told to take the velocity from the poses (velocity_source)
+CASES = {"origin": ("base_link", None), "mounted": ("laser", (0.15, -0.05, 0.3)), "unmounted": ("laser", None),
+         "poses": ("base_link", None)}
 
 
 @pytest.mark.parametrize("case", list(CASES))
@@ -40,6 +42,8 @@ def test_replay_and_node_agree(tmp_path, case):
     sim.reset(episode=0, length=13)
     a = stack_frames(list(sim.frames(13)))
     bag = tmp_path / "b"
+    if case == "poses":
+        a = {**a, "velocities": np.zeros_like(a["velocities"])}
     if scan_frame != "base_link":
         a = {**a, "scans": np.ascontiguousarray(a["scans"][:, ::-1])}   # upside down: beams mirrored
     with BagWriter(bag, "mcap", lidar=sim.lidar, pedestrians=False, scan_frame=scan_frame) as w:
@@ -47,6 +51,8 @@ def test_replay_and_node_agree(tmp_path, case):
     mount_params = [] if mount is None else [Parameter("sensor_mount", value=list(mount)),
                                              Parameter("sensor_upside_down", value=True)]
     mount_args = [] if mount is None else ["--sensor-mount", *map(str, mount), "--upside-down"]
+    if case == "poses":
+        mount_params, mount_args = [Parameter("velocity_source", value="poses")], ["--velocity-source", "poses"]
 
     ctx = Context()
     rclpy.init(context=ctx)
@@ -85,6 +91,7 @@ def test_replay_and_node_agree(tmp_path, case):
             else:
                 time.sleep(0.02)
         warned = node.counts["scan_frame"]
+        twist_warned = node.counts["twist_mismatch"]
     finally:
         node.close()
         ex.shutdown()
@@ -94,12 +101,14 @@ def test_replay_and_node_agree(tmp_path, case):
         rclpy.shutdown(context=ctx)
     assert len(got) == 4, sorted(got)
     assert (warned > 0) == (case == "unmounted")         # a scan frame the mount does not account for
+    assert twist_warned == 0
 
     out = tmp_path / "replay"
     assert sogmp(["replay", str(bag), "--out", str(out), "--model", str(mpath), "--samples", "3", "--horizon", "2",
                   "--seed", "11", "--no-progress", *mount_args]) == 0
     import json
-    assert ("mount_unknown" in json.loads((out / "metrics.json").read_text())["warnings"]) == (case == "unmounted")
+    replay_warnings = json.loads((out / "metrics.json").read_text())["warnings"]
+    assert ("mount_unknown" in replay_warnings) == (case == "unmounted") and "twist_mismatch" not in replay_warnings
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
     replayed = {}

@@ -15,12 +15,16 @@ def ranges(n=180, value=2.0):
     return np.full(n, value, dtype=np.float32)
 
 
+HEADING = -0.38
+TWIST = (0.5, 0.0)      # what line_pose does: 0.5 m/s forward, no turn (the twist check agrees with it)
+
+
 def line_pose(t):
-    """A robot moving linearly in time: x = 0.5 t, y = -0.2 t, theta = 0.1 t (interpolation is exact)."""
-    return np.array([0.5 * t, -0.2 * t, 0.1 * t])
+    """A robot driving straight at 0.5 m/s along heading -0.38 rad (interpolation is exact)."""
+    return np.array([0.5 * t * math.cos(HEADING), 0.5 * t * math.sin(HEADING), HEADING])
 
 
-def feed(buf, scan_stamps, odom_stamps, pose=line_pose, twist=(0.5, 0.1), layout=L):
+def feed(buf, scan_stamps, odom_stamps, pose=line_pose, twist=TWIST, layout=L):
     """Messages in stamp order (odometry first on ties); returns every notice."""
     events = sorted([(t, 0) for t in odom_stamps] + [(t, 1) for t in scan_stamps])
     notices = []
@@ -132,7 +136,7 @@ def test_fast_and_slow_odometry_give_the_pose_at_the_scan_stamp(odom_rate):
     assert w is not None
     np.testing.assert_allclose(w.stamps, scans[-10:])
     np.testing.assert_allclose(w.poses, np.stack([line_pose(t) for t in scans[-10:]]), atol=1e-9)
-    np.testing.assert_allclose(w.velocities, np.tile([0.5, 0.1], (10, 1)))
+    np.testing.assert_allclose(w.velocities, np.tile(TWIST, (10, 1)))
     if odom_rate == 5.0:   # odometry arrives after the scans it brackets: they waited, none was lost
         assert "waiting" in [n.code for n in notices]
     assert not any(n.warning for n in notices)
@@ -205,7 +209,7 @@ def test_layout_change_restarts_and_other_layouts_work():
     up = buf.add_scan(0.3, ranges(720), L720)
     assert up.codes() == ["layout_changed", "accepted"] and len(buf) == 1 and buf.layout == L720
     for t in (0.4, 0.5, 0.6):
-        buf.add_odom(t + 0.01, line_pose(t + 0.01), [0.5, 0.1])
+        buf.add_odom(t + 0.01, line_pose(t + 0.01), TWIST)
         buf.add_scan(t, ranges(720), L720)
     w = buf.window()
     assert w.ranges.shape == (4, 720) and w.layout == L720
@@ -238,7 +242,7 @@ def test_bounded_memory_under_a_flood():
     t = 0.0
     for k in range(4000):                      # 400 Hz odometry, 40 Hz scans for 10 s
         t = k * 0.0025
-        buf.add_odom(t, line_pose(t), [0.5, 0.1])
+        buf.add_odom(t, line_pose(t), TWIST)
         if k % 10 == 0:
             buf.add_scan(t + 0.001, ranges(), L)
         assert buf.pending <= 1 and buf.odom_samples <= 2.0 / 0.0025 + 2 and len(buf) <= 10

@@ -12,7 +12,8 @@ def add_arguments(p):
     p.add_argument("--odom-topic", default=None)
     p.add_argument("--tolerance", type=float, default=None, metavar="S",
                    help="fixed resampling tolerance in s (default: adaptive, half the lidar's period; see core/stream.py)")
-    from .replay import add_mount_arguments
+    from .replay import add_mount_arguments, add_odometry_arguments
+    add_odometry_arguments(p)
     add_mount_arguments(p)
     p.add_argument("--overwrite", action="store_true")
     p.add_argument("--no-progress", action="store_true")
@@ -23,18 +24,19 @@ def run(args) -> int:
     from ..data.dataset import DatasetError
     from ..tools.extract import ExtractError, extract
     from ..tools.replay import PRESETS
-    from .replay import EXPLAIN, mount_from_args
+    from .replay import EXPLAIN, mount_from_args, odometry_from_args
     preset = PRESETS.get(args.preset, {})
     try:
         res = extract(args.bags, args.out, args.scan_topic or preset.get("scan_topic", "/scan"),
-                      args.odom_topic or preset.get("odom_topic", "/odom"), preset.get("twist_in_odom_frame", False),
+                      args.odom_topic or preset.get("odom_topic", "/odom"), **odometry_from_args(args, preset),
                       overwrite=args.overwrite, progress=not args.no_progress, tolerance=args.tolerance,
                       mount=mount_from_args(args))
     except (BagError, ExtractError, DatasetError, ValueError) as e:
         print(f"sogmp extract: {e}", file=sys.stderr)
         return 2
-    if "mount_unknown" in res["warnings"]:
-        print(f"sogmp extract: warning: {EXPLAIN['mount_unknown']}", file=sys.stderr)
+    for code in ("mount_unknown", "twist_mismatch"):
+        if code in res["warnings"]:
+            print(f"sogmp extract: warning: {code} x{res['warnings'][code]}: {EXPLAIN[code]}", file=sys.stderr)
     print(f"lidar: {res['mount']}")
     print(f"dataset: {res['out']} ({res['frames']} frames, {res['episodes']} episodes"
           + (f", warnings {res['warnings']})" if res["warnings"] else ")"))

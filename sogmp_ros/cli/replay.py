@@ -16,9 +16,25 @@ EXPLAIN = {
     "bad_scan": "malformed scans skipped",
     "intensities_mismatch": "scans whose intensities and ranges differ in length: skipped",
     "bad_layout": "scans with an invalid beam layout: skipped",
+    "twist_mismatch": "the odometry twist disagrees with the motion of its own poses, so the future frame (eq. 10) is "
+                      "wrong: see the message's fix (--velocity-source poses, or --twist-in-odom-frame)",
     "mount_unknown": "the scans' frame is not the odometry's child frame and the bag has no transform between them: "
                      "the lidar was taken to be at the robot's origin (give --sensor-mount X Y YAW [--upside-down])",
 }
+
+
+def add_odometry_arguments(p):
+    """--twist-in-odom-frame / --velocity-source (replay and extract): how the odometry's velocity is read."""
+    p.add_argument("--twist-in-odom-frame", action="store_true", help="rotate the odometry twist into the robot frame")
+    p.add_argument("--velocity-source", choices=["twist", "poses"], default=None,
+                   help="velocity of eq. 10: the odometry twist (default) or the motion of its poses (for odometry "
+                        "whose twist is zero or wrong; see the twist_mismatch warning)")
+
+
+def odometry_from_args(args, preset) -> dict:
+    """FrameBuffer keywords from the odometry flags (a preset's convention unless a flag is given)."""
+    return {"twist_in_odom_frame": bool(args.twist_in_odom_frame or preset.get("twist_in_odom_frame", False)),
+            "velocity_source": args.velocity_source or preset.get("velocity_source", "twist")}
 
 
 def add_mount_arguments(p):
@@ -45,7 +61,7 @@ def add_arguments(p):
                    help="topic names (and twist convention) of SCAND's Jackal or Spot bags")
     p.add_argument("--scan-topic", default=None, help="LaserScan topic (default /scan, or the preset's)")
     p.add_argument("--odom-topic", default=None, help="Odometry topic (default /odom, or the preset's)")
-    p.add_argument("--twist-in-odom-frame", action="store_true", help="rotate the odometry twist into the robot frame")
+    add_odometry_arguments(p)
     add_mount_arguments(p)
     p.add_argument("--model", default="sogmp++", help="model file or packaged name: sogmp, sogmp++ (default)")
     p.add_argument("--samples", type=int, default=8)
@@ -81,7 +97,7 @@ def run(args) -> int:
         if args.compile and not pred.compiled:
             print(f"sogmp replay: no torch.compile, running eager: {pred.compile_error}", file=sys.stderr)
         res = replay(args.bag, args.out, pred, scan_topic=scan_topic, odom_topic=odom_topic,
-                     twist_in_odom_frame=args.twist_in_odom_frame or preset.get("twist_in_odom_frame", False),
+                     **odometry_from_args(args, preset),
                      samples=args.samples, horizon=args.horizon, seed=args.seed, debug_topics=args.debug_topics,
                      start=args.start, duration=args.duration, every=args.every,
                      preview_frames=args.preview_frames, progress=not args.no_progress, mount=mount)

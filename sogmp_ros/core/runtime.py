@@ -198,11 +198,15 @@ def prepare_predictor(c: dict, warn, cuda_available: bool | None = None) -> Prep
     from .grid import DEFAULT_GRID
     from .models import BASELINE_TYPES, MODEL_TYPES, STUDENT_TYPES, load_model
     from .pipeline import Predictor
+    from .stream import VELOCITY_SOURCES
     model_types = (*MODEL_TYPES, *STUDENT_TYPES, *BASELINE_TYPES)
     if c["model_type"] not in model_types:
         raise StartupError(f"parameter model_type={c['model_type']!r}: expected one of {', '.join(model_types)}")
     if c["engine"] not in ("auto", *ENGINES):
         raise StartupError(f"parameter engine={c['engine']!r}: expected one of auto, {', '.join(ENGINES)}")
+    if c.get("velocity_source", "twist") not in VELOCITY_SOURCES:
+        raise StartupError(f"parameter velocity_source={c['velocity_source']!r}: expected one of "
+                           f"{', '.join(VELOCITY_SOURCES)}")
     cuda = torch.cuda.is_available() if cuda_available is None else cuda_available
     dev, prec, note = choose_device(c["device"], c["precision"], cuda, c["engine"])
     engine = c["engine"]

@@ -41,6 +41,19 @@ Twist convention: nav_msgs/Odometry's twist is in the child (robot) frame, so ``
 Some drivers (Spot) publish it in the odometry frame; ``twist_in_odom_frame=True`` rotates
 ``[vx, vy]`` by the sample's own yaw: ``v = cos(theta) vx + sin(theta) vy``.
 
+* **Twist against poses.** Eq. 10 predicts the future frame from the twist, so a twist that does not
+  describe the robot's motion (an odometry source that publishes poses only, with a zero twist; a
+  twist in the other frame convention) puts every grid in a wrong frame. Each sample's twist is
+  compared with the velocity of the poses themselves (``v_p = (dx cos(theta_m) + dy sin(theta_m)) / dt_p``,
+  ``w_p = wrap(theta_1 - theta_0) / dt_p``, from the newest sample at least ``dt`` (less 1 ms) older, ``theta_m``
+  the mean heading). When, over the last ``twist_check_window`` seconds (>= 10 samples), the median
+  difference exceeds 0.15 m/s + 25 % of the median pose speed (or 0.15 rad/s + 25 % for w), the
+  warning ``twist_mismatch`` names the numbers and the likely fix (a zero twist:
+  ``velocity_source="poses"``; the other convention: ``twist_in_odom_frame``), again every 10 s
+  while it lasts. Real odometry passes easily (the shipped bags: median 0.007 m/s).
+  ``velocity_source="poses"`` uses ``(v_p, w_p)`` instead of the twist (zero for a stream's first
+  sample), for sources whose twist is missing or wrong.
+
 Every ``add_*`` call returns an :class:`Update` with one :class:`Notice` per thing that happened,
 each with a ``code`` (see ``WARNING_CODES``) and a one-line ``message`` naming stamps and limits.
 """
@@ -59,7 +72,8 @@ from .scan import ScanLayout
 INFO_CODES = ("accepted", "waiting", "decimated")
 # Warnings: something was skipped or the buffer restarted.
 WARNING_CODES = ("bad_scan", "scan_out_of_order", "time_backwards", "layout_changed", "frame_gap",
-                 "odom_missing", "odom_stale", "odom_nan", "odom_out_of_order")
+                 "odom_missing", "odom_stale", "odom_nan", "odom_out_of_order", "twist_mismatch")
+VELOCITY_SOURCES = ("twist", "poses")
 
 
 @dataclass(frozen=True)
@@ -155,7 +169,8 @@ class FrameBuffer:
     def __init__(self, history: int = 10, dt: float = 0.1, max_odom_gap: float = 0.5, odom_buffer: float = 2.0,
                  tolerance: float | None = None, max_wait: float = 0.2, max_extrapolation: float = 0.1,
                  max_frame_gap: float | None = None, time_jump: float = 0.5, twist_in_odom_frame: bool = False,
-                 max_pending: int = 32, max_odom_samples: int = 4096, period_window: int = 15):
+                 max_pending: int = 32, max_odom_samples: int = 4096, period_window: int = 15,
+                 velocity_source: str = "twist", twist_check_window: float = 2.0):
         if history < 1:
             raise ValueError(f"history must be >= 1, got {history}")
         if not (dt > 0 and math.isfinite(dt)):
@@ -169,6 +184,13 @@ class FrameBuffer:
         self.max_frame_gap = 3.5 * self.dt if max_frame_gap is None else float(max_frame_gap)
         self.time_jump = float(time_jump)
         self.twist_in_odom_frame = bool(twist_in_odom_frame)
+        if velocity_source not in VELOCITY_SOURCES:
+            raise ValueError(f"velocity_source must be one of {', '.join(VELOCITY_SOURCES)}, got {velocity_source!r}")
+        self.velocity_source = velocity_source
+        self.twist_check_window = float(twist_check_window)
+        # twist check: (stamp, |v - v_p|, |w - w_p|, |v_p|, |w_p|, |v_other - v_p|, |v|, |w|) per sample
+        self._twist_checks: deque[tuple] = deque()
+        self._twist_warned: float | None = None         # stamp of the last twist_mismatch (None: twist agrees)
         self.max_pending = int(max_pending)
         self.max_odom_samples = int(max_odom_samples)
         self.counts: Counter = Counter()               # notices by code since construction
@@ -225,6 +247,8 @@ class FrameBuffer:
         self._odom_t.clear()
         self._odom_pose.clear()
         self._odom_twist.clear()
+        self._twist_checks.clear()
+        self._twist_warned = None
         self._layout = None
         self._last_scan = self._last_taken = None
         self._intervals.clear()
@@ -283,12 +307,15 @@ class FrameBuffer:
         if self._out_of_order(up, "odom", stamp, self._odom_t[-1] if self._odom_t else None):
             return up
         vx, vy, w = (twist[0], 0.0, twist[1]) if twist.shape == (2,) else twist
-        if self.twist_in_odom_frame:
-            v = math.cos(pose[2]) * vx + math.sin(pose[2]) * vy   # odometry-frame velocity -> forward speed
-        else:
-            v = vx
+        v_odom = math.cos(pose[2]) * vx + math.sin(pose[2]) * vy   # odometry-frame velocity -> forward speed
+        v, v_other = (v_odom, vx) if self.twist_in_odom_frame else (vx, v_odom)
         pose = pose.copy()
         pose[2] = float(_wrap(pose[2]))
+        from_poses = self._pose_velocity(stamp, pose)
+        if self.velocity_source == "poses":
+            v, w = from_poses if from_poses is not None else (0.0, 0.0)
+        elif from_poses is not None:
+            self._check_twist(up, stamp, v, w, v_other, from_poses)
         self._odom_t.append(stamp)
         self._odom_pose.append(pose)
         self._odom_twist.append(np.array([v, w], dtype=np.float64))
@@ -299,6 +326,53 @@ class FrameBuffer:
             self._odom_twist.popleft()
         self._resolve(up, final=False)
         return up
+
+    def _pose_velocity(self, stamp: float, pose: np.ndarray):
+        """(v_p, w_p) of the poses from the newest stored sample at least ``dt`` (less 1 ms, so that a stream at
+        exactly 1 / dt does not depend on rounding) before ``stamp`` (else the oldest one), or None: no earlier
+        sample, or the gap to it is over ``max_odom_gap``."""
+        if not self._odom_t:
+            return None
+        ts = np.fromiter(self._odom_t, dtype=np.float64, count=len(self._odom_t))
+        k = max(int(np.searchsorted(ts, stamp - self.dt + 1e-3, side="right")) - 1, 0)
+        span = stamp - ts[k]
+        if not 0.0 < span <= self.max_odom_gap:
+            return None
+        p0 = self._odom_pose[k]
+        dth = float(_wrap(pose[2] - p0[2]))
+        th = p0[2] + 0.5 * dth
+        v = ((pose[0] - p0[0]) * math.cos(th) + (pose[1] - p0[1]) * math.sin(th)) / span
+        return v, dth / span
+
+    def _check_twist(self, up: Update, stamp: float, v: float, w: float, v_other: float, from_poses) -> None:
+        """``twist_mismatch`` when the twist has disagreed with the poses' own velocity (module docstring)."""
+        vp, wp = from_poses
+        checks = self._twist_checks
+        checks.append((stamp, abs(v - vp), abs(w - wp), abs(vp), abs(wp), abs(v_other - vp), abs(v), abs(w)))
+        while checks and checks[0][0] < stamp - self.twist_check_window:
+            checks.popleft()
+        if len(checks) < 10 or stamp - checks[0][0] < 0.5 * self.twist_check_window:
+            return
+        ev, ew, av, aw, eo, tv, tw = np.median(np.array([c[1:] for c in checks]), axis=0)
+        v_bad, w_bad = ev > 0.15 + 0.25 * av, ew > 0.15 + 0.25 * aw
+        if not (v_bad or w_bad):
+            self._twist_warned = None
+            return
+        if self._twist_warned is not None and stamp - self._twist_warned < 10.0:
+            return
+        self._twist_warned = stamp
+        if tv < 0.01 and tw < 0.01:
+            fix = "the twist is zero while the poses move: use velocity_source poses (replay / extract: --velocity-source poses)"
+        elif v_bad and not w_bad and eo <= 0.15 + 0.25 * av:
+            frame = "robot" if self.twist_in_odom_frame else "odometry"
+            fix = (f"it matches when read in the {frame} frame: set twist_in_odom_frame "
+                   f"{'false' if self.twist_in_odom_frame else 'true'}")
+        else:
+            fix = "eq. 10 predicts the future frame from it; velocity_source poses uses the poses' velocity instead"
+        self._note(up, "twist_mismatch", "odom", stamp,
+                   f"odometry twist disagrees with its poses over the last {stamp - checks[0][0]:.1f} s "
+                   f"(median |v - v_poses| {ev:.2f} m/s at {av:.2f} m/s, |w - w_poses| {ew:.2f} rad/s at "
+                   f"{aw:.2f} rad/s): {fix}")
 
     def add_scan(self, stamp: float, ranges, layout: ScanLayout, stamp_ns: int | None = None) -> Update:
         """One scan: ``ranges`` [N] (NaN / inf / negative = no return) with its beam ``layout``."""

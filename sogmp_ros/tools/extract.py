@@ -20,7 +20,7 @@ class ExtractError(RuntimeError):
 
 
 def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_frame=False, dt=0.1,
-            overwrite=False, progress=True, tolerance=None, mount=None) -> dict:
+            overwrite=False, progress=True, tolerance=None, mount=None, velocity_source="twist") -> dict:
     """``mount``: the lidar's SensorMount; None: each bag's static transforms (``tools.replay.bag_mount``).
     It is stored in the dataset's meta.json, so training and evaluation move the scans as replay does."""
     from tqdm import tqdm
@@ -34,14 +34,16 @@ def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_fra
         notes.append(info)
         if code:
             warnings[code] = warnings.get(code, 0) + 1
-        buf = FrameBuffer(history=16, dt=dt, twist_in_odom_frame=twist_in_odom_frame, tolerance=tolerance)
+        buf = FrameBuffer(history=16, dt=dt, twist_in_odom_frame=twist_in_odom_frame, tolerance=tolerance,
+                          velocity_source=velocity_source)
         episode += 1
         for m in tqdm(iter_scan_odom(bag, scan_topic, odom_topic), disable=not progress, desc=Path(bag).name,
                       unit="msg"):
             if m.kind == "odom":
                 pose, _ = odom_pose_velocity(m.msg)
                 tw = m.msg.twist.twist
-                up = buf.add_odom(m.stamp, pose, [tw.linear.x, tw.linear.y, tw.angular.z])
+                ns = m.msg.header.stamp.sec * 1_000_000_000 + m.msg.header.stamp.nanosec
+                up = buf.add_odom(ns * 1e-9, pose, [tw.linear.x, tw.linear.y, tw.angular.z])
             else:
                 r = scan_ranges(m.msg)
                 layout = ScanLayout.from_fields(m.msg.angle_min, m.msg.angle_increment, len(r), m.msg.range_min,
@@ -80,7 +82,7 @@ def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_fra
             "num_beams": layout0.num_beams, "range_min": layout0.range_min, "range_max": layout0.range_max,
             "dt": dt, "scenario": "extracted", "robot": "unknown", "mount": layout0.mount.to_meta(),
             "source": {"bags": [str(b) for b in bags], "scan_topic": scan_topic, "odom_topic": odom_topic,
-                       "twist_in_odom_frame": twist_in_odom_frame, "tool": "sogmp extract", "warnings": warnings,
+                       "twist_in_odom_frame": twist_in_odom_frame, "velocity_source": velocity_source, "tool": "sogmp extract", "warnings": warnings,
                        "sensor_mount": notes}}
     write_dataset(out, np.stack(scans), np.stack(poses).astype(np.float32), np.stack(vels).astype(np.float32),
                   np.asarray(stamps, dtype=np.float64), ep.astype(np.int32), meta, overwrite=overwrite)

@@ -130,7 +130,7 @@ def bag_mount(bag, scan_topic: str, odom_topic: str, mount=None):
 
 
 def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/odom", twist_in_odom_frame=False,
-           samples=8, horizon=6, seed=0, debug_topics=False, start=0.0, duration=0.0, every=1,
+           velocity_source="twist", samples=8, horizon=6, seed=0, debug_topics=False, start=0.0, duration=0.0, every=1,
            preview_frames=80, progress=True, mount=None) -> ReplayResult:
     """``mount``: the lidar's SensorMount on the robot; None: from the bag's static transforms (``bag_mount``)."""
     from tqdm import tqdm
@@ -142,7 +142,8 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
         mount, mount_info, mount_warning = bag_mount(bag, scan_topic, odom_topic, mount)
     except BagError as e:
         raise ReplayError(str(e)) from None
-    buf = FrameBuffer(history=predictor.history, dt=predictor.dt, twist_in_odom_frame=twist_in_odom_frame)
+    buf = FrameBuffer(history=predictor.history, dt=predictor.dt, twist_in_odom_frame=twist_in_odom_frame,
+                      velocity_source=velocity_source)
     frames: list[Frame] = []
     records: list[Record] = []
     warnings: dict[str, int] = {mount_warning: 1} if mount_warning else {}
@@ -216,7 +217,8 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
                 twist = [m.msg.twist.twist.linear.x, m.msg.twist.twist.linear.y, m.msg.twist.twist.angular.z]
                 if m.msg.header.frame_id:
                     odom_frame = m.msg.header.frame_id
-                handle(buf.add_odom(m.stamp, pose, twist))
+                ns = m.msg.header.stamp.sec * 1_000_000_000 + m.msg.header.stamp.nanosec
+                handle(buf.add_odom(ns * 1e-9, pose, twist))   # the node's stamp arithmetic, to the last bit
             else:
                 msg = m.msg
                 ranges = scan_ranges(msg)
@@ -246,6 +248,7 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
                            "frames": len(frames), "kept_fraction": round(len(frames) / max(scans_in, 1), 4),
                            "full_buffers": full, "predictions": len(records), "warnings": warnings,
                            "sensor_mount": mount_info,
+                           "odometry": {"twist_in_odom_frame": twist_in_odom_frame, "velocity_source": velocity_source},
                            "written": writer.count})
     (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2) + "\n")
     result.files = [out / "predictions", out / "metrics.json"]
