@@ -8,8 +8,10 @@ def add_arguments(p):
     p.add_argument("bags", nargs="+", help="ROS 1 .bag files or ROS 2 bag directories")
     p.add_argument("--out", required=True, help="dataset directory to write")
     p.add_argument("--preset", choices=["scand-jackal", "scand-spot"], default=None)
-    p.add_argument("--scan-topic", default=None)
-    p.add_argument("--odom-topic", default=None)
+    p.add_argument("--scan-topic", default=None,
+                   help="LaserScan topic (default: the preset's, else /scan, else the first bag's only LaserScan topic)")
+    p.add_argument("--odom-topic", default=None,
+                   help="Odometry topic (default: the preset's, else /odom, else the first bag's only Odometry topic)")
     p.add_argument("--tolerance", type=float, default=None, metavar="S",
                    help="fixed resampling tolerance in s (default: adaptive, half the lidar's period; see core/stream.py)")
     from .replay import add_mount_arguments, add_odometry_arguments
@@ -25,10 +27,14 @@ def run(args) -> int:
     from ..tools.extract import ExtractError, extract
     from ..tools.replay import PRESETS
     from .replay import EXPLAIN, mount_from_args, odometry_from_args
+    from ..data.bags import resolve_topics
     preset = PRESETS.get(args.preset, {})
     try:
-        res = extract(args.bags, args.out, args.scan_topic or preset.get("scan_topic", "/scan"),
-                      args.odom_topic or preset.get("odom_topic", "/odom"), **odometry_from_args(args, preset),
+        scan_topic, odom_topic, notes = resolve_topics(args.bags[0], args.scan_topic or preset.get("scan_topic"),
+                                                       args.odom_topic or preset.get("odom_topic"))
+        for note in notes:
+            print(f"sogmp extract: {note}")
+        res = extract(args.bags, args.out, scan_topic, odom_topic, **odometry_from_args(args, preset),
                       overwrite=args.overwrite, progress=not args.no_progress, tolerance=args.tolerance,
                       mount=mount_from_args(args))
     except (BagError, ExtractError, DatasetError, ValueError) as e:

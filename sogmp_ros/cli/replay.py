@@ -59,8 +59,8 @@ def add_arguments(p):
     p.add_argument("--out", required=True, help="output directory: predictions/ (mcap), preview.gif, metrics.json")
     p.add_argument("--preset", choices=["scand-jackal", "scand-spot"], default=None,
                    help="topic names (and twist convention) of SCAND's Jackal or Spot bags")
-    p.add_argument("--scan-topic", default=None, help="LaserScan topic (default /scan, or the preset's)")
-    p.add_argument("--odom-topic", default=None, help="Odometry topic (default /odom, or the preset's)")
+    p.add_argument("--scan-topic", default=None, help="LaserScan topic (default: the preset's, else /scan, else the bag's only LaserScan topic)")
+    p.add_argument("--odom-topic", default=None, help="Odometry topic (default: the preset's, else /odom, else the bag's only Odometry topic)")
     add_odometry_arguments(p)
     add_mount_arguments(p)
     p.add_argument("--model", default="sogmp++", help="model file or packaged name: sogmp, sogmp++ (default)")
@@ -86,10 +86,13 @@ def run(args) -> int:
     from ..core.pipeline import Predictor
     from ..paths import resolve_model_path
     from ..tools.replay import PRESETS, ReplayError, replay, summary_line
+    from ..data.bags import resolve_topics
     preset = PRESETS.get(args.preset, {})
-    scan_topic = args.scan_topic or preset.get("scan_topic", "/scan")
-    odom_topic = args.odom_topic or preset.get("odom_topic", "/odom")
     try:
+        scan_topic, odom_topic, notes = resolve_topics(args.bag, args.scan_topic or preset.get("scan_topic"),
+                                                       args.odom_topic or preset.get("odom_topic"))
+        for note in notes:
+            print(f"sogmp replay: {note}")
         mount = mount_from_args(args)
         model, _ = load_model(resolve_model_path(args.model), device=args.device)
         pred = Predictor(model, device=args.device, precision=args.precision, compile=args.compile,

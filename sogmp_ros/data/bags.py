@@ -399,6 +399,32 @@ def find_sensor_mount(path: str | os.PathLike, scan_topic: str = "/scan", odom_t
 _TYPE_ALIASES = {LASERSCAN: {LASERSCAN, "sensor_msgs/LaserScan"}, ODOMETRY: {ODOMETRY, "nav_msgs/Odometry"}}
 
 
+def resolve_topics(path: str | os.PathLike, scan_topic: str | None = None, odom_topic: str | None = None):
+    """-> (scan topic, odometry topic, notes): the given topics; else ``/scan`` and ``/odom``; else, where the
+    bag lacks the default, its only LaserScan / Odometry topic (a note says so). Several candidates and no
+    default: :class:`BagError` naming them. A bag without any is left to :func:`iter_scan_odom`'s error."""
+    path = Path(path)
+    reader = open_reader(path)
+    try:
+        conns = list(reader.connections)
+    finally:
+        reader.close()
+    out, notes = [], []
+    for given, default, mtype, flag in ((scan_topic, "/scan", LASERSCAN, "--scan-topic"),
+                                        (odom_topic, "/odom", ODOMETRY, "--odom-topic")):
+        have = sorted({c.topic for c in conns if c.msgtype in _TYPE_ALIASES[mtype]})
+        name = mtype.rsplit("/", 1)[-1]
+        if given or default in have or not have:
+            out.append(given or default)
+        elif len(have) == 1:
+            out.append(have[0])
+            notes.append(f"{name} topic {have[0]} (the bag's only one; it has no {default})")
+        else:
+            raise BagError(f"{path}: no topic {default} and {len(have)} {name} topics ({', '.join(have)}): "
+                           f"choose one with {flag}")
+    return out[0], out[1], notes
+
+
 def iter_scan_odom(path: str | os.PathLike, scan_topic: str = "/scan", odom_topic: str = "/odom", *,
                    reorder: int = 64, time_jump: float = 1.0) -> Iterator[BagMessage]:
     """Yield LaserScan and Odometry messages of a ROS 1 or ROS 2 bag in header-stamp order.
