@@ -57,3 +57,53 @@ def test_several_candidates_and_no_default_is_one_clear_error(tmp_path, run13, c
     assert "choose one with --scan-topic" in err and "\n" not in err.strip()
     assert not (tmp_path / "r").exists()                                   # nothing half-written
     assert resolve_topics(bag, scan_topic="/front/scan")[:2] == ("/front/scan", "/jackal_velocity_controller/odom")
+
+
+@pytest.fixture(scope="module")
+def tf_bags(tmp_path_factory, run13):
+    """The same run with its odometry on /odom, and as /tf transforms odom -> base_link only."""
+    a, lidar = run13
+    d = tmp_path_factory.mktemp("tf")
+    out = {}
+    for name, odom_as in (("topic", "topic"), ("tf", "tf")):
+        with BagWriter(d / name, "mcap", lidar=lidar, pedestrians=False, odom_as=odom_as) as w:
+            w.write_arrays(a)
+        out[name] = d / name
+    return out
+
+
+def test_odometry_from_tf_gives_the_predictions_of_the_same_odometry_on_a_topic(tmp_path, tf_bags, capsys):
+    from sogmp_ros.cli.main import main as sogmp
+    from test_replay import metrics, read_grids
+    fast = ["--model", MODEL, "--samples", "2", "--horizon", "2", "--seed", "0", "--engine", "torch", "--no-progress"]
+    assert sogmp(["replay", str(tf_bags["topic"]), "--out", str(tmp_path / "topic"), "--velocity-source", "poses",
+                  *fast]) == 0
+    assert sogmp(["replay", str(tf_bags["tf"]), "--out", str(tmp_path / "tf"), "--odom-topic",
+                  "/tf:odom->base_link", *fast]) == 0
+    ref, got = (read_grids(tmp_path / n / "predictions") for n in ("topic", "tf"))
+    assert len(ref) == len(got) == 4
+    assert all(np.array_equal(np.asarray(r.data), np.asarray(g.data)) for r, g in zip(ref, got))
+    m = metrics(tmp_path / "tf")
+    assert m["odometry"]["velocity_source"] == "poses" and m["odom_topic"] == "/tf:odom->base_link"
+    assert not m["warnings"] and m["sensor_mount"]["base_frame"] == "base_link"
+    assert sogmp(["extract", str(tf_bags["tf"]), "--out", str(tmp_path / "ds"), "--odom-topic", "/tf:odom->base_link",
+                  "--no-progress"]) == 0
+    assert len(np.load(tmp_path / "ds" / "poses.npy")) == 13
+
+
+@pytest.mark.parametrize("odom, phrase", [
+    (None, "no topic /odom (topics: /scan, /tf); odometry on /tf? give --odom-topic /tf:PARENT->CHILD"),
+    ("/tf:odom->base_footprint", "no transform odom -> base_footprint on /tf (it has odom->base_link)"),
+    ("/tf:odom", "expected /tf:PARENT->CHILD"),
+])
+def test_odometry_from_tf_errors_are_one_line_and_write_nothing(tmp_path, tf_bags, capsys, odom, phrase):
+    from sogmp_ros.cli.main import main as sogmp
+    args = ["replay", str(tf_bags["tf"]), "--out", str(tmp_path / "r"), "--model", MODEL, "--no-progress"]
+    assert sogmp(args + (["--odom-topic", odom] if odom else [])) == 2
+    err = capsys.readouterr().err.strip()
+    assert phrase in err and "\n" not in err, err
+    if odom:
+        assert not (tmp_path / "r").exists()
+    assert sogmp(["replay", str(tf_bags["tf"]), "--out", str(tmp_path / "r2"), "--odom-topic", "/tf:odom->base_link",
+                  "--velocity-source", "twist", "--no-progress"]) == 2
+    assert "transforms carry no twist; use --velocity-source poses" in capsys.readouterr().err

@@ -11,7 +11,8 @@ def add_arguments(p):
     p.add_argument("--scan-topic", default=None,
                    help="LaserScan topic (default: the preset's, else /scan, else the first bag's only LaserScan topic)")
     p.add_argument("--odom-topic", default=None,
-                   help="Odometry topic (default: the preset's, else /odom, else the first bag's only Odometry topic)")
+                   help="Odometry topic (default: the preset's, else /odom, else the first bag's only Odometry topic); "
+                        "/tf:PARENT->CHILD: the poses of the bag's /tf transforms PARENT -> CHILD")
     p.add_argument("--tolerance", type=float, default=None, metavar="S",
                    help="fixed resampling tolerance in s (default: adaptive, half the lidar's period; see core/stream.py)")
     from .replay import add_mount_arguments, add_odometry_arguments
@@ -34,7 +35,7 @@ def run(args) -> int:
                                                        args.odom_topic or preset.get("odom_topic"))
         for note in notes:
             print(f"sogmp extract: {note}")
-        res = extract(args.bags, args.out, scan_topic, odom_topic, **odometry_from_args(args, preset),
+        res = extract(args.bags, args.out, scan_topic, odom_topic, **odometry_from_args(args, preset, odom_topic),
                       overwrite=args.overwrite, progress=not args.no_progress, tolerance=args.tolerance,
                       mount=mount_from_args(args))
     except (BagError, ExtractError, DatasetError, ValueError) as e:

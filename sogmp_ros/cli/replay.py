@@ -31,10 +31,17 @@ def add_odometry_arguments(p):
                         "whose twist is zero or wrong; see the twist_mismatch warning)")
 
 
-def odometry_from_args(args, preset) -> dict:
-    """FrameBuffer keywords from the odometry flags (a preset's convention unless a flag is given)."""
+def odometry_from_args(args, preset, odom_topic) -> dict:
+    """FrameBuffer keywords from the odometry flags (a preset's convention unless a flag is given). Odometry
+    read from /tf (``--odom-topic /tf:PARENT->CHILD``) has no twist: its velocity comes from the poses."""
+    from ..data.bags import tf_odometry
+    source = args.velocity_source or preset.get("velocity_source", "twist")
+    if tf_odometry(odom_topic):
+        if args.velocity_source == "twist":
+            raise ValueError(f"odometry {odom_topic}: transforms carry no twist; use --velocity-source poses")
+        source = "poses"
     return {"twist_in_odom_frame": bool(args.twist_in_odom_frame or preset.get("twist_in_odom_frame", False)),
-            "velocity_source": args.velocity_source or preset.get("velocity_source", "twist")}
+            "velocity_source": source}
 
 
 def add_mount_arguments(p):
@@ -60,7 +67,9 @@ def add_arguments(p):
     p.add_argument("--preset", choices=["scand-jackal", "scand-spot"], default=None,
                    help="topic names (and twist convention) of SCAND's Jackal or Spot bags")
     p.add_argument("--scan-topic", default=None, help="LaserScan topic (default: the preset's, else /scan, else the bag's only LaserScan topic)")
-    p.add_argument("--odom-topic", default=None, help="Odometry topic (default: the preset's, else /odom, else the bag's only Odometry topic)")
+    p.add_argument("--odom-topic", default=None, help="Odometry topic (default: the preset's, else /odom, else the bag's only Odometry topic); "
+                        "/tf:PARENT->CHILD reads the odometry poses from the bag's /tf transforms (e.g. "
+                        "/tf:odom->base_link, for a bag with no Odometry topic; velocity from the poses)")
     add_odometry_arguments(p)
     add_mount_arguments(p)
     p.add_argument("--model", default="sogmp++", help="model file or packaged name: sogmp, sogmp++ (default)")
@@ -100,7 +109,7 @@ def run(args) -> int:
         if args.compile and not pred.compiled:
             print(f"sogmp replay: no torch.compile, running eager: {pred.compile_error}", file=sys.stderr)
         res = replay(args.bag, args.out, pred, scan_topic=scan_topic, odom_topic=odom_topic,
-                     **odometry_from_args(args, preset),
+                     **odometry_from_args(args, preset, odom_topic),
                      samples=args.samples, horizon=args.horizon, seed=args.seed, debug_topics=args.debug_topics,
                      start=args.start, duration=args.duration, every=args.every,
                      preview_frames=args.preview_frames, progress=not args.no_progress, mount=mount)

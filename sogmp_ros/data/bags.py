@@ -79,7 +79,8 @@ class BagWriter:
 
     def __init__(self, path: str | os.PathLike, fmt: str = "mcap", *, lidar, topics: str = "default",
                  scan_frame: str = "base_link", odom_frame: str = "odom", base_frame: str = "base_link",
-                 peds_frame: str | None = None, pedestrians: bool = True, overwrite: bool = False):
+                 peds_frame: str | None = None, pedestrians: bool = True, overwrite: bool = False,
+                 odom_as: str = "topic"):
         from rosbags.typesys import Stores, get_typestore
 
         if fmt not in FORMATS:
@@ -110,8 +111,12 @@ class BagWriter:
             plugin = StoragePlugin.MCAP if fmt == "mcap" else StoragePlugin.SQLITE3
             self.writer = Writer(self.path, version=9, storage_plugin=plugin)
         self.writer.open()
-        self.conn = {"scan": self.writer.add_connection(self.topics["scan"], LASERSCAN, typestore=self.ts),
-                     "odom": self.writer.add_connection(self.topics["odom"], ODOMETRY, typestore=self.ts)}
+        if odom_as not in ("topic", "tf"):
+            raise ValueError(f"odom_as must be topic or tf, got {odom_as!r}")
+        self.odom_as = odom_as
+        self.conn = {"scan": self.writer.add_connection(self.topics["scan"], LASERSCAN, typestore=self.ts)}
+        if odom_as == "topic":
+            self.conn["odom"] = self.writer.add_connection(self.topics["odom"], ODOMETRY, typestore=self.ts)
         if pedestrians:
             self.conn["pedestrians"] = self.writer.add_connection(self.topics["pedestrians"], POSEARRAY,
                                                                   typestore=self.ts)
@@ -138,14 +143,18 @@ class BagWriter:
     def write_static_transforms(self, stamp: float, transforms) -> None:
         """One ``/tf_static`` message (tf2_msgs/TFMessage) at ``stamp``: ``transforms`` is a list of
         (parent, child, (x, y, z), quaternion (x, y, z, w)), e.g. where the lidar sits on the robot."""
+        self.write_transforms(stamp, transforms, "tf_static")
+
+    def write_transforms(self, stamp: float, transforms, topic: str = "tf") -> None:
+        """One ``/tf`` (or ``/tf_static``) message at ``stamp``, ``transforms`` as :meth:`write_static_transforms`."""
         T = self.T
-        if "tf_static" not in self.conn:
+        if topic not in self.conn:
             if "tf2_msgs/msg/TFMessage" not in T:     # rosbags' ROS 1 store lacks it: the one-line definition
                 from rosbags.typesys import get_types_from_msg
                 self.ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
                                                     "tf2_msgs/msg/TFMessage"))
                 T = self.T = self.ts.types
-            self.conn["tf_static"] = self.writer.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=self.ts)
+            self.conn[topic] = self.writer.add_connection("/" + topic, "tf2_msgs/msg/TFMessage", typestore=self.ts)
         sec, nsec = _stamp_parts(stamp)
         out = []
         for parent, child, xyz, q in transforms:
@@ -155,8 +164,7 @@ class BagWriter:
                     translation=T["geometry_msgs/msg/Vector3"](x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2])),
                     rotation=T["geometry_msgs/msg/Quaternion"](x=float(q[0]), y=float(q[1]), z=float(q[2]),
                                                                w=float(q[3])))))
-        self._put("tf_static", T["tf2_msgs/msg/TFMessage"](transforms=out), "tf2_msgs/msg/TFMessage",
-                  sec * 10 ** 9 + nsec)
+        self._put(topic, T["tf2_msgs/msg/TFMessage"](transforms=out), "tf2_msgs/msg/TFMessage", sec * 10 ** 9 + nsec)
 
     def write_scan(self, stamp: float, scan: np.ndarray) -> None:
         """One LaserScan at ``stamp`` (s), ranges float32 [B] in the writer's lidar layout."""
@@ -174,12 +182,16 @@ class BagWriter:
         self._put("scan", msg, LASERSCAN, t_ns)
 
     def write_odom(self, stamp: float, pose, velocity) -> None:
-        """One Odometry at ``stamp`` (s): pose [x, y, theta] in odom, velocity [v, w] in the robot frame."""
+        """One Odometry at ``stamp`` (s): pose [x, y, theta] in odom, velocity [v, w] in the robot frame.
+        With ``odom_as="tf"`` the pose goes to ``/tf`` as the transform odom -> base instead (no twist)."""
         T = self.T
         sec, nsec = _stamp_parts(stamp)
         t_ns = sec * 10 ** 9 + nsec
         x, y, th = (float(v) for v in pose)
         qx, qy, qz, qw = _yaw_quaternion(th)
+        if self.odom_as == "tf":
+            self.write_transforms(stamp, [(self.odom_frame, self.base_frame, (x, y, 0.0), (qx, qy, qz, qw))])
+            return
         P, Q, V = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"], T["geometry_msgs/msg/Vector3"]
         odom = T[ODOMETRY](
             header=self._header(sec, nsec, self.odom_frame), child_frame_id=self.base_frame,
@@ -336,6 +348,8 @@ def find_sensor_mount(path: str | os.PathLike, scan_topic: str = "/scan", odom_t
     path = Path(path)
     reader = open_reader(path)
     scan_frame = base_frame = odom_frame = ""
+    if (from_tf := tf_odometry(odom_topic)) is not None:    # odometry from /tf: its frames are given
+        odom_frame, base_frame = from_tf
     edges: dict[str, tuple[str, np.ndarray]] = {}          # child -> (parent, parent_T_child)
     try:
         for topic, attr in ((scan_topic, "scan"), (odom_topic, "odom")):
@@ -399,6 +413,52 @@ def find_sensor_mount(path: str | os.PathLike, scan_topic: str = "/scan", odom_t
 _TYPE_ALIASES = {LASERSCAN: {LASERSCAN, "sensor_msgs/LaserScan"}, ODOMETRY: {ODOMETRY, "nav_msgs/Odometry"}}
 
 
+TF_ODOMETRY_PREFIX = "/tf:"
+
+
+def tf_odometry(odom_topic: str | None):
+    """``"/tf:PARENT->CHILD"`` (odometry read from the bag's /tf transforms PARENT -> CHILD, for bags with no
+    Odometry topic) -> (PARENT, CHILD) without leading slashes; any other topic -> None."""
+    if not odom_topic or not odom_topic.startswith(TF_ODOMETRY_PREFIX):
+        return None
+    parent, sep, child = odom_topic[len(TF_ODOMETRY_PREFIX):].partition("->")
+    parent, child = parent.strip().lstrip("/"), child.strip().lstrip("/")
+    if not sep or not parent or not child or parent == child:
+        raise BagError(f"odometry {odom_topic!r}: expected /tf:PARENT->CHILD, e.g. /tf:odom->base_link")
+    return parent, child
+
+
+def _odometry_from_transform(tf):
+    """A TransformStamped read as an Odometry message (pose only: a transform has no twist)."""
+    from types import SimpleNamespace
+    zero = SimpleNamespace(x=0.0, y=0.0, z=0.0)
+    return SimpleNamespace(header=tf.header, child_frame_id=tf.child_frame_id,
+                           pose=SimpleNamespace(pose=SimpleNamespace(position=tf.transform.translation,
+                                                                     orientation=tf.transform.rotation)),
+                           twist=SimpleNamespace(twist=SimpleNamespace(linear=zero, angular=zero)))
+
+
+def _check_tf_pair(path: Path, odom_topic: str, pair, messages: int = 2000) -> None:
+    """:class:`BagError` unless one of the first ``messages`` of ``/tf`` has the transform ``pair``."""
+    reader = open_reader(path)
+    seen: set = set()
+    try:
+        conns = [c for c in reader.connections if c.topic == "/tf" and c.msgtype in TFMESSAGE]
+        for n, (conn, _, raw) in enumerate(reader.messages(connections=conns) if conns else ()):
+            if n >= messages:
+                break
+            for tf in reader.deserialize(raw, conn.msgtype).transforms:
+                seen.add((tf.header.frame_id.lstrip("/"), tf.child_frame_id.lstrip("/")))
+            if pair in seen:
+                return
+    finally:
+        reader.close()
+    if not conns:
+        raise BagError(f"{path}: odometry {odom_topic}: the bag has no /tf topic")
+    have = ", ".join(f"{a}->{b}" for a, b in sorted(seen)[:20]) or "none"
+    raise BagError(f"{path}: odometry {odom_topic}: no transform {pair[0]} -> {pair[1]} on /tf (it has {have})")
+
+
 def resolve_topics(path: str | os.PathLike, scan_topic: str | None = None, odom_topic: str | None = None):
     """-> (scan topic, odometry topic, notes): the given topics; else ``/scan`` and ``/odom``; else, where the
     bag lacks the default, its only LaserScan / Odometry topic (a note says so). Several candidates and no
@@ -414,7 +474,10 @@ def resolve_topics(path: str | os.PathLike, scan_topic: str | None = None, odom_
                                         (odom_topic, "/odom", ODOMETRY, "--odom-topic")):
         have = sorted({c.topic for c in conns if c.msgtype in _TYPE_ALIASES[mtype]})
         name = mtype.rsplit("/", 1)[-1]
-        if given or default in have or not have:
+        if flag == "--odom-topic" and (pair := tf_odometry(given)) is not None:
+            _check_tf_pair(path, given, pair)
+            out.append(given)
+        elif given or default in have or not have:
             out.append(given or default)
         elif len(have) == 1:
             out.append(have[0])
@@ -434,18 +497,31 @@ def iter_scan_odom(path: str | os.PathLike, scan_topic: str = "/scan", odom_topi
     seconds before the newest one seen (a bag whose clock jumps back) first flushes the heap, so the
     two stretches are not interleaved. Raises :class:`BagError` for a
     missing bag or topic, a topic of the wrong type, a topic without messages and a truncated or
-    corrupt file.
+    corrupt file. ``odom_topic`` ``"/tf:PARENT->CHILD"`` reads the odometry poses from the transforms
+    PARENT -> CHILD of ``/tf`` instead (:func:`tf_odometry`; zero twist, so use the poses' velocity).
     """
     path = Path(path)
+    from_tf = tf_odometry(odom_topic)
     reader = open_reader(path)
     try:
         topics = {c.topic: c for c in reader.connections}
         wanted = {}
+        if from_tf:
+            conns = [c for c in reader.connections if c.topic == "/tf" and c.msgtype in TFMESSAGE]
+            if not conns or sum(c.msgcount for c in conns) == 0:
+                raise BagError(f"{path}: odometry {odom_topic}: the bag has no /tf messages (topics: "
+                               f"{', '.join(sorted(topics)) or 'none'})")
+            for c in conns:
+                wanted[c.id] = "tf"
         for kind, topic, mtype in (("scan", scan_topic, LASERSCAN), ("odom", odom_topic, ODOMETRY)):
+            if kind == "odom" and from_tf:
+                continue
             conns = [c for c in reader.connections if c.topic == topic]
             if not conns:
                 avail = ", ".join(sorted(topics)) or "none"
-                raise BagError(f"{path}: no topic {topic} (topics: {avail})")
+                hint = ("; odometry on /tf? give --odom-topic /tf:PARENT->CHILD, e.g. /tf:odom->base_link"
+                        if kind == "odom" and "/tf" in topics else "")
+                raise BagError(f"{path}: no topic {topic} (topics: {avail}){hint}")
             bad = [c.msgtype for c in conns if c.msgtype not in _TYPE_ALIASES[mtype]]
             if bad:
                 raise BagError(f"{path}: topic {topic} has type {bad[0]}, expected {mtype}")
@@ -455,20 +531,33 @@ def iter_scan_odom(path: str | os.PathLike, scan_topic: str = "/scan", odom_topi
                 wanted[c.id] = kind
         conns = [c for c in reader.connections if c.id in wanted]
         heap: list = []
-        n = 0
+        n = tf_found = 0
+        tf_pairs: set = set()
         newest = -math.inf
         try:
             for conn, t_ns, raw in reader.messages(connections=conns):
                 msg = reader.deserialize(raw, conn.msgtype)
-                item = BagMessage(wanted[conn.id], header_stamp(msg), int(t_ns), conn.topic, msg)
-                if heap and item.stamp < newest - time_jump:   # the clock jumped back (a looped bag):
-                    while heap:                                # emit the old stretch first, do not mix
+                if wanted[conn.id] == "tf":                    # odometry from /tf: its PARENT -> CHILD transforms
+                    items = []
+                    for tf in msg.transforms:
+                        pair = (tf.header.frame_id.lstrip("/"), tf.child_frame_id.lstrip("/"))
+                        if pair == from_tf:
+                            items.append(BagMessage("odom", header_stamp(tf), int(t_ns), conn.topic,
+                                                    _odometry_from_transform(tf)))
+                        elif len(tf_pairs) < 20:
+                            tf_pairs.add(pair)
+                else:
+                    items = [BagMessage(wanted[conn.id], header_stamp(msg), int(t_ns), conn.topic, msg)]
+                for item in items:
+                    if heap and item.stamp < newest - time_jump:   # the clock jumped back (a looped bag):
+                        while heap:                                # emit the old stretch first, do not mix
+                            yield heapq.heappop(heap)[2]
+                    newest = item.stamp if not heap else max(newest, item.stamp)
+                    heapq.heappush(heap, (item.stamp, n, item))
+                    n += 1
+                    tf_found += item.kind == "odom"
+                    if len(heap) > reorder:
                         yield heapq.heappop(heap)[2]
-                newest = item.stamp if not heap else max(newest, item.stamp)
-                heapq.heappush(heap, (item.stamp, n, item))
-                n += 1
-                if len(heap) > reorder:
-                    yield heapq.heappop(heap)[2]
         except BagError:
             raise
         except Exception as e:
@@ -476,5 +565,9 @@ def iter_scan_odom(path: str | os.PathLike, scan_topic: str = "/scan", odom_topi
                            f"{str(e).splitlines()[0] if str(e) else ''})") from None
         while heap:
             yield heapq.heappop(heap)[2]
+        if from_tf and not tf_found:
+            seen = ", ".join(f"{a}->{b}" for a, b in sorted(tf_pairs)) or "none"
+            raise BagError(f"{path}: odometry {odom_topic}: no transform {from_tf[0]} -> {from_tf[1]} on /tf "
+                           f"(it has {seen})")
     finally:
         reader.close()
