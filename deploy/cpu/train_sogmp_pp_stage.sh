@@ -14,6 +14,8 @@
 #         bash deploy/cpu/train_sogmp_pp_stage.sh                                            (session 17)
 #     D=/work/data OUT=/work/ckpt/s18 STEPS=700 LIMIT=5600 LR=1e-4 SEED=81 FT_STEPS=0 ROLL=3 \
 #         bash deploy/cpu/train_sogmp_pp_stage.sh                                            (session 18)
+# The fine-tune is session 20's recipe (mines_exp2 at twice the simulated set's weight, --ssim-weight 100); sessions
+# 12-13 ran it with equal weights and no SSIM term.
 # ROLL=K trains K-step rollouts (sogmp train --rollout-steps K; default 1, the paper's one-step training).
 # WIDE=1 adds the session-17 sensors (sick-tim571, ydlidar-x4) in the office and lobby worlds to the mix.
 # FT_STEPS=0 skips the fine-tune and its replay. PREC (default auto) is --precision of both stages: auto trains in
@@ -50,7 +52,7 @@ log "generic stage rc $?: $(tail -n 2 $OUT/train.log | tr '\n' ' ')"
 
 MODELS=$OUT/sogmp_pp.pt
 if [ "$FT_STEPS" -gt 0 ]; then
-$SOGMP train --model sogmp++ --skip --init $OUT/sogmp_pp.pt --data $D/mines2 --weight 1 --data $D/sim_urg --weight 1 \
+$SOGMP train --model sogmp++ --skip --init $OUT/sogmp_pp.pt --data $D/mines2 --weight 2 --data $D/sim_urg --weight 1 --ssim-weight 100 \
     --val $D/sim_urg --steps $FT_STEPS --batch-size 16 --lr 2e-4 --lr-final 1e-5 --seed $FT_SEED --val-every 250 --val-windows 256 \
     --time-limit $FT_LIMIT --precision $PREC --threads 2 --no-progress --out $OUT/mines.ckpt --export $OUT/sogmp_pp_mines.pt > $OUT/ft.log 2>&1
 log "fine-tune rc $?: $(tail -n 2 $OUT/ft.log | tr '\n' ' ')"

@@ -52,9 +52,10 @@ $SOGMP train --model sogmp++ --skip --init models/sogmp_pp.pt --data $D/office_l
     --rollout-steps $ROLL --time-limit $LIMIT --no-progress --out $OUT/sogmp_pp_gpu.ckpt --export $OUT/sogmp_pp_gpu.pt > /tmp/train.log 2>&1
 log "generic stage rc $?: $(tail -n 2 /tmp/train.log | tr '\n' ' ')"
 
-# 3. the README's adapt-to-your-robot fine-tune, from the new generic model (mines_exp2 + simulated URG-04LX)
-$SOGMP train --model sogmp++ --skip --init $OUT/sogmp_pp_gpu.pt --data $D/mines2 --weight 1 --data $D/sim_urg --weight 1 \
-    --val $D/sim_urg --steps $FT_STEPS --batch-size $BS --lr 2e-4 --lr-final 1e-5 --seed 22 --device $DEV --precision bf16 \
+# 3. the README's adapt-to-your-robot fine-tune, from the new generic model (mines_exp2 x2 + simulated URG-04LX,
+#    the SSIM term: session 20's recipe)
+$SOGMP train --model sogmp++ --skip --init $OUT/sogmp_pp_gpu.pt --data $D/mines2 --weight 2 --data $D/sim_urg --weight 1 \
+    --val $D/sim_urg --steps $FT_STEPS --batch-size $BS --lr 2e-4 --lr-final 1e-5 --seed 22 --ssim-weight 100 --device $DEV --precision bf16 \
     --val-every 400 --val-windows 256 --ckpt-every 100000 --time-limit $FT_LIMIT --no-progress \
     --out /tmp/mines_ft.ckpt --export $OUT/sogmp_pp_mines_gpu.pt > /tmp/ft.log 2>&1
 log "fine-tune rc $?: $(tail -n 2 /tmp/ft.log | tr '\n' ' ')"
