@@ -49,8 +49,9 @@ def write(path, fmt, arrays, lidar, topics="default", odom_rate=None, stamp_offs
             w.write_scan(st[k], arrays["scans"][k])
         t = np.arange(st[0], st[-1] + 1e-9, 1.0 / odom_rate)
         poses = np.stack([np.interp(t, st, arrays["poses"][:, i]) for i in range(3)], -1)
-        for ti, p in zip(t, poses):
-            w.write_odom(ti, p, arrays["velocities"][0])
+        vels = np.stack([np.interp(t, st, arrays["velocities"][:, i]) for i in range(2)], -1)   # as the poses move
+        for ti, p, v in zip(t, poses, vels):
+            w.write_odom(ti, p, v)
     return path
 
 
@@ -104,8 +105,12 @@ def test_scand_jackal_preset_360_degree_scans(tmp_path, model):
     assert metrics(out)["predictions"] == 3
     inp = read_grids(out / "predictions", "prediction/input")
     assert len(inp) == 3 and max(inp[-1].data) == 100
-    # without the preset the default topics are not there: a clear error naming the topic
-    assert sogmp(["replay", str(bag), "--out", str(tmp_path / "o2"), "--model", model, *FAST]) == 2
+    # without the preset: the bag's only LaserScan and Odometry topics, the same predictions
+    assert sogmp(["replay", str(bag), "--out", str(tmp_path / "o2"), "--model", model, *FAST]) == 0
+    assert metrics(tmp_path / "o2")["scan_topic"] == "/velodyne_2dscan" and metrics(tmp_path / "o2")["predictions"] == 3
+    # a topic given that is not there: a clear error naming it
+    assert sogmp(["replay", str(bag), "--scan-topic", "/scan", "--out", str(tmp_path / "o3"), "--model", model,
+                  *FAST]) == 2
 
 
 def test_180_degree_181_beam_scans(tmp_path, model):
