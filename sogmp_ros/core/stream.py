@@ -50,7 +50,8 @@ Some drivers (Spot) publish it in the odometry frame; ``twist_in_odom_frame=True
   difference exceeds 0.15 m/s + 25 % of the median pose speed (or 0.15 rad/s + 25 % for w), the
   warning ``twist_mismatch`` names the numbers and the likely fix (a zero twist:
   ``velocity_source="poses"``; the other convention: ``twist_in_odom_frame``), again every 10 s
-  while it lasts. Real odometry passes easily (the shipped bags: median 0.007 m/s).
+  while it lasts. Real odometry passes easily (the shipped bags' median difference over that span:
+  0.007 m/s; docs/experiments/twist_check.py).
   ``velocity_source="poses"`` uses ``(v_p, w_p)`` instead of the twist (zero for a stream's first
   sample), for sources whose twist is missing or wrong.
 
@@ -188,8 +189,9 @@ class FrameBuffer:
             raise ValueError(f"velocity_source must be one of {', '.join(VELOCITY_SOURCES)}, got {velocity_source!r}")
         self.velocity_source = velocity_source
         self.twist_check_window = float(twist_check_window)
-        # twist check: (stamp, |v - v_p|, |w - w_p|, |v_p|, |w_p|, |v_other - v_p|, |v|, |w|) per sample
-        self._twist_checks: deque[tuple] = deque()
+        # twist check per sample: its stamp, and (|v - v_p|, |w - w_p|, |v_p|, |w_p|, |v_other - v_p|, |v|, |w|)
+        self._twist_t: deque[float] = deque()
+        self._twist_rows: deque[tuple] = deque()
         self._twist_warned: float | None = None         # stamp of the last twist_mismatch (None: twist agrees)
         self.max_pending = int(max_pending)
         self.max_odom_samples = int(max_odom_samples)
@@ -247,7 +249,8 @@ class FrameBuffer:
         self._odom_t.clear()
         self._odom_pose.clear()
         self._odom_twist.clear()
-        self._twist_checks.clear()
+        self._twist_t.clear()
+        self._twist_rows.clear()
         self._twist_warned = None
         self._layout = None
         self._last_scan = self._last_taken = None
@@ -347,13 +350,15 @@ class FrameBuffer:
     def _check_twist(self, up: Update, stamp: float, v: float, w: float, v_other: float, from_poses) -> None:
         """``twist_mismatch`` when the twist has disagreed with the poses' own velocity (module docstring)."""
         vp, wp = from_poses
-        checks = self._twist_checks
-        checks.append((stamp, abs(v - vp), abs(w - wp), abs(vp), abs(wp), abs(v_other - vp), abs(v), abs(w)))
-        while checks and checks[0][0] < stamp - self.twist_check_window:
-            checks.popleft()
-        if len(checks) < 10 or stamp - checks[0][0] < 0.5 * self.twist_check_window:
+        ts, rows = self._twist_t, self._twist_rows
+        ts.append(stamp)
+        rows.append((abs(v - vp), abs(w - wp), abs(vp), abs(wp), abs(v_other - vp), abs(v), abs(w)))
+        while ts and ts[0] < stamp - self.twist_check_window:
+            ts.popleft()
+            rows.popleft()
+        if len(ts) < 10 or stamp - ts[0] < 0.5 * self.twist_check_window:
             return
-        ev, ew, av, aw, eo, tv, tw = np.median(np.array([c[1:] for c in checks]), axis=0)
+        ev, ew, av, aw, eo, tv, tw = np.median(np.asarray(rows), axis=0)
         v_bad, w_bad = ev > 0.15 + 0.25 * av, ew > 0.15 + 0.25 * aw
         if not (v_bad or w_bad):
             self._twist_warned = None
@@ -370,7 +375,7 @@ class FrameBuffer:
         else:
             fix = "eq. 10 predicts the future frame from it; velocity_source poses uses the poses' velocity instead"
         self._note(up, "twist_mismatch", "odom", stamp,
-                   f"odometry twist disagrees with its poses over the last {stamp - checks[0][0]:.1f} s "
+                   f"odometry twist disagrees with its poses over the last {stamp - ts[0]:.1f} s "
                    f"(median |v - v_poses| {ev:.2f} m/s at {av:.2f} m/s, |w - w_poses| {ew:.2f} rad/s at "
                    f"{aw:.2f} rad/s): {fix}")
 
