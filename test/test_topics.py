@@ -107,3 +107,17 @@ def test_odometry_from_tf_errors_are_one_line_and_write_nothing(tmp_path, tf_bag
     assert sogmp(["replay", str(tf_bags["tf"]), "--out", str(tmp_path / "r2"), "--odom-topic", "/tf:odom->base_link",
                   "--velocity-source", "twist", "--no-progress"]) == 2
     assert "transforms carry no twist; use --velocity-source poses" in capsys.readouterr().err
+
+
+def test_play_turns_tf_odometry_into_odometry_messages(tf_bags):
+    """`sogmp play --odom-topic /tf:odom->base_link` feeds the node nav_msgs/Odometry built from the transforms."""
+    from sogmp_ros.tools.play import _events
+    topic_events = [e for e in _events(tf_bags["topic"], "/scan", "/odom", 1, 0.1) if e[1] == "odom"]
+    tf_events = [e for e in _events(tf_bags["tf"], "/scan", "/tf:odom->base_link", 1, 0.1) if e[1] == "odom"]
+    assert len(tf_events) == len(topic_events) == 13
+    for (t0, _, a), (t1, _, b) in zip(topic_events, tf_events):
+        assert t0 == t1 and (b.header.frame_id, b.child_frame_id) == ("odom", "base_link")
+        pa, pb = a.pose.pose, b.pose.pose
+        assert (pb.position.x, pb.position.y, pb.orientation.z, pb.orientation.w) == \
+            (pa.position.x, pa.position.y, pa.orientation.z, pa.orientation.w)
+        assert b.twist.twist.linear.x == 0.0 and b.twist.twist.angular.z == 0.0
