@@ -51,7 +51,7 @@ def test_replay_and_node_agree(tmp_path, case):
     mount_params = [] if mount is None else [Parameter("sensor_mount", value=list(mount)),
                                              Parameter("sensor_upside_down", value=True)]
     mount_args = [] if mount is None else ["--sensor-mount", *map(str, mount), "--upside-down"]
-    if case == "poses":
+    if case == "poses":   # not a mount: the odometry parameter, on both sides
         mount_params, mount_args = [Parameter("velocity_source", value="poses")], ["--velocity-source", "poses"]
 
     ctx = Context()

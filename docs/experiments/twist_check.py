@@ -44,18 +44,21 @@ def bag_samples(path):
     return out
 
 
-def median_error(samples) -> float:
-    """Median |v - v_poses| over consecutive samples of one episode (m/s)."""
+def median_error(samples, dt: float = 0.1) -> float:
+    """Median |v - v_poses| (m/s) with the check's own lookback: each sample against the newest sample of its
+    episode at least ``dt`` less 1 ms earlier (core/stream.py, ``FrameBuffer._pose_velocity``)."""
     e = np.array([s[0] for s in samples])
     t = np.array([s[1] for s in samples])
     p = np.array([s[2] for s in samples])
     v = np.array([s[3][0] for s in samples])
-    dth = (p[1:, 2] - p[:-1, 2] + np.pi) % (2 * np.pi) - np.pi
-    th = p[:-1, 2] + 0.5 * dth
-    d = p[1:, :2] - p[:-1, :2]
-    vp = (d[:, 0] * np.cos(th) + d[:, 1] * np.sin(th)) / np.diff(t)
-    same = e[1:] == e[:-1]
-    return float(np.median(np.abs(v[1:] - vp)[same]))
+    j = np.searchsorted(t, t - dt + 1e-3, side="right") - 1
+    ok = (j >= 0) & (e[np.maximum(j, 0)] == e)
+    i, j = np.nonzero(ok)[0], j[ok]
+    dth = (p[i, 2] - p[j, 2] + np.pi) % (2 * np.pi) - np.pi
+    th = p[j, 2] + 0.5 * dth
+    d = p[i, :2] - p[j, :2]
+    vp = (d[:, 0] * np.cos(th) + d[:, 1] * np.sin(th)) / (t[i] - t[j])
+    return float(np.median(np.abs(v[i] - vp)))
 
 
 def main(paths) -> None:

@@ -51,7 +51,7 @@ Some drivers (Spot) publish it in the odometry frame; ``twist_in_odom_frame=True
   warning ``twist_mismatch`` names the numbers and the likely fix (a zero twist:
   ``velocity_source="poses"``; the other convention: ``twist_in_odom_frame``), again every 10 s
   while it lasts. Real odometry passes easily (the shipped bags' median difference over that span:
-  0.007 m/s; docs/experiments/twist_check.py).
+  0.001 m/s; docs/experiments/twist_check.py).
   ``velocity_source="poses"`` uses ``(v_p, w_p)`` instead of the twist (zero for a stream's first
   sample), for sources whose twist is missing or wrong.
 
@@ -148,6 +148,13 @@ class _Frame:
     twist: np.ndarray    # float64 [2]
 
 
+def stamp_to_ns(stamp) -> int:
+    """builtin_interfaces/Time (``sec``, ``nanosec``) -> integer nanoseconds. The node, the bag reader, replay
+    and extract all take a message's stamp in seconds as ``stamp_to_ns(stamp) * 1e-9``, so they feed
+    :class:`FrameBuffer` the same floats to the last bit."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
 def _wrap(a):
     """Wrap angle(s) to [-pi, pi)."""
     return (np.asarray(a, dtype=np.float64) + math.pi) % (2.0 * math.pi) - math.pi
@@ -193,6 +200,9 @@ class FrameBuffer:
         self._twist_t: deque[float] = deque()
         self._twist_rows: deque[tuple] = deque()
         self._twist_warned: float | None = None         # stamp of the last twist_mismatch (None: twist agrees)
+        self._twist_judged = -math.inf                  # stamp of the last evaluation of the check
+        # (stamp, pose) from the newest sample at least dt before the newest one on: the poses' velocity lookback
+        self._vel_ref: deque[tuple[float, np.ndarray]] = deque()
         self.max_pending = int(max_pending)
         self.max_odom_samples = int(max_odom_samples)
         self.counts: Counter = Counter()               # notices by code since construction
@@ -252,6 +262,8 @@ class FrameBuffer:
         self._twist_t.clear()
         self._twist_rows.clear()
         self._twist_warned = None
+        self._twist_judged = -math.inf
+        self._vel_ref.clear()
         self._layout = None
         self._last_scan = self._last_taken = None
         self._intervals.clear()
@@ -331,17 +343,17 @@ class FrameBuffer:
         return up
 
     def _pose_velocity(self, stamp: float, pose: np.ndarray):
-        """(v_p, w_p) of the poses from the newest stored sample at least ``dt`` (less 1 ms, so that a stream at
+        """(v_p, w_p) of the poses from the newest earlier sample at least ``dt`` (less 1 ms, so that a stream at
         exactly 1 / dt does not depend on rounding) before ``stamp`` (else the oldest one), or None: no earlier
-        sample, or the gap to it is over ``max_odom_gap``."""
-        if not self._odom_t:
-            return None
-        ts = np.fromiter(self._odom_t, dtype=np.float64, count=len(self._odom_t))
-        k = max(int(np.searchsorted(ts, stamp - self.dt + 1e-3, side="right")) - 1, 0)
-        span = stamp - ts[k]
+        sample, or the gap to it is over ``max_odom_gap``. O(1) per sample: a deque keeps the lookback."""
+        ref = self._vel_ref
+        while len(ref) > 1 and ref[1][0] <= stamp - self.dt + 1e-3:
+            ref.popleft()
+        ref.append((stamp, pose))
+        t0, p0 = ref[0]
+        span = stamp - t0
         if not 0.0 < span <= self.max_odom_gap:
             return None
-        p0 = self._odom_pose[k]
         dth = float(_wrap(pose[2] - p0[2]))
         th = p0[2] + 0.5 * dth
         v = ((pose[0] - p0[0]) * math.cos(th) + (pose[1] - p0[1]) * math.sin(th)) / span
@@ -356,8 +368,9 @@ class FrameBuffer:
         while ts and ts[0] < stamp - self.twist_check_window:
             ts.popleft()
             rows.popleft()
-        if len(ts) < 10 or stamp - ts[0] < 0.5 * self.twist_check_window:
-            return
+        if len(ts) < 10 or stamp - ts[0] < 0.5 * self.twist_check_window or stamp - self._twist_judged < 0.1:
+            return                                       # judged at most every 0.1 s, whatever the odometry rate
+        self._twist_judged = stamp
         ev, ew, av, aw, eo, tv, tw = np.median(np.asarray(rows), axis=0)
         v_bad, w_bad = ev > 0.15 + 0.25 * av, ew > 0.15 + 0.25 * aw
         if not (v_bad or w_bad):

@@ -85,6 +85,8 @@ class BagWriter:
 
         if fmt not in FORMATS:
             raise ValueError(f"bag format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+        if odom_as not in ("topic", "tf"):
+            raise ValueError(f"odom_as must be topic or tf, got {odom_as!r}")
         if topics not in TOPIC_PRESETS:
             raise ValueError(f"topic preset must be one of {', '.join(TOPIC_PRESETS)}, got {topics!r}")
         self.path = Path(path)
@@ -111,8 +113,6 @@ class BagWriter:
             plugin = StoragePlugin.MCAP if fmt == "mcap" else StoragePlugin.SQLITE3
             self.writer = Writer(self.path, version=9, storage_plugin=plugin)
         self.writer.open()
-        if odom_as not in ("topic", "tf"):
-            raise ValueError(f"odom_as must be topic or tf, got {odom_as!r}")
         self.odom_as = odom_as
         self.conn = {"scan": self.writer.add_connection(self.topics["scan"], LASERSCAN, typestore=self.ts)}
         if odom_as == "topic":
@@ -291,7 +291,9 @@ def odom_pose_velocity(msg) -> tuple[np.ndarray, np.ndarray]:
 
 
 def header_stamp(msg) -> float:
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    """The header stamp in seconds, computed as the node does (``core.stream.stamp_to_ns``)."""
+    from ..core.stream import stamp_to_ns
+    return stamp_to_ns(msg.header.stamp) * 1e-9
 
 
 def open_reader(path: Path):

@@ -7,11 +7,7 @@ import time
 from collections import Counter
 
 from ..core.runtime import StartupError  # noqa: F401 (plain exception, shared with the ROS-free runtime)
-
-
-def stamp_to_ns(stamp) -> int:
-    """builtin_interfaces/Time -> integer nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+from ..core.stream import stamp_to_ns  # noqa: F401 (re-exported: the nodes' stamp arithmetic is the core's)
 
 
 def ns_to_stamp(ns: int):

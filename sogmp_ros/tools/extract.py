@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.stream import FrameBuffer
+from ..core.stream import FrameBuffer, stamp_to_ns
 from ..data.bags import iter_scan_odom, odom_pose_velocity, scan_ranges
 from ..data.dataset import write_dataset
 
@@ -42,8 +42,7 @@ def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_fra
             if m.kind == "odom":
                 pose, _ = odom_pose_velocity(m.msg)
                 tw = m.msg.twist.twist
-                ns = m.msg.header.stamp.sec * 1_000_000_000 + m.msg.header.stamp.nanosec
-                up = buf.add_odom(ns * 1e-9, pose, [tw.linear.x, tw.linear.y, tw.angular.z])
+                up = buf.add_odom(m.stamp, pose, [tw.linear.x, tw.linear.y, tw.angular.z])
             else:
                 r = scan_ranges(m.msg)
                 layout = ScanLayout.from_fields(m.msg.angle_min, m.msg.angle_increment, len(r), m.msg.range_min,
@@ -53,7 +52,7 @@ def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_fra
                 elif layout != layout0:
                     raise ExtractError(f"{bag}: scan layout {layout} differs from the first bag's {layout0}; "
                                        "a dataset has one beam layout")
-                ns = m.msg.header.stamp.sec * 1_000_000_000 + m.msg.header.stamp.nanosec
+                ns = stamp_to_ns(m.msg.header.stamp)
                 up = buf.add_scan(ns * 1e-9, r, layout, stamp_ns=ns)
             for n in up.warnings:
                 warnings[n.code] = warnings.get(n.code, 0) + 1
@@ -82,7 +81,8 @@ def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_fra
             "num_beams": layout0.num_beams, "range_min": layout0.range_min, "range_max": layout0.range_max,
             "dt": dt, "scenario": "extracted", "robot": "unknown", "mount": layout0.mount.to_meta(),
             "source": {"bags": [str(b) for b in bags], "scan_topic": scan_topic, "odom_topic": odom_topic,
-                       "twist_in_odom_frame": twist_in_odom_frame, "velocity_source": velocity_source, "tool": "sogmp extract", "warnings": warnings,
+                       "twist_in_odom_frame": twist_in_odom_frame, "velocity_source": velocity_source,
+                       "tool": "sogmp extract", "warnings": warnings,
                        "sensor_mount": notes}}
     write_dataset(out, np.stack(scans), np.stack(poses).astype(np.float32), np.stack(vels).astype(np.float32),
                   np.asarray(stamps, dtype=np.float64), ep.astype(np.int32), meta, overwrite=overwrite)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import array
 import time
 
+from ..core.stream import stamp_to_ns
 from ..data.bags import iter_scan_odom
 
 
@@ -52,7 +53,7 @@ def _events(bag, scan_topic, odom_topic, scan_repeat: int, scan_period: float):
         if m.kind == "scan":
             for k in range(1, scan_repeat):
                 copy = _to_ros(m.kind, m.msg, LaserScan, Odometry)
-                ns = copy.header.stamp.sec * 1_000_000_000 + copy.header.stamp.nanosec
+                ns = stamp_to_ns(copy.header.stamp)
                 ns += int(round(k * scan_period / scan_repeat * 1e9))
                 copy.header.stamp.sec, copy.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
                 events.append((m.stamp + k * scan_period / scan_repeat, m.kind, copy))

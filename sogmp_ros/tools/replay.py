@@ -30,7 +30,7 @@ from ..core import metrics as M
 from ..core.occgrid import to_grid_message
 from ..core.pipeline import TRIVIAL_GRIDS, Observation, Predictor, seeded_generator, trivial_grid
 from ..core.scan import ScanLayout
-from ..core.stream import FrameBuffer, Window
+from ..core.stream import FrameBuffer, Window, stamp_to_ns
 from ..core.transforms import yaw_to_quaternion
 from ..data.bags import BagError, find_sensor_mount, iter_scan_odom, odom_pose_velocity, scan_ranges
 
@@ -217,8 +217,7 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
                 twist = [m.msg.twist.twist.linear.x, m.msg.twist.twist.linear.y, m.msg.twist.twist.angular.z]
                 if m.msg.header.frame_id:
                     odom_frame = m.msg.header.frame_id
-                ns = m.msg.header.stamp.sec * 1_000_000_000 + m.msg.header.stamp.nanosec
-                handle(buf.add_odom(ns * 1e-9, pose, twist))   # the node's stamp arithmetic, to the last bit
+                handle(buf.add_odom(m.stamp, pose, twist))     # header_stamp: the node's arithmetic
             else:
                 msg = m.msg
                 ranges = scan_ranges(msg)
@@ -231,7 +230,7 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
                 except ValueError:
                     warnings["bad_layout"] = warnings.get("bad_layout", 0) + 1
                     continue
-                ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+                ns = stamp_to_ns(msg.header.stamp)
                 scans_in += 1
                 handle(buf.add_scan(ns * 1e-9, ranges, layout, stamp_ns=ns))
         handle(buf.flush())
