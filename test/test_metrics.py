@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from sogmp_ros.core.metrics import (class_stats, entropy, extract_targets, gaussian_window,
+from sogmp_ros.core.metrics import (class_stats, entropy, extract_targets, gap_cells, gaussian_window,
                                     mean_ci95, median_frequency_weights, ospa, ospa_sets, ssim, wmse)
 
 # ---- WMSE ---------------------------------------------------------------------------------
@@ -103,6 +103,28 @@ def test_extract_targets_clusters_8_connected():
     g[3, 3], g[8, 8] = 0.3, 0.31                                     # threshold is strict: p > 0.3
     assert np.allclose(extract_targets(g), [(8.0, 8.0)])
     assert extract_targets(np.zeros((64, 64))).shape == (0, 2)
+
+
+def test_gap_cells_by_hand():
+    # occupied: a row pair 2 cells apart (one free cell between), a row pair 3 apart (two between),
+    # a diagonal pair with one cell between, and a lone cell 4 cells from everything
+    t = _grid([(10, 10), (10, 12), (20, 10), (20, 13), (30, 30), (32, 32), (50, 50)])
+    want = {(10, 11), (20, 11), (20, 12), (31, 31)}
+    got = set(map(tuple, np.argwhere(gap_cells(torch.tensor(t)).numpy())))
+    assert got == want
+    # filled in, each one-cell gap joins two OSPA targets into one; the two-cell gap needs both cells
+    for cells in ([(10, 11)], [(31, 31)], [(20, 11), (20, 12)]):
+        filled = t.copy()
+        for c in cells:
+            filled[c] = 1.0
+        assert len(extract_targets(filled)) == len(extract_targets(t)) - 1
+    # 5 apart is beyond reach 2; reach 3 sees the middle two; occupied cells are never gap cells; batched shape
+    far = _grid([(5, 5), (5, 10)])
+    assert not gap_cells(torch.tensor(far)).any()
+    assert set(map(tuple, np.argwhere(gap_cells(torch.tensor(far), reach=3).numpy()))) == {(5, 7), (5, 8)}
+    batch = gap_cells(torch.tensor(np.stack([t, far]))[None])
+    assert batch.shape == (1, 2, 64, 64) and not (batch[0, 0] & torch.tensor(t > 0.5)).any()
+    assert torch.equal(batch[0, 0], gap_cells(torch.tensor(t)))
 
 
 def test_ospa_by_hand():

@@ -182,6 +182,31 @@ def test_ssim_term_is_added_and_sharpens_a_repeated_batch(tiny_dataset, tmp_path
     assert s_sharp > s_plain                                  # the term does what it is for
 
 
+def test_gap_term_is_added_and_clears_the_cells_between_objects(tiny_dataset, tmp_path):
+    from sogmp_ros.core.metrics import gap_cells
+    idx = np.array([0, 7, 20, 33])
+
+    def run(weight):
+        torch.manual_seed(0)
+        tr = Trainer(cfg(tiny_dataset, tmp_path / f"g{weight}.ckpt", gap_weight=weight, lr=2e-3), progress=False)
+        for _ in range(12):
+            out = tr.train_step(idx)
+        grids, m, target = make_batch(tr.pred, tr.train, idx)
+        gap = gap_cells(target)
+        with torch.no_grad():
+            prob = tr.model(grids, m, eps=torch.zeros((4, 2, 16, 16)))[0]
+        return out, float(prob[gap].mean()), int(gap.sum())
+
+    plain, p_plain, n_gap = run(0.0)
+    cleared, p_cleared, _ = run(20.0)
+    assert n_gap > 0                                          # the lobby's targets have gap cells to clear
+    assert "gap_bce" not in plain and cleared["gap_bce"] > 0
+    assert cleared["loss"] == pytest.approx(cleared["bce"] + 0.01 * cleared["kl"] + 20.0 * cleared["gap_bce"], rel=1e-4)
+    assert p_cleared < p_plain                                # the term does what it is for
+    with pytest.raises(ValueError, match="--gap-weight must be a finite number >= 0"):
+        Trainer(cfg(tiny_dataset, tmp_path / "bad.ckpt", gap_weight=-1.0), progress=False)
+
+
 def test_skip_last_warm_start_from_a_skip_model_predicts_the_same(tiny_dataset, tmp_path):
     from sogmp_ros.core.models import load_model
     from test_pipeline import sharp_model

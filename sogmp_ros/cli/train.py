@@ -31,6 +31,9 @@ def add_arguments(p):
                         "model without it: the new input starts at zero weight)")
     p.add_argument("--ssim-weight", type=float, default=0.0,
                    help="add W x (1 - SSIM) per window to the loss (ours; sharper maps; default 0: the paper's loss)")
+    p.add_argument("--gap-weight", type=float, default=0.0, metavar="W",
+                   help="count the BCE of free cells between two occupied ones 1 + W times (ours; fewer objects "
+                        "merged by blur, for OSPA; default 0: the paper's loss)")
     p.add_argument("--rollout-steps", type=int, default=1, metavar="K",
                    help="SOGMP: train K-step rollouts, each step fed the model's own prediction, loss averaged over "
                         "the steps (ours; default 1: the paper's one-step teacher-forced training)")
@@ -87,7 +90,7 @@ def run(args) -> int:
                       val_every=args.val_every, val_windows=args.val_windows, ckpt_every=args.ckpt_every,
                       train_split=args.train_split, stride=args.stride, log_dir=args.log_dir,
                       init=args.init, skip=args.skip, skip_last=args.skip_last,
-                      ssim_weight=args.ssim_weight, time_limit=args.time_limit,
+                      ssim_weight=args.ssim_weight, gap_weight=args.gap_weight, time_limit=args.time_limit,
                       rollout_steps=args.rollout_steps)
     try:
         trainer = Trainer(cfg, progress=not args.no_progress)

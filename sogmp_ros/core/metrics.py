@@ -176,6 +176,33 @@ def extract_targets(grid, threshold: float = 0.3, eps: float = 1.5, min_samples:
     return sums / np.bincount(labels, minlength=k)[:, None]
 
 
+def gap_cells(target, threshold: float = 0.5, reach: int = 2) -> torch.Tensor:
+    """Free cells that lie between two occupied ones: [..., H, W] -> bool [..., H, W].
+
+    A free cell is a gap cell when an occupied cell lies on each side of it along a row, a column or a
+    diagonal, each at most ``reach`` cells away. These are the cells where a blurred prediction above OSPA's
+    0.3 joins two separate targets into one cluster (DBSCAN with eps 1.5 links 8-neighbours only).
+    Used by the optional gap term of training (``sogmp train --gap-weight``) and by
+    docs/experiments/ospa_fate.py."""
+    t = _as_tensor(target)
+    lead, (h, w) = t.shape[:-2], t.shape[-2:]
+    r = int(reach)
+    occ = F.pad((t >= threshold).reshape(-1, 1, h, w).float(), (r, r, r, r))[:, 0] > 0   # [M, H+2r, W+2r]
+
+    def at(di: int, dj: int) -> torch.Tensor:                        # occupied at offset (di, dj) [M, H, W]
+        return occ[:, r + di:r + di + h, r + dj:r + dj + w]
+
+    gap = torch.zeros(occ.shape[0], h, w, dtype=torch.bool, device=t.device)
+    for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):                # 4 line directions x reach^2 offset pairs
+        ahead = torch.zeros_like(gap)
+        behind = torch.zeros_like(gap)
+        for a in range(1, r + 1):
+            ahead |= at(di * a, dj * a)
+            behind |= at(-di * a, -dj * a)
+        gap |= ahead & behind
+    return (gap & ~at(0, 0)).reshape(*lead, h, w)
+
+
 def ospa_sets(X, Y, c: float = 10.0, p: float = 1.0) -> float:
     """OSPA distance (eq. 17) between point sets X [m, d] and Y [n, d]."""
     from scipy.optimize import linear_sum_assignment

@@ -8,6 +8,10 @@ t+1 with its own odometry pose, in that frame (``Predictor.targets``). Loss: BCE
 mean over the batch, + beta KL (beta = 0.01). Optional, ours (``ssim_weight`` > 0, off by default): +
 ssim_weight x (1 - SSIM(p, target)) averaged over the batch (the metric of core/metrics.py, eq. 16), a
 sharpness term: BCE alone rewards a blurred but calibrated map, which SSIM scores below a sharp last scan.
+Optional, ours (``gap_weight`` W > 0, off by default): the BCE of the target's gap cells (free cells between two
+occupied ones, ``core.metrics.gap_cells``) counts 1 + W times, i.e. + W x their BCE summed over cells, mean over the
+batch. A blurred map above 0.3 there joins two objects into one, and OSPA charges the cut-off for the one it lost
+(docs/results.md, session 21); the weighting is that of U-Net's border weight map (Ronneberger et al. 2015).
 
 Optional, ours (``rollout_steps`` K > 1, off by default; the paper trains one step): every training window
 becomes the K-step rollout that ``sogmp eval``, replay and the node run at horizon K. The observed frames,
@@ -40,8 +44,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 
-from ..core.metrics import ssim
+from ..core.metrics import gap_cells, ssim
 from ..core.models import (BASELINE_TYPES, SOGMP, ModelConfig, baseline_loss, build_model, loss_fn,
                            num_parameters, save_model)
 from ..core.pipeline import Predictor, autocast_context, resolve_precision
@@ -80,6 +85,7 @@ class TrainConfig:
     skip: bool = False                           # add the full-resolution skip head (ModelConfig.skip)
     skip_last: bool = False                      # ... reading the newest frame too (ModelConfig.skip_last)
     ssim_weight: float = 0.0                     # + ssim_weight * (1 - SSIM) per window (module docstring)
+    gap_weight: float = 0.0                      # gap cells' BCE counts 1 + gap_weight times (module docstring)
     time_limit: float = 0.0                      # s of fit(); > 0: stop at the first step boundary past it
     rollout_steps: int = 1                       # SOGMP: > 1 trains K-step rollouts (module docstring)
 
@@ -197,6 +203,9 @@ class Trainer:
             raise ValueError(f"batch size {cfg.batch_size} is not divisible by the {self.world} ranks")
         if not 1 <= cfg.rollout_steps <= 10:
             raise ValueError(f"rollout steps must be 1..10 (the windows' future frames), got {cfg.rollout_steps}")
+        for name in ("ssim_weight", "gap_weight"):
+            if not (math.isfinite(getattr(cfg, name)) and getattr(cfg, name) >= 0):
+                raise ValueError(f"--{name.replace('_', '-')} must be a finite number >= 0, got {getattr(cfg, name)}")
         torch.manual_seed(cfg.seed)                                  # same initial weights on every rank
         self.baseline = cfg.model_type in BASELINE_TYPES
         if self.baseline:
@@ -355,6 +364,7 @@ class Trainer:
         with self._csv.open("a", newline="") as f:
             w = csv.DictWriter(f, fieldnames=["kind", "step", "epoch", "loss", "bce", "kl", "windows_per_s", "lr",
                                               *(["dssim"] if self.cfg.ssim_weight else []),
+                                              *(["gap_bce"] if self.cfg.gap_weight else []),
                                               *(["moment"] if self.cfg.model_type == "phydnet" else [])],
                                extrasaction="ignore")
             if new:
@@ -402,6 +412,12 @@ class Trainer:
                                       for lg, tg in zip(step_logits, step_targets)]).mean()
             loss = loss + cfg.ssim_weight * dissim
             extra["dssim"] = float(dissim.detach())
+        if cfg.gap_weight:
+            with torch.autocast(device_type=self.device.type, enabled=False):
+                gap = torch.stack([(F.softplus(lg.float()) * gap_cells(tg)).sum((-2, -1)).mean()   # BCE(p, 0)
+                                   for lg, tg in zip(step_logits, step_targets)]).mean()
+            loss = loss + cfg.gap_weight * gap
+            extra["gap_bce"] = float(gap.detach())
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         if cfg.grad_clip:
@@ -530,6 +546,7 @@ class Trainer:
                                         if self.cfg.model_type == "phydnet" else "")}
                             if self.baseline else {"beta": self.cfg.beta}),
                          **({"ssim_weight": self.cfg.ssim_weight} if self.cfg.ssim_weight else {}),
+                         **({"gap_weight": self.cfg.gap_weight} if self.cfg.gap_weight else {}),
                          **({"rollout_steps": self.cfg.rollout_steps} if self.cfg.rollout_steps > 1 else {}),
                          "precision": self.cfg.precision, "seed": self.cfg.seed,
                          **({"stopped_early": self.stopped_early} if self.stopped_early else {})},
