@@ -14,6 +14,8 @@ sogmp_planner:
                               # horizon; start it with publish_steps: true)
     prediction_dt: 0.1        # with "matched": the predictor's dt; step k predicts grid stamp + k dt where its
                               # info.map_load_time is unset (the predictor sets it; a warning if they disagree)
+    velocity_source: twist    # the robot's velocity for the dynamic window: twist, or poses (the odometry poses'
+                              # motion) when the twist is zero or wrong (as the predictor's velocity_source)
     sensor_mount: [0.0, 0.0, 0.0]   # where the lidar sits: x, y (m), yaw (rad) in the odometry's child frame
     sensor_upside_down: false       # (as the predictor's; no tf2 lookup)
     # --- DWA (Fox, Burgard, Thrun 1997) ---

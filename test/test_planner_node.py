@@ -39,6 +39,7 @@ class Harness(NodeHarness):
         self.io.create_subscription(OccupancyGrid, "costmap", lambda m: self._keep(self.costmaps, m), GRID_QOS)
         self.pose = np.zeros(3)
         self.send = {"odom": True, "scan": True}
+        self.drive = None                              # (v, w): poses on that arc from t = 0 (the twist stays 0)
         self.io.create_timer(0.05, self._tick)
         self.start()
         assert wait_for(lambda: self.pub_goal.get_subscription_count() >= 1 and self.pub_scan.get_subscription_count() >= 1
@@ -50,6 +51,9 @@ class Harness(NodeHarness):
 
     def _tick(self):
         stamp = self.io.get_clock().now().to_msg()
+        if self.drive is not None:
+            (v, w), t = self.drive, stamp.sec + 1e-9 * stamp.nanosec - self.t0
+            self.pose = np.array([v / w * math.sin(w * t), v / w * (1 - math.cos(w * t)), w * t])
         if self.send["odom"]:
             m = Odometry()
             m.header.frame_id, m.header.stamp, m.child_frame_id = "odom", stamp, "base_link"
@@ -259,6 +263,20 @@ def test_matched_timing_takes_the_step_times_the_grids_carry_and_one_warning_for
     assert np.allclose(h.node.last_costmap.timed_stamps, ns * 1e-9 + 0.1 * np.arange(1, K + 1), atol=1e-6)
 
 
+def test_velocity_source_poses_gives_the_dynamic_window_the_poses_motion():
+    # odometry whose poses drive an arc at v = 0.4 m/s, w = 0.5 rad/s while its twist says 0 (a SLAM front end)
+    for source, want in (("twist", (0.0, 0.0)), ("poses", (0.4, 0.5))):
+        h = Harness(mode="dwa", velocity_source=source)
+        try:
+            t = h.io.get_clock().now().to_msg()
+            h.t0, h.drive = t.sec + 1e-9 * t.nanosec, (0.4, 0.5)
+            time.sleep(0.6)
+            assert wait_for(lambda: h.node.odom is not None, 5.0)
+            assert np.allclose(h.node.odom[1], want, atol=0.02), (source, h.node.odom[1])
+        finally:
+            h.close()
+
+
 def test_goal_in_another_frame_is_rejected(harness):
     h = harness(mode="dwa")
     assert wait_for(lambda: h.node.odom is not None, 5.0)
@@ -282,7 +300,7 @@ def test_parameters_have_descriptors_and_the_config_file_loads():
         h.close()
     for bad in ({"mode": "fast"}, {"max_vel_x": 0.0}, {"gaussian_amplitude": 254.0}, {"prediction_timing": "later"},
                 {"prediction_steps": 0}, {"prediction_reject_time": 0.6},     # (this one needs matched timing)
-                {"sensor_mount": [0.1, 0.2, 0.3, 0.4]}):
+                {"sensor_mount": [0.1, 0.2, 0.3, 0.4]}, {"velocity_source": "imu"}):
         ctx = Context()
         rclpy.init(context=ctx)
         try:

@@ -167,6 +167,38 @@ def _extrapolate(pose: np.ndarray, twist: np.ndarray, delta: float) -> np.ndarra
                      float(_wrap(pose[2] + w * delta))])
 
 
+class PoseVelocity:
+    """(v, w) of a stream of odometry poses: a backward difference from the newest earlier sample at least ``dt``
+    (less 1 ms, so that a stream at exactly 1 / dt does not depend on rounding) before each new one (else the oldest
+    one kept). ``update`` returns None with no earlier sample or a gap over ``max_gap``. O(1) per sample: a deque
+    keeps the lookback. Used by :class:`FrameBuffer` (``velocity_source="poses"`` and the twist check) and by the
+    planner node (its ``velocity_source``)."""
+
+    def __init__(self, dt: float = 0.1, max_gap: float = 0.5):
+        self.dt, self.max_gap = float(dt), float(max_gap)
+        self._ref: deque[tuple[float, np.ndarray]] = deque()          # (stamp, pose [x, y, theta])
+
+    def reset(self) -> None:
+        self._ref.clear()
+
+    def update(self, stamp: float, pose) -> tuple[float, float] | None:
+        pose = np.asarray(pose, dtype=np.float64)
+        ref = self._ref
+        if ref and stamp <= ref[-1][0]:                                 # time went back (bag loop): start again
+            ref.clear()
+        while len(ref) > 1 and ref[1][0] <= stamp - self.dt + 1e-3:
+            ref.popleft()
+        ref.append((stamp, pose))
+        t0, p0 = ref[0]
+        span = stamp - t0
+        if not 0.0 < span <= self.max_gap:
+            return None
+        dth = float(_wrap(pose[2] - p0[2]))
+        th = p0[2] + 0.5 * dth
+        v = ((pose[0] - p0[0]) * math.cos(th) + (pose[1] - p0[1]) * math.sin(th)) / span
+        return v, dth / span
+
+
 class FrameBuffer:
     """Ring buffer of the last ``history`` scan frames sampled at ``dt`` by stamp (module docstring).
 
@@ -201,8 +233,7 @@ class FrameBuffer:
         self._twist_rows: deque[tuple] = deque()
         self._twist_warned: float | None = None         # stamp of the last twist_mismatch (None: twist agrees)
         self._twist_judged = -math.inf                  # stamp of the last evaluation of the check
-        # (stamp, pose) from the newest sample at least dt before the newest one on: the poses' velocity lookback
-        self._vel_ref: deque[tuple[float, np.ndarray]] = deque()
+        self._pose_velocity = PoseVelocity(self.dt, self.max_odom_gap)   # the poses' own (v, w)
         self.max_pending = int(max_pending)
         self.max_odom_samples = int(max_odom_samples)
         self.counts: Counter = Counter()               # notices by code since construction
@@ -263,7 +294,7 @@ class FrameBuffer:
         self._twist_rows.clear()
         self._twist_warned = None
         self._twist_judged = -math.inf
-        self._vel_ref.clear()
+        self._pose_velocity.reset()
         self._layout = None
         self._last_scan = self._last_taken = None
         self._intervals.clear()
@@ -326,7 +357,7 @@ class FrameBuffer:
         v, v_other = (v_odom, vx) if self.twist_in_odom_frame else (vx, v_odom)
         pose = pose.copy()
         pose[2] = float(_wrap(pose[2]))
-        from_poses = self._pose_velocity(stamp, pose)
+        from_poses = self._pose_velocity.update(stamp, pose)
         if self.velocity_source == "poses":
             v, w = from_poses if from_poses is not None else (0.0, 0.0)
         elif from_poses is not None:
@@ -341,23 +372,6 @@ class FrameBuffer:
             self._odom_twist.popleft()
         self._resolve(up, final=False)
         return up
-
-    def _pose_velocity(self, stamp: float, pose: np.ndarray):
-        """(v_p, w_p) of the poses from the newest earlier sample at least ``dt`` (less 1 ms, so that a stream at
-        exactly 1 / dt does not depend on rounding) before ``stamp`` (else the oldest one), or None: no earlier
-        sample, or the gap to it is over ``max_odom_gap``. O(1) per sample: a deque keeps the lookback."""
-        ref = self._vel_ref
-        while len(ref) > 1 and ref[1][0] <= stamp - self.dt + 1e-3:
-            ref.popleft()
-        ref.append((stamp, pose))
-        t0, p0 = ref[0]
-        span = stamp - t0
-        if not 0.0 < span <= self.max_odom_gap:
-            return None
-        dth = float(_wrap(pose[2] - p0[2]))
-        th = p0[2] + 0.5 * dth
-        v = ((pose[0] - p0[0]) * math.cos(th) + (pose[1] - p0[1]) * math.sin(th)) / span
-        return v, dth / span
 
     def _check_twist(self, up: Update, stamp: float, v: float, w: float, v_other: float, from_poses) -> None:
         """``twist_mismatch`` when the twist has disagreed with the poses' own velocity (module docstring)."""

@@ -25,8 +25,8 @@ ROS glue around the ROS-free planner core (:mod:`sogmp_ros.planner`):
   stamp + k ``prediction_dt`` where it is unset; a warning when the two disagree). Steps missing, stale, in another
   frame or of different predictions: the horizon's grid, with one throttled warning.
 * Without a goal the node publishes nothing on cmd_vel (teleoperation is not overridden).
-
-Parameters: ``nodes/planner_params.py`` (one table with descriptions and ranges; config/planner.yaml).
+* ``velocity_source: poses``: the dynamic window starts from the odometry poses' motion (``core.stream.PoseVelocity``),
+  not the twist, for odometry whose twist is zero or wrong. Parameters: ``nodes/planner_params.py`` (config/planner.yaml).
 """
 from __future__ import annotations
 
@@ -38,6 +38,7 @@ import numpy as np
 from ..planner.costmap import MODES, CostmapBuilder, CostmapConfig
 from ..planner.dwa import DWAConfig, DWAPlanner
 from ..core.runtime import sensor_mount
+from ..core.stream import VELOCITY_SOURCES, PoseVelocity
 from .common import (StartupError, Throttle, declare_read_only, grid_from_msg, occupancy_grid_msg, run_node,
                      stamp_seconds, step_times, step_topic)
 from .planner_params import planner_parameters
@@ -63,8 +64,9 @@ class PlannerNode(_Node):
         try:
             self.params = declare_read_only(self, planner_parameters())
             p = self.params
-            if p["mode"] not in MODES:
-                raise StartupError(f"parameter mode={p['mode']!r}: expected one of {', '.join(MODES)}")
+            for name, choices in (("mode", MODES), ("velocity_source", VELOCITY_SOURCES)):
+                if p[name] not in choices:
+                    raise StartupError(f"parameter {name}={p[name]!r}: expected one of {', '.join(choices)}")
             try:
                 self.dwa_cfg = DWAConfig.from_dict(p)
                 self.costmap_cfg = CostmapConfig.from_dict(p)
@@ -79,6 +81,7 @@ class PlannerNode(_Node):
         self.planner = DWAPlanner(self.dwa_cfg)
         self._Twist = Twist
         self.odom = None      # (pose [3], vel [2], frame_id, receipt s)
+        self.pose_velocity = PoseVelocity() if p["velocity_source"] == "poses" else None   # else: the twist
         self.scan = None      # (ranges, angles, range_min, range_max, stamp s, receipt s)
         self.grids = {"mean": None, "std": None}   # name under prediction/ -> (GridMessage, stamp, frame_id, load time)
         kinds = [k for k, layer in (("mean", "prediction"), ("std", "uncertainty")) if layer in MODES[self.mode]]
@@ -122,6 +125,8 @@ class PlannerNode(_Node):
             self._warn("odom_nonfinite", f"{self.resolve_topic_name('odom')}: Odometry with non-finite pose or "
                                          f"twist rejected")
             return
+        if self.pose_velocity is not None:                   # velocity_source poses: their motion, 0 at first
+            vel = np.array(self.pose_velocity.update(stamp_seconds(msg.header.stamp), pose) or (0.0, 0.0))
         self.odom = (pose, vel, msg.header.frame_id or "odom", self._now())
 
     def _on_scan(self, msg) -> None:
@@ -220,9 +225,8 @@ class PlannerNode(_Node):
         ranges, angles, rmin, rmax, scan_stamp, _ = self.scan
         mean = self._fresh_grid("mean", scan_stamp, frame) if "prediction" in MODES[self.mode] else None
         std = self._fresh_grid("std", scan_stamp, frame) if "uncertainty" in MODES[self.mode] else None
-        cm = self.builder.build(pose, ranges, angles, mean, std, range_min=rmin, range_max=rmax,
-                                steps=self._steps(scan_stamp, frame), mount=self.mount)
-        self.last_costmap = cm
+        self.last_costmap = cm = self.builder.build(pose, ranges, angles, mean, std, range_min=rmin, range_max=rmax,
+                                                    steps=self._steps(scan_stamp, frame), mount=self.mount)
         self.last_result = res = self.planner.plan(pose, vel, cm, self.goal, now)
         self._publish(res.v, res.w)
         if self.params["publish_costmap"]:
@@ -238,11 +242,8 @@ class PlannerNode(_Node):
 
 
 def main(args=None) -> int:
-    def leave_stopped(node):
-        import rclpy
-        if rclpy.ok():
-            node._publish(0.0, 0.0)   # leave the robot stopped
-    return run_node(PlannerNode, NODE_NAME, args, on_stop=leave_stopped)
+    import rclpy
+    return run_node(PlannerNode, NODE_NAME, args, on_stop=lambda node: rclpy.ok() and node._publish(0.0, 0.0))  # stopped
 
 
 if __name__ == "__main__":

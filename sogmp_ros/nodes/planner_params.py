@@ -1,6 +1,6 @@
 """The ``sogmp_planner`` node's parameters: one table, declared read-only with descriptions and ranges
 (``nodes/common.declare_read_only``); defaults also in config/planner.yaml: ``mode``, ``control_frequency``,
-``input_timeout``, ``prediction_timeout``, ``publish_costmap``, ``prediction_steps``, ``prediction_dt``, the predictor's
+``input_timeout``, ``prediction_timeout``, ``publish_costmap``, ``prediction_steps``, ``prediction_dt``, ``velocity_source``, the predictor's
 ``sensor_mount`` / ``sensor_upside_down`` (where the lidar sits) and every field of
 :class:`~sogmp_ros.planner.dwa.DWAConfig` and :class:`~sogmp_ros.planner.costmap.CostmapConfig`."""
 from __future__ import annotations
@@ -70,6 +70,9 @@ def planner_parameters() -> list:
         ("prediction_dt", 0.1, "with prediction_timing matched: the predictor's dt (s); step k predicts grid stamp + "
                                "k dt where its info.map_load_time is unset (a warning if they disagree)",
          float_range(0.01, 2.0)),
+        ("velocity_source", "twist", "the robot's own velocity for the dynamic window: the odometry twist, or poses "
+                                     "(their motion over >= 0.1 s) for odometry whose twist is zero or wrong",
+         {"additional_constraints": "twist, poses"}),
         *SENSOR_MOUNT_PARAMETERS,
     ]
     for cls in (DWAConfig, CostmapConfig):
