@@ -72,12 +72,9 @@ class PredictorNode(_Node):
         self.buffer = FrameBuffer(history=c["history"], dt=c["dt"], max_odom_gap=c["max_odom_gap"],
                                   twist_in_odom_frame=c["twist_in_odom_frame"], velocity_source=c["velocity_source"])
         self.counts: Counter = Counter()       # warnings and events by code (buffer codes + node codes)
-        self.slot = LatestSlot()
-        self._throttle = Throttle(5.0)
-        self.latency = LatencyLog(maxlen=50)
-        self._last_warning = ""
-        self._odom_frame = "odom"
-        self._stats_throttle = Throttle(10.0)
+        self.slot, self.latency = LatestSlot(), LatencyLog(maxlen=50)
+        self._throttle, self._stats_throttle = Throttle(5.0), Throttle(10.0)   # warnings per code; the stats line
+        self._last_warning, self._odom_frame = "", "odom"
 
         grid_qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
