@@ -160,20 +160,25 @@ def test_init_adds_a_zero_skip_head_to_a_model_without_one(tiny_dataset, tmp_pat
     assert torch.equal(again.model.skip.net[-1].weight, load_model(tmp_path / "s.pt")[0].skip.net[-1].weight)
 
 
+def train_repeated_batch(data, out, **kw):
+    """12 steps on one fixed batch of 4 windows -> (last step's parts, mean map of the batch at z = 0, targets)."""
+    idx = np.array([0, 7, 20, 33])
+    torch.manual_seed(0)
+    tr = Trainer(cfg(data, out, lr=2e-3, **kw), progress=False)
+    for _ in range(12):
+        parts = tr.train_step(idx)
+    grids, m, target = make_batch(tr.pred, tr.train, idx)
+    with torch.no_grad():
+        prob = tr.model(grids, m, eps=torch.zeros((4, 2, 16, 16)))[0]
+    return parts, prob, target
+
+
 def test_ssim_term_is_added_and_sharpens_a_repeated_batch(tiny_dataset, tmp_path):
     from sogmp_ros.core.metrics import ssim
-    idx = np.array([0, 7, 20, 33])
 
     def run(weight):
-        torch.manual_seed(0)
-        tr = Trainer(cfg(tiny_dataset, tmp_path / f"w{weight}.ckpt", ssim_weight=weight, lr=2e-3), progress=False)
-        for _ in range(12):
-            out = tr.train_step(idx)
-        grids, m, target = make_batch(tr.pred, tr.train, idx)
-        eps = torch.zeros((4, 2, 16, 16))
-        with torch.no_grad():
-            prob = tr.model(grids, m, eps=eps)[0]
-        return out, float(ssim(prob, target).mean())
+        parts, prob, target = train_repeated_batch(tiny_dataset, tmp_path / f"w{weight}.ckpt", ssim_weight=weight)
+        return parts, float(ssim(prob, target).mean())
 
     plain, s_plain = run(0.0)
     sharp, s_sharp = run(200.0)
@@ -184,18 +189,11 @@ def test_ssim_term_is_added_and_sharpens_a_repeated_batch(tiny_dataset, tmp_path
 
 def test_gap_term_is_added_and_clears_the_cells_between_objects(tiny_dataset, tmp_path):
     from sogmp_ros.core.metrics import gap_cells
-    idx = np.array([0, 7, 20, 33])
 
     def run(weight):
-        torch.manual_seed(0)
-        tr = Trainer(cfg(tiny_dataset, tmp_path / f"g{weight}.ckpt", gap_weight=weight, lr=2e-3), progress=False)
-        for _ in range(12):
-            out = tr.train_step(idx)
-        grids, m, target = make_batch(tr.pred, tr.train, idx)
+        parts, prob, target = train_repeated_batch(tiny_dataset, tmp_path / f"g{weight}.ckpt", gap_weight=weight)
         gap = gap_cells(target)
-        with torch.no_grad():
-            prob = tr.model(grids, m, eps=torch.zeros((4, 2, 16, 16)))[0]
-        return out, float(prob[gap].mean()), int(gap.sum())
+        return parts, float(prob[gap].mean()), int(gap.sum())
 
     plain, p_plain, n_gap = run(0.0)
     cleared, p_cleared, _ = run(20.0)
