@@ -4,11 +4,12 @@ WMSE (eq. 15) weights each cell by the median frequency of its class in the targ
 occupied, an occupied cell weighs ~19x a free one. This script splits each predictor's WMSE into the part from
 target-occupied cells (misses) and from target-free cells (false alarms), and scores two post-hoc forms of the
 model's mean map: max(p, m) and the WMSE-optimal reading of a calibrated probability, p' = r p / (r p + 1 - p)
-(r = w_occ / w_free; the minimiser of r p (1 - p')^2 + (1 - p) p'^2). Run on the fine-tuning bag, never on the
-held-out one.
+(r = w_occ / w_free; the minimiser of r p (1 - p')^2 + (1 - p) p'^2), for a sweep of r. The r cited in
+docs/results.md (session 21) was chosen on the fine-tuning bag; the held-out bag only checks that choice.
 
     sogmp extract data/real/mines_exp2.bag --out /tmp/mines2
     python docs/experiments/wmse_bar.py /tmp/mines2 models/sogmp_pp_mines.pt
+    sogmp extract data/real/mines_exp1.bag --out /tmp/mines1 && python docs/experiments/wmse_bar.py /tmp/mines1 models/sogmp_pp_mines.pt
 """
 import sys
 import numpy as np, torch
