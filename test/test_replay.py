@@ -94,6 +94,15 @@ def test_replay_every_format_writes_one_grid_per_full_buffer(fmt, tmp_path, mode
     assert ns == pytest.approx(a["stamps"][-1] * 1e9, abs=2)
     assert (out / "preview.gif").stat().st_size > 1000
     assert set(m["per_horizon"]) == {"model", "last-frame", "local-map", "last-or-map"} and len(m["per_horizon"]["model"]["wmse"]["mean"]) == 2
+    # every value, one row per prediction (paired across predictors); its column means are metrics.json's
+    z = np.load(out / "per_prediction.npz")
+    assert set(z.files) == {f"{p}|{k}" for p in m["per_horizon"] for k in ("wmse", "ssim", "ospa", "targets", "targets_true")}
+    for key in z.files:
+        p, k = key.split("|")
+        assert z[key].shape == (4, 2)
+        col = m["per_horizon"][p][k]
+        assert np.isfinite(z[key]).sum(0).tolist() == col["n"]
+        assert np.nanmean(z[key], 0) == pytest.approx([x for x in col["mean"]], abs=1e-5)
 
 
 def test_scand_jackal_preset_360_degree_scans(tmp_path, model):

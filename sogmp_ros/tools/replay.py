@@ -14,7 +14,9 @@ frame predicted for t + n. Step k's sample mean is compared with the bag's own s
 put into that frame with its odometry pose (``Predictor.targets``), when that frame exists in the
 same uninterrupted stretch. Three trivial predictors are scored against the same targets: the last
 observed grid (``last-frame``, compensated), the local static map m (``local-map``, binarised as
-SOGMP++ sees it) and their cell-wise max (``last-or-map``).
+SOGMP++ sees it) and their cell-wise max (``last-or-map``). ``per_prediction.npz`` keeps every value,
+``"<predictor>|<metric>"`` -> [predictions, horizon] (NaN where a step has no target), so that differences
+between predictors can be paired (``docs/experiments/paired_ci.py``).
 """
 from __future__ import annotations
 
@@ -249,8 +251,9 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
                            "sensor_mount": mount_info,
                            "odometry": {"twist_in_odom_frame": twist_in_odom_frame, "velocity_source": velocity_source},
                            "written": writer.count})
+    np.savez_compressed(out / "per_prediction.npz", **result.metrics.pop("_per_prediction"))
     (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2) + "\n")
-    result.files = [out / "predictions", out / "metrics.json"]
+    result.files = [out / "predictions", out / "metrics.json", out / "per_prediction.npz"]
     if records:
         result.files.append(preview(out / "preview.gif", predictor, frames, records, horizon, preview_frames))
     return result
@@ -273,11 +276,15 @@ def targets_for(predictor: Predictor, frames: list[Frame], rec: Record, horizon:
     return out
 
 
+SCORES = ("wmse", "ssim", "ospa", "targets", "targets_true")
+
+
 def score(predictor: Predictor, frames, records, horizon: int) -> dict:
-    per = {name: {k: {"wmse": [], "ssim": [], "ospa": [], "targets": [], "targets_true": []}
-                  for k in range(1, horizon + 1)}
+    """Per-horizon means and CIs of every predictor; ``"_per_prediction"``: each value (module docstring)."""
+    per = {name: {k: {metric: [] for metric in SCORES} for k in range(1, horizon + 1)}
            for name in ("model", *TRIVIAL_GRIDS)}
-    for rec in records:
+    table = {f"{name}|{metric}": np.full((len(records), horizon), np.nan) for name in per for metric in SCORES}
+    for i, rec in enumerate(records):
         last = torch.from_numpy(rec.last).float()
         m = torch.from_numpy(rec.local_map).float()
         trivial = [(name, trivial_grid(name, last, m)) for name in TRIVIAL_GRIDS]
@@ -290,10 +297,12 @@ def score(predictor: Predictor, frames, records, horizon: int) -> dict:
                 d["ospa"].append(float(o))
                 d["targets"].append(float(n_p))
                 d["targets_true"].append(float(n_t))
-    out = {"per_horizon": {}}
+                for metric in SCORES:
+                    table[f"{name}|{metric}"][i, k - 1] = d[metric][-1]
+    out = {"per_horizon": {}, "_per_prediction": table}
     for name, byk in per.items():
         out["per_horizon"][name] = {}
-        for metric in ("wmse", "ssim", "ospa", "targets", "targets_true"):
+        for metric in SCORES:
             means, cis, ns = [], [], []
             for k in range(1, horizon + 1):
                 v = np.asarray(byk[k][metric])
