@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from sogmp_ros.core.metrics import mean_ci95
+from sogmp_ros.core.pipeline import TRIVIAL_GRIDS
 
 d = Path(sys.argv[1])
 if (d / "per_window.npz").exists():                   # sogmp eval: "v|<model>|<metric>"
@@ -20,7 +21,7 @@ if (d / "per_window.npz").exists():                   # sogmp eval: "v|<model>|<
 else:                                                 # sogmp replay: "<predictor>|<metric>"
     z = np.load(d / "per_prediction.npz")
     values = {k: z[k] for k in z.files}
-names = sorted({k.split("|")[0] for k in values} - {"last-frame", "local-map", "last-or-map", "last-frame-nemc"})
+names = sorted({k.split("|")[0] for k in values} - {*TRIVIAL_GRIDS, "last-frame-nemc"})
 model = sys.argv[2] if len(sys.argv) > 2 else names[0]
 for met in sys.argv[3:] or ("ospa", "wmse"):
     diff = values[f"{model}|{met}"] - values[f"last-frame|{met}"]

@@ -17,7 +17,8 @@ def ns_to_stamp(ns: int):
 
 
 def stamp_seconds(stamp) -> float:
-    return int(stamp.sec) + 1e-9 * int(stamp.nanosec)
+    """builtin_interfaces/Time -> float seconds, by the core's arithmetic (``core.stream.stamp_to_ns``)."""
+    return stamp_to_ns(stamp) * 1e-9
 
 
 def int_range(lo: int, hi: int) -> dict:

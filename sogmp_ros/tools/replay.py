@@ -280,41 +280,29 @@ SCORES = ("wmse", "ssim", "ospa", "targets", "targets_true")
 
 
 def score(predictor: Predictor, frames, records, horizon: int) -> dict:
-    """Per-horizon means and CIs of every predictor; ``"_per_prediction"``: each value (module docstring)."""
-    per = {name: {k: {metric: [] for metric in SCORES} for k in range(1, horizon + 1)}
-           for name in ("model", *TRIVIAL_GRIDS)}
-    table = {f"{name}|{metric}": np.full((len(records), horizon), np.nan) for name in per for metric in SCORES}
+    """Per-horizon means and CIs of every predictor, from ``"_per_prediction"``: each value (module docstring)."""
+    names = ("model", *TRIVIAL_GRIDS)
+    table = {f"{name}|{metric}": np.full((len(records), horizon), np.nan) for name in names for metric in SCORES}
     for i, rec in enumerate(records):
         last = torch.from_numpy(rec.last).float()
         m = torch.from_numpy(rec.local_map).float()
         trivial = [(name, trivial_grid(name, last, m)) for name in TRIVIAL_GRIDS]
         for k, truth in targets_for(predictor, frames, rec, horizon).items():
             for name, pred in [("model", torch.from_numpy(rec.steps[k - 1]).float()), *trivial]:
-                d = per[name][k]
-                d["wmse"].append(float(M.wmse(pred, truth)))
-                d["ssim"].append(float(M.ssim(pred, truth)))
                 o, n_p, n_t = M.ospa(pred, truth, return_counts=True)     # and OSPA's object counts
-                d["ospa"].append(float(o))
-                d["targets"].append(float(n_p))
-                d["targets_true"].append(float(n_t))
-                for metric in SCORES:
-                    table[f"{name}|{metric}"][i, k - 1] = d[metric][-1]
-    out = {"per_horizon": {}, "_per_prediction": table}
-    for name, byk in per.items():
-        out["per_horizon"][name] = {}
-        for metric in SCORES:
-            means, cis, ns = [], [], []
-            for k in range(1, horizon + 1):
-                v = np.asarray(byk[k][metric])
-                if len(v):
-                    m, c = M.mean_ci95(v)
-                    means.append(round(float(m), 5))
-                    cis.append(None if not np.isfinite(c) else round(float(c), 5))
-                else:
-                    means.append(None)
-                    cis.append(None)
-                ns.append(int(len(v)))
-            out["per_horizon"][name][metric] = {"mean": means, "ci95": cis, "n": ns}
+                for metric, v in zip(SCORES, (M.wmse(pred, truth), M.ssim(pred, truth), o, n_p, n_t)):
+                    table[f"{name}|{metric}"][i, k - 1] = float(v)
+    out = {"per_horizon": {name: {} for name in names}, "_per_prediction": table}
+    for key, values in table.items():
+        name, metric = key.split("|")
+        means, cis, ns = [], [], []
+        for col in values.T:                                              # one horizon step
+            v = col[np.isfinite(col)]
+            m, c = M.mean_ci95(v) if len(v) else (None, None)
+            means.append(None if m is None else round(float(m), 5))
+            cis.append(None if c is None or not np.isfinite(c) else round(float(c), 5))
+            ns.append(int(len(v)))
+        out["per_horizon"][name][metric] = {"mean": means, "ci95": cis, "n": ns}
     return out
 
 
