@@ -8,18 +8,22 @@
 SOGMP=${SOGMP:-python -m sogmp_ros.cli.main}
 MIX_PROFILES=hokuyo-urg-04lx,hokuyo-utm-30lx,velodyne-vlp16-2d     # session 5's mix
 WIDE_PROFILES=sick-tim571,ydlidar-x4                               # session 17's wider lidars
-SIM_DATASETS="office_legs lobby_dark outdoor_dark sim_urg lobby office_wide lobby_wide heldout_indoor_rplidar"
+MIX_ROBOTS=turtlebot2,jackal,spot           # what `--robot random` drew before skid-rover (session 22) existed
+SIM_DATASETS="office_legs lobby_dark outdoor_dark sim_urg lobby office_wide lobby_wide office_skid lobby_skid heldout_indoor_rplidar"
 
 # dataset_recipe NAME -> "FRAMES SIM-ARGS..." (the full-size frame count first)
 dataset_recipe() {
     case "$1" in
-        office_legs)  echo "30000 --scenario office --profile $MIX_PROFILES --robot random --dark 0.45 --episode-frames 300,900 --seed 43" ;;
-        lobby_dark)   echo "15000 --scenario lobby --profile $MIX_PROFILES --robot random --dark 0.3 --episode-frames 300,900 --seed 41" ;;
-        outdoor_dark) echo "8000 --scenario outdoor --profile $MIX_PROFILES --robot random --dark 0.3 --episode-frames 300,900 --seed 42" ;;
+        office_legs)  echo "30000 --scenario office --profile $MIX_PROFILES --robot $MIX_ROBOTS --dark 0.45 --episode-frames 300,900 --seed 43" ;;
+        lobby_dark)   echo "15000 --scenario lobby --profile $MIX_PROFILES --robot $MIX_ROBOTS --dark 0.3 --episode-frames 300,900 --seed 41" ;;
+        outdoor_dark) echo "8000 --scenario outdoor --profile $MIX_PROFILES --robot $MIX_ROBOTS --dark 0.3 --episode-frames 300,900 --seed 42" ;;
         sim_urg)      echo "20000 --scenario office --profile hokuyo-urg-04lx --robot turtlebot2 --episode-frames 300,900 --seed 31" ;;
         lobby)        echo "94891 --scenario lobby --seed 0" ;;
-        office_wide)  echo "12000 --scenario office --profile $WIDE_PROFILES --robot random --dark 0.45 --episode-frames 300,900 --seed 61" ;;
-        lobby_wide)   echo "6000 --scenario lobby --profile $WIDE_PROFILES --robot random --dark 0.3 --episode-frames 300,900 --seed 62" ;;
+        office_wide)  echo "12000 --scenario office --profile $WIDE_PROFILES --robot $MIX_ROBOTS --dark 0.45 --episode-frames 300,900 --seed 61" ;;
+        lobby_wide)   echo "6000 --scenario lobby --profile $WIDE_PROFILES --robot $MIX_ROBOTS --dark 0.3 --episode-frames 300,900 --seed 62" ;;
+        # session 22: the same lidars on a skid-steer base with wheel-only odometry (profile skid-rover)
+        office_skid)  echo "20000 --scenario office --profile $MIX_PROFILES --robot skid-rover --dark 0.45 --episode-frames 300,900 --seed 221" ;;
+        lobby_skid)   echo "8000 --scenario lobby --profile $MIX_PROFILES --robot skid-rover --dark 0.3 --episode-frames 300,900 --seed 222" ;;
         # the held-out sensor and world of issue 11 (never trained on): test split only
         heldout_indoor_rplidar) echo "3000 --scenario indoor --profile rplidar-a2 --robot spot --episode-frames 500 --seed 21 --split-fractions 0 0 1" ;;
         *) echo "unknown dataset $1 (known: $SIM_DATASETS)" >&2; return 1 ;;

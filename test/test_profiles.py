@@ -73,6 +73,32 @@ def test_profiled_simulation_jitters_stamps_drifts_odometry_and_keeps_standing_p
     assert sim.meta()["robot"]["name"] == "jackal" and sim.meta()["lidar"]["profile"] == "hokuyo-urg-04lx"
 
 
+def _heading_errors(robot, cmd, frames=160, seed=5, episode=0):
+    """Per-frame error of the odometry's heading increment against the true one, in steady motion."""
+    sim = Simulation("office", seed=seed, robot=robot, episode_frames=frames)
+    sim.reset(episode, frames, 0.0)
+    f = [sim.step(cmd) for _ in range(frames)]
+    th, true = (np.unwrap([getattr(x, k)[2] for x in f]) for k in ("pose", "true_pose"))
+    return np.diff(th)[10:], np.diff(true)[10:], sim       # after the 0.4 s spin-up
+
+
+def test_skid_rover_odometry_slips_with_the_motion_as_fitted():
+    rover = P.ROBOTS["skid-rover"]
+    assert rover.odom_slip == (0.30, 0.14, 0.54) and "skid-rover" in P.resolve_profiles("random", "robot")
+    # spinning in place at 1 rad/s: per-frame heading error std dt * sqrt(0.02^2 + (0.54 * 1)^2) = 0.054 rad,
+    # around a mean set by the episode's yaw-rate scale error s_w (error = s_w * w * dt)
+    d, true, sim = _heading_errors(rover, (0.0, 1.0), frames=600)
+    err = d - true
+    assert 0.049 < err.std() < 0.059
+    np.testing.assert_allclose(true, 0.1, atol=1e-9)           # the base itself turns as commanded
+    assert abs(err.mean() / 0.1 - sim.yaw_scale) < 0.07 and abs(sim.yaw_scale) > 0.05     # 3 sigma of the mean
+    assert _heading_errors(rover, (0.0, 1.0), episode=1)[2].yaw_scale != sim.yaw_scale     # drawn per episode
+    # standing still: only the white noise of 0.02 rad/s (0.002 rad per frame); the other profiles do not slip
+    assert np.std(np.subtract(*_heading_errors(rover, (0.0, 0.0))[:2])) < 0.004
+    assert np.std(np.subtract(*_heading_errors(P.ROBOTS["turtlebot2"], (0.0, 1.0))[:2])) < 0.004
+    assert "odom_slip" not in P.ROBOTS["turtlebot2"].to_dict() and sim.meta()["odom_slip"] == [0.30, 0.14, 0.54]
+
+
 def test_default_lobby_is_unchanged_by_the_profile_machinery():
     """No profile: no jitter, perfect odometry, no invalid returns (old datasets regenerate byte-identical)."""
     sim = Simulation("lobby", seed=0, episode_frames=30)

@@ -56,7 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="sensor profile: hokuyo-urg-04lx, hokuyo-utm-30lx, velodyne-vlp16-2d, rplidar-a2, sick-tim571, ydlidar-x4; a "
                         "comma-separated list or 'random' draws one per episode (default: the scenario's lidar)")
     g.add_argument("--robot", default=None, metavar="ROBOT|LIST|random",
-                   help="robot profile with odometry noise and bias drift: turtlebot2, jackal, spot; a list or "
+                   help="robot profile with odometry noise and bias drift: turtlebot2, jackal, spot, skid-rover; a list or "
                         "'random' draws one per episode (default: the scenario's robot, perfect odometry)")
     g.add_argument("--standing", type=float, default=None, metavar="FRACTION",
                    help="fraction of pedestrians standing still (default: the scenario's: office 0.25, else 0)")

@@ -27,13 +27,22 @@ added in session 17 to widen the training mix around the held-out ``rplidar-a2``
 the 0.72 deg of ``ydlidar-x4`` and the 0.2 deg of ``velodyne-vlp16-2d``).
 
 A **robot profile** is a :class:`~.world.RobotProfile`: disc radius, speed / acceleration limits and
-odometry errors (white noise on the measured v, w and a slowly drifting scale / yaw-rate bias).
+odometry errors (white noise on the measured v, w and a slowly drifting scale / yaw-rate bias; for
+``skid-rover`` also noise that grows with the motion and a per-episode yaw-rate scale error).
 
 | profile | radius | max v | max w | odometry noise (v, w) | bias drift (scale, w) |
 |---|---|---|---|---|---|
 | ``turtlebot2`` | 0.18 m | 0.8 m/s | 1.5 rad/s | 0.01 m/s, 0.02 rad/s | 0.002, 0.002 rad/s per sqrt(s) |
 | ``jackal`` | 0.30 m | 2.0 m/s | 2.0 rad/s | 0.03 m/s, 0.03 rad/s | 0.003, 0.003 |
 | ``spot`` | 0.45 m | 1.6 m/s | 1.5 rad/s | 0.04 m/s, 0.04 rad/s | 0.004, 0.004 (legged: slips) |
+| ``skid-rover`` | 0.20 m | 1.0 m/s | 1.5 rad/s | 0.01 m/s, 0.02 rad/s + slip | 0.002, 0.002 |
+
+``skid-rover`` is a small skid-steer base with wheel-only odometry, fitted to the shipped URG-04LX
+recordings (``docs/experiments/odom_registration.py`` on ``mines_exp2``): scan-to-scan registration
+shows per-frame heading errors of ~2 degrees while moving, against 0.1-0.2 for the other profiles.
+Its slip (k_v, k_wv, k_ww) = (0.30, 0.14, 0.54): the measured v gets std 0.30 |v| and the measured w
+std 0.14 |v| + 0.54 |w| per frame; its yaw-rate scale error is drawn per episode with std 0.15. The
+other three profiles are as before (``random`` now also draws ``skid-rover``).
 
 ``resolve_profiles("random")`` is every profile of its kind; ``"a,b"`` a list to draw from.
 """
@@ -64,6 +73,9 @@ ROBOTS: dict[str, RobotProfile] = {
     "turtlebot2": replace(TURTLEBOT2, odom_noise=(0.01, 0.02), odom_bias_drift=(0.002, 0.002)),
     "jackal": replace(JACKAL, odom_noise=(0.03, 0.03), odom_bias_drift=(0.003, 0.003)),
     "spot": replace(SPOT, odom_noise=(0.04, 0.04), odom_bias_drift=(0.004, 0.004)),
+    "skid-rover": RobotProfile("skid-rover", radius=0.20, max_v=1.0, max_w=1.5, max_acc_v=1.0, max_acc_w=2.5,
+                               odom_noise=(0.01, 0.02), odom_bias_drift=(0.002, 0.002),
+                               odom_slip=(0.30, 0.14, 0.54), odom_yaw_scale=0.15),
 }
 
 

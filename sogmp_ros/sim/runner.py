@@ -12,8 +12,9 @@ One :meth:`Simulation.step` call
 the previous interval, as odometry reports it. ``pose`` is the odometry pose: identical to the true
 pose unless the odometry has errors (``odom_noise``, or the robot profile's ``odom_noise`` and
 ``odom_bias_drift``), then it is integrated from the measured velocities: v (1 + b_s) + n_v and
-w + b_w + n_w, with white noise n and biases b doing a random walk (drift). With the lidar's
-``stamp_jitter`` the recorded stamps carry N(0, jitter^2) noise (clipped to +-0.4 dt), as a logged
+w (1 + s_w) + b_w + n_w, with white noise n, biases b doing a random walk (drift) and, for a profile
+with ``odom_slip`` / ``odom_yaw_scale``, noise growing with |v| and |w| and a per-episode yaw-rate
+scale s_w (both zero otherwise). With the lidar's ``stamp_jitter`` the recorded stamps carry N(0, jitter^2) noise (clipped to +-0.4 dt), as a logged
 lidar's do; ``standing`` pedestrians never leave their spot (people standing still).
 
 Episodes: each has its own length (``episode_frames``: int, (lo, hi) range, or None for
@@ -98,6 +99,9 @@ class Simulation:
         if not any(self.odom_noise):
             self.odom_noise = tuple(float(x) for x in self.profile.odom_noise)
         self.odom_bias_drift = tuple(float(x) for x in self.profile.odom_bias_drift)
+        self.odom_slip = tuple(float(x) for x in self.profile.odom_slip)
+        self.odom_yaw_scale = float(self.profile.odom_yaw_scale)
+        self.yaw_scale = 0.0
         self.warmup = float(warmup)
         self.social = social or SocialForceParams()
         self.angles = self.lidar.angles
@@ -164,6 +168,10 @@ class Simulation:
         self.crowd.standing[:k_stand] = True
         self.crowd.vel[:k_stand] = 0.0
         self.odom_bias = np.zeros(2)
+        self.odom_vel = None          # the measured velocity where it is kept apart from the true one
+        if self.odom_yaw_scale > 0:   # own stream: profiles without it draw exactly as before
+            g = np.random.default_rng(np.random.SeedSequence([self.seed, self.episode, 3]))
+            self.yaw_scale = float(g.normal(0.0, self.odom_yaw_scale))
         if self.dark > 0:     # own stream: the rest of the episode does not depend on it
             g = np.random.default_rng(np.random.SeedSequence([self.seed, self.episode, 2]))
             self.dark_walls = g.random(len(self.scenario.lidar_segments)) < self.dark
@@ -203,7 +211,8 @@ class Simulation:
         stamp = float(self.time)
         if self.lidar.stamp_jitter > 0:
             stamp += float(np.clip(self.rng.normal(0.0, self.lidar.stamp_jitter), -0.4 * self.dt, 0.4 * self.dt))
-        frame = Frame(scan=scan, pose=self.odom_pose.copy(), velocity=self.robot.vel.copy(),
+        vel = self.odom_vel if self.odom_vel is not None else self.robot.vel
+        frame = Frame(scan=scan, pose=self.odom_pose.copy(), velocity=vel.copy(),
                       stamp=stamp, episode=self.episode, step=self.k,
                       pedestrians=self.crowd.pos.copy(), ped_velocities=self.crowd.vel.copy(),
                       true_pose=self.robot.pose.copy(), target=np.asarray(target, dtype=np.float64).copy(),
@@ -246,11 +255,18 @@ class Simulation:
         self.collisions += int(collided)
         if any(self.odom_bias_drift):
             self.odom_bias = self.odom_bias + self.rng.normal(0.0, 1.0, 2) * np.array(self.odom_bias_drift) * np.sqrt(dt)
-        if self.odom_noise[0] > 0 or self.odom_noise[1] > 0 or any(self.odom_bias_drift):
-            meas = np.array([vel[0] * (1.0 + self.odom_bias[0]), vel[1] + self.odom_bias[1]])
+        slip = any(self.odom_slip) or self.odom_yaw_scale > 0
+        if self.odom_noise[0] > 0 or self.odom_noise[1] > 0 or any(self.odom_bias_drift) or slip:
+            meas = np.array([vel[0] * (1.0 + self.odom_bias[0]), vel[1] * (1.0 + self.yaw_scale) + self.odom_bias[1]])
             meas = meas + self.rng.normal(0.0, 1.0, 2) * np.array(self.odom_noise)
+            if any(self.odom_slip):
+                kv, kwv, kww = self.odom_slip
+                meas = meas + self.rng.normal(0.0, 1.0, 2) * np.array([kv * abs(vel[0]), kwv * abs(vel[0]) + kww * abs(vel[1])])
             self.odom_pose = unicycle_step(self.odom_pose, meas[0], meas[1], dt)
-            robot.vel = meas  # odometry reports the measured velocity
+            if slip:        # the slipping base moves as commanded; only its odometry reports meas
+                self.odom_vel = meas
+            else:           # (the older profiles carry meas as the robot's state: their data stay as they were)
+                robot.vel = meas  # odometry reports the measured velocity
         else:
             self.odom_pose = robot.pose.copy()
         self.time += dt
@@ -284,6 +300,8 @@ class Simulation:
             "controller": type(self.controller).__name__,
             "odom_noise": list(self.odom_noise),
             "odom_bias_drift": list(self.odom_bias_drift),
+            **({"odom_slip": list(self.odom_slip), "odom_yaw_scale": self.odom_yaw_scale}
+               if any(self.odom_slip) or self.odom_yaw_scale > 0 else {}),
             "standing": self.standing,
             "dark": self.dark,
             "episode_frames": (list(self.episode_frames) if isinstance(self.episode_frames, (tuple, list))

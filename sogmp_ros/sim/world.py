@@ -139,7 +139,11 @@ class RobotProfile:
     """A robot model: disc of ``radius``, unicycle limits, its default lidar, and its odometry errors:
     ``odom_noise`` (std of the measured v in m/s and w in rad/s per frame) and ``odom_bias_drift``
     (std per sqrt(s) of a random walk of a relative speed-scale error and of a yaw-rate bias in
-    rad/s: wheel radius and gyro biases that drift slowly). Zero: perfect odometry."""
+    rad/s: wheel radius and gyro biases that drift slowly). ``odom_slip`` (k_v, k_wv, k_ww): noise that
+    grows with the motion, as a skid-steer base's wheel-only odometry shows (wheel slip, stamp
+    latency): the measured v gets std k_v |v|, the measured w std k_wv |v| + k_ww |w| per frame.
+    ``odom_yaw_scale``: std of a yaw-rate scale error drawn once per episode (an effective track width
+    other than the one the odometry assumes). Zero: perfect odometry."""
 
     name: str
     radius: float  # m
@@ -150,11 +154,16 @@ class RobotProfile:
     lidar: LidarConfig = field(default_factory=LidarConfig)
     odom_noise: tuple[float, float] = (0.0, 0.0)
     odom_bias_drift: tuple[float, float] = (0.0, 0.0)
+    odom_slip: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    odom_yaw_scale: float = 0.0
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "radius": self.radius, "max_v": self.max_v, "max_w": self.max_w,
-                "max_acc_v": self.max_acc_v, "max_acc_w": self.max_acc_w,
-                "odom_noise": list(self.odom_noise), "odom_bias_drift": list(self.odom_bias_drift)}
+        d = {"name": self.name, "radius": self.radius, "max_v": self.max_v, "max_w": self.max_w,
+             "max_acc_v": self.max_acc_v, "max_acc_w": self.max_acc_w,
+             "odom_noise": list(self.odom_noise), "odom_bias_drift": list(self.odom_bias_drift)}
+        if any(self.odom_slip) or self.odom_yaw_scale:   # (older datasets' meta stays as it was)
+            d.update(odom_slip=list(self.odom_slip), odom_yaw_scale=self.odom_yaw_scale)
+        return d
 
 
 #: Turtlebot2 (Kobuki base, 0.354 m diameter) with a Hokuyo UTM-30LX, max 0.8 m/s (paper B.1).
