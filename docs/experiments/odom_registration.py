@@ -4,7 +4,8 @@ For consecutive frames k-1, k of a dataset, the points of scan k-1 are moved int
 relative pose, and a brute-force search finds the small rigid correction (dx, dy, dtheta) that best lays them on scan
 k (mean distance to scan k's points, truncated at 0.1 m, on a 1 cm distance field). The correction is the odometry's
 (and the stamps') frame-to-frame registration error, binned by speed and yaw rate. Scans with fewer than 80 valid
-points inside 5 m are skipped.
+points inside 5 m are skipped. It also prints what the model sees of it: the share of the newest grid's occupied
+cells that are occupied in the next frame's grid (both through the prediction pipeline, compensated), by the same bins.
 
     python docs/experiments/odom_registration.py /work/data/mines2 /work/data/sim_urg
 """
@@ -64,8 +65,33 @@ def register(path, max_pairs=300, seed=0):
     return np.array(out)
 
 
+def persistence(path, max_windows=600):
+    """Per window: P(cell occupied at t+1 | occupied in the newest grid), with |v| and |w| -> [K, 3]."""
+    import torch
+    from sogmp_ros.core.models.sogmp import SOGMP
+    from sogmp_ros.core.pipeline import Predictor
+    from sogmp_ros.core.scan import ScanLayout
+    from sogmp_ros.data.dataset import WindowIndex
+    d = load_dataset(path); L = ScanLayout.from_meta(d.meta); win = WindowIndex(d, split=None, length=11)
+    pred = Predictor(SOGMP())                       # inputs only: the network is not run
+    idx = np.linspace(0, len(win) - 1, min(len(win), max_windows)).round().astype(int)
+    out = []
+    for s in range(0, len(idx), 50):
+        b = {k: torch.from_numpy(v) for k, v in win.batch(idx[s:s + 50]).items()}
+        obs = pred.observe(b["scans"][:, :10], L, b["poses"][:, :10], b["velocities"][:, :10], horizon=1)
+        nxt = pred.targets(b["scans"][:, 10:11], L, b["poses"][:, 10:11], obs.reference)[:, 0] > 0.5
+        last = obs.grids[:, -1] > 0.5
+        kept = ((last & nxt).sum((1, 2)) / last.sum((1, 2)).clamp_min(1)).numpy()
+        out.append(np.column_stack([kept, b["velocities"][:, 9].abs().numpy()]))
+    return np.concatenate(out)
+
+
 if __name__ == "__main__":
     for path in sys.argv[1:]:
+        q = persistence(path)
+        print(f"{path}: occupied cells still occupied one frame later: {q[:, 0].mean():.2f} of {len(q)} windows; by |w| "
+              + ", ".join(f"[{lo}, {hi}) {q[(q[:, 2] >= lo) & (q[:, 2] < hi), 0].mean():.2f}"
+                          for lo, hi in ((0, 0.05), (0.05, 0.2), (0.2, 0.5), (0.5, 9))))
         r = register(path)
         print(f"{path}: {len(r)} pairs; median truncated distance {np.median(r[:, 5]) * 100:.1f} cm by odometry, "
               f"{np.median(r[:, 6]) * 100:.1f} cm after the correction")

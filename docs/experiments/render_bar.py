@@ -6,6 +6,10 @@ M (m, or max(last frame, m)) from the constant-velocity sensor pose at t+h: ever
 marches through M and keeps the cells from its first occupied cell up to ``depth`` metres behind it. The rendered
 map is the future scan of a static world. Scored like wmse_bar.py (48 windows, 8 samples, horizon 6).
 
+Measured on mines_exp2 (session 22, docs/results.md): rendering removes cells, so WMSE (almost all misses in the
+mine) rises well above max(last frame, m)'s, and SSIM gains only 0.004-0.013 over its source: occlusion is not
+what separates these predictors from the next scan.
+
     python docs/experiments/render_bar.py /work/data/mines2 models/sogmp_pp_mines.pt
 """
 import math

@@ -14,8 +14,9 @@ pose unless the odometry has errors (``odom_noise``, or the robot profile's ``od
 ``odom_bias_drift``), then it is integrated from the measured velocities: v (1 + b_s) + n_v and
 w (1 + s_w) + b_w + n_w, with white noise n, biases b doing a random walk (drift) and, for a profile
 with ``odom_slip`` / ``odom_yaw_scale``, noise growing with |v| and |w| and a per-episode yaw-rate
-scale s_w (both zero otherwise). With the lidar's ``stamp_jitter`` the recorded stamps carry N(0, jitter^2) noise (clipped to +-0.4 dt), as a logged
-lidar's do; ``standing`` pedestrians never leave their spot (people standing still).
+scale s_w (both zero otherwise; such a base moves as commanded, only its odometry reports the
+measured velocities). With the lidar's ``stamp_jitter`` the recorded stamps carry N(0, jitter^2)
+noise (clipped to +-0.4 dt), as a logged lidar's do; ``standing`` pedestrians never leave their spot (people standing still).
 
 Episodes: each has its own length (``episode_frames``: int, (lo, hi) range, or None for
 U{400..2500} frames), a fresh random robot start/goals and a fresh crowd warmed up for
