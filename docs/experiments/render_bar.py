@@ -16,13 +16,12 @@ import math
 import sys
 import numpy as np, torch
 from sogmp_ros.core import metrics as M
-from sogmp_ros.core.models import load_model
-from sogmp_ros.core.motion import predict_pose
-from sogmp_ros.core.pipeline import Predictor, seeded_generator, trivial_grid
 from sogmp_ros.core.grid import DEFAULT_GRID, GridSpec
+from sogmp_ros.core.motion import predict_pose
 from sogmp_ros.core.scan import ScanLayout
 from sogmp_ros.core.transforms import se2_inverse_apply
-from sogmp_ros.data.dataset import WindowIndex, load_dataset
+from sogmp_ros.data.dataset import load_dataset
+from wmse_bar import scored_windows          # the same 48 windows, samples and trivial grids as wmse_bar.py
 torch.set_num_threads(2)
 
 
@@ -64,30 +63,21 @@ def render_scan(occupied: torch.Tensor, sensor: torch.Tensor, layout: ScanLayout
 
 
 H = 6
-d = load_dataset(sys.argv[1]); model, _ = load_model(sys.argv[2])
-L = ScanLayout.from_meta(d.meta); win = WindowIndex(d, split=None, length=10 + H)
-idx = np.linspace(0, len(win) - 1, 48).round().astype(int); pred = Predictor(model)
-P, T, LF, MP, SP, SO = [], [], [], [], [], []
+L = ScanLayout.from_meta(load_dataset(sys.argv[1]).meta)
+T, P, LF, MP, SP, SO = [], [], [], [], [], []
 h = torch.arange(1, H + 1, dtype=torch.float32)
-for s in range(0, len(idx), 8):
-    b = {k: torch.from_numpy(v) for k, v in win.batch(idx[s:s + 8]).items()}
-    obs = pred.observe(b["scans"][:, :10], L, b["poses"][:, :10], b["velocities"][:, :10], horizon=H, with_map=True)
-    T.append(pred.targets(b["scans"][:, 10:10 + H], L, b["poses"][:, 10:10 + H], obs.reference).float())
-    P.append(pred.rollout_stats(obs, H, 8, generator=seeded_generator(0, s), return_steps=True)[0])
-    LF.append(trivial_grid("last-frame", obs.grids[:, -1], None)[:, None].expand(-1, H, -1, -1))
-    MP.append(trivial_grid("local-map", obs.grids[:, -1], obs.local_map)[:, None].expand(-1, H, -1, -1))
+for b, obs, t, p, lf, mp in scored_windows(sys.argv[1], sys.argv[2], H):
+    T.append(t); P.append(p); LF.append(lf); MP.append(mp)
     p9, v9 = b["poses"][:, 9].float(), b["velocities"][:, 9].float()
     cv = L.mount.apply(predict_pose(p9[:, None], v9[:, None], h[None], 0.1))          # [B, H, 3] sensor at t+h
     SP.append(se2_inverse_apply(obs.reference[:, None], cv))
     SO.append(se2_inverse_apply(obs.reference[:, None], L.mount.apply(b["poses"][:, 10:10 + H].float())))
-P, T, LF, MP, SP, SO = (torch.cat(x) for x in (P, T, LF, MP, SP, SO))
-occ = T >= 0.5
+T, P, LF, MP, SP, SO = (torch.cat(x) for x in (T, P, LF, MP, SP, SO))
 
 
 def show(name, p):
     w, ss = M.wmse(p, T).mean(0), M.ssim(p, T).mean(0)
-    o = M.ospa(p[:24, [0, 2, 5]].reshape(-1, 64, 64), T[:24, [0, 2, 5]].reshape(-1, 64, 64)).reshape(24, 3).mean(0) \
-        if hasattr(M, "ospa") else torch.zeros(3)
+    o = M.ospa(p[:24, [0, 2, 5]].reshape(-1, 64, 64), T[:24, [0, 2, 5]].reshape(-1, 64, 64)).reshape(24, 3).mean(0)
     print(f"{name:34s} WMSE " + " ".join(f"{x:.4f}" for x in w) + " | SSIM " + " ".join(f"{x:.3f}" for x in ss[:6])
           + " | OSPA h1,3,6 " + " ".join(f"{x:.2f}" for x in o), flush=True)
 
