@@ -8,10 +8,17 @@ points inside 5 m are skipped. It also prints what the model sees of it: the sha
 cells that are occupied in the next frame's grid (both through the prediction pipeline, compensated), by the same bins.
 
     python docs/experiments/odom_registration.py /work/data/mines2 /work/data/sim_urg
+    python docs/experiments/odom_registration.py --fit /work/data/mines2      # the skid-rover profile's numbers
+
+``--fit`` registers every consecutive pair and fits the per-frame noise model of ``sim/profiles.py``'s skid-rover
+(least squares on the median errors, above the search's own floor measured on the simulator's clean odometry),
+the track-width error (the heading correction's slope against the turn), the correlation of the translation
+correction with the stamps' irregularity, and the range noise between scans of a standing robot.
 """
 import sys
 import numpy as np
 from scipy.ndimage import distance_transform_edt
+from scipy.optimize import nnls
 from sogmp_ros.data.dataset import load_dataset
 
 RES, HALF = 0.01, 5.0                      # distance field: 1 cm cells over [-5, 5] m
@@ -41,11 +48,14 @@ def score(F, q, th, dx, dy):
 
 
 def register(path, max_pairs=300, seed=0):
+    """One row per registered pair: |v|, |w|, dtheta (deg), dx, dy (m), truncated distance before / after the
+    correction, signed v, signed w, stamp gap (s)."""
     d = load_dataset(path); m = d.meta
     ang = m["angle_min"] + np.arange(m["num_beams"]) * m["angle_increment"]
     S, P, V, E = d.scans, d.poses, d.velocities, d.episodes
     k = np.where(E[1:] == E[:-1])[0] + 1
-    k = np.random.default_rng(seed).choice(k, min(max_pairs, len(k)), replace=False)
+    if max_pairs is not None:
+        k = np.random.default_rng(seed).choice(k, min(max_pairs, len(k)), replace=False)
     out = []
     for t in k:
         a, b = points(S[t - 1], ang), points(S[t], ang)
@@ -61,8 +71,38 @@ def register(path, max_pairs=300, seed=0):
         sc = score(F, q, DTH, DXY, DXY); ia, ix, iy = np.unravel_index(sc.argmin(), sc.shape)
         th2, x2, y2 = DTH[ia] + np.deg2rad(np.arange(-0.5, 0.51, 0.1)), DXY[ix] + np.arange(-0.025, 0.026, 0.005), DXY[iy] + np.arange(-0.025, 0.026, 0.005)
         sc2 = score(F, q, th2, x2, y2); ja, jx, jy = np.unravel_index(sc2.argmin(), sc2.shape)
-        out.append((abs(V[t, 0]), abs(V[t, 1]), np.rad2deg(th2[ja]), x2[jx], y2[jy], sc[len(DTH) // 2, len(DXY) // 2, len(DXY) // 2], sc2.min()))
+        out.append((abs(V[t, 0]), abs(V[t, 1]), np.rad2deg(th2[ja]), x2[jx], y2[jy], sc[len(DTH) // 2, len(DXY) // 2, len(DXY) // 2], sc2.min(),
+                    V[t, 0], V[t, 1], float(d.stamps[t] - d.stamps[t - 1])))
     return np.array(out)
+
+
+FLOOR_THETA, FLOOR_X = 0.003, 0.0067   # the search's floor: what it finds on sim_urg's near-perfect odometry
+
+
+def fit(path):
+    r = register(path, max_pairs=None)
+    ok = (r[:, 0] < 1.5) & (r[:, 1] < 1.5)                      # the odometry's odd velocity spikes left out
+    v, w, q = r[ok, 0], r[ok, 1], r[ok]
+    A = np.stack([v * 0.1, w * 0.1], 1); c = np.sqrt(np.pi / 2)  # E|N(0, s)| = s sqrt(2 / pi)
+    (k_wv, k_ww), _ = nnls(A, np.maximum(np.deg2rad(np.abs(q[:, 2])) * c - FLOOR_THETA, 0))
+    (k_vv, _), _ = nnls(A, np.maximum(np.abs(q[:, 3]) * c - FLOOR_X, 0))
+    track = np.polyfit(q[:, 8], np.deg2rad(q[:, 2]), 1)[0] / 0.1   # heading correction per unit of turn
+    stamps = np.corrcoef(q[:, 3], q[:, 7] * (q[:, 9] - 0.1))[0, 1]
+    print(f"{path}: {len(q)} pairs; per-frame noise: w {k_wv:.2f} |v| + {k_ww:.2f} |w|, v {k_vv:.2f} |v|; "
+          f"heading correction {100 * track:.0f} % of the turn; corr(dx, v (stamp gap - 0.1 s)) {stamps:.2f}")
+    d = load_dataset(path); S, V, P = d.scans, d.velocities, d.poses
+    still = (np.abs(V[:, 0]) < 0.005) & (np.abs(V[:, 1]) < 0.005)
+    k = np.where(still[1:] & still[:-1] & (d.episodes[1:] == d.episodes[:-1]) & (np.abs(P[1:] - P[:-1]).max(1) < 1e-4))[0]
+    a, b = S[k], S[k + 1]
+    good = np.isfinite(a) & np.isfinite(b) & (a > 0.05) & (b > 0.05) & (a < 5.5) & (b < 5.5)
+    diff, rng = b[good] - a[good], a[good]
+    for lo, hi in ((0, 1), (1, 2), (2, 3), (3, 4), (4, 5.5)):
+        s = (rng >= lo) & (rng < hi)
+        if s.sum() >= 50:   # robust std of one range: MAD of the difference of two / sqrt(2)
+            dd = diff[s]
+            print(f"  standing still ({len(k)} pairs), ranges [{lo}, {hi}) m: noise "
+                  f"{np.median(np.abs(dd - np.median(dd))) * 1.4826 / np.sqrt(2) * 1000:.1f} mm (robust std), "
+                  f"{np.mean(np.abs(dd) > 0.1):.3f} of the beams jump by more than 0.1 m")
 
 
 def persistence(path, max_windows=600):
@@ -87,6 +127,10 @@ def persistence(path, max_windows=600):
 
 
 if __name__ == "__main__":
+    if sys.argv[1] == "--fit":
+        for path in sys.argv[2:]:
+            fit(path)
+        sys.exit(0)
     for path in sys.argv[1:]:
         q = persistence(path)
         print(f"{path}: occupied cells still occupied one frame later: {q[:, 0].mean():.2f} of {len(q)} windows; by |w| "

@@ -1,12 +1,15 @@
-"""Paired differences model - last frame, with 95 % CIs, per horizon (session 21).
+"""Paired differences, with 95 % CIs, per horizon (sessions 21-22): a model minus the last frame of the same run,
+or minus another run's model over the same windows / predictions (``--against``).
 
     python docs/experiments/paired_ci.py DIR [MODEL_NAME] [METRIC ...]      (defaults: the first model; ospa wmse)
+    python docs/experiments/paired_ci.py DIR [MODEL_NAME] [METRIC ...] --against DIR2    (DIR2's first model)
 
 DIR is a ``sogmp eval`` output (its per_window.npz) or a ``sogmp replay`` output (its per_prediction.npz). Each
-horizon pairs the windows / predictions that have a value for both. A difference whose CI excludes 0 is what
-docs/results.md calls "holds"; one whose CI includes 0 is noise.
+horizon pairs the windows / predictions that have a value for both; ``--against`` needs the same protocol in both
+runs (same bag or split, windows, horizon), which it checks through the last frame's values. A difference whose
+CI excludes 0 is what docs/results.md calls "holds"; one whose CI includes 0 is noise.
 """
-import sys
+import argparse
 from pathlib import Path
 
 import numpy as np
@@ -14,20 +17,39 @@ import numpy as np
 from sogmp_ros.core.metrics import mean_ci95
 from sogmp_ros.core.pipeline import TRIVIAL_GRIDS
 
-d = Path(sys.argv[1])
-if (d / "per_window.npz").exists():                   # sogmp eval: "v|<model>|<metric>"
-    z = np.load(d / "per_window.npz")
-    values = {k[2:]: z[k] for k in z.files if k.startswith("v|")}
-else:                                                 # sogmp replay: "<predictor>|<metric>"
-    z = np.load(d / "per_prediction.npz")
-    values = {k: z[k] for k in z.files}
-names = sorted({k.split("|")[0] for k in values} - {*TRIVIAL_GRIDS, "last-frame-nemc"})
-model = sys.argv[2] if len(sys.argv) > 2 else names[0]
-for met in sys.argv[3:] or ("ospa", "wmse"):
-    diff = values[f"{model}|{met}"] - values[f"last-frame|{met}"]
+
+def load(d: Path) -> tuple[dict, list[str]]:
+    """{"<predictor>|<metric>": [rows, horizon]} and the learned models' names, of one run."""
+    if (d / "per_window.npz").exists():               # sogmp eval: "v|<model>|<metric>"
+        z = np.load(d / "per_window.npz")
+        values = {k[2:]: z[k] for k in z.files if k.startswith("v|")}
+    else:                                             # sogmp replay: "<predictor>|<metric>"
+        z = np.load(d / "per_prediction.npz")
+        values = {k: z[k] for k in z.files}
+    return values, sorted({k.split("|")[0] for k in values} - {*TRIVIAL_GRIDS, "last-frame-nemc"})
+
+
+p = argparse.ArgumentParser()
+p.add_argument("dir", type=Path)
+p.add_argument("rest", nargs="*", help="[MODEL_NAME] [METRIC ...]")
+p.add_argument("--against", type=Path, default=None, help="another run of the same protocol: its first model")
+a = p.parse_args()
+values, names = load(a.dir)
+model = a.rest[0] if a.rest and a.rest[0] in names else names[0]
+metrics = [m for m in a.rest if m != model] or ["ospa", "wmse"]
+if a.against is not None:
+    other, other_names = load(a.against)
+    lf, lf2 = values["last-frame|wmse"], other["last-frame|wmse"]
+    if lf.shape != lf2.shape or not np.allclose(lf, lf2, equal_nan=True):
+        raise SystemExit(f"{a.dir} and {a.against} do not score the same windows (their last-frame values differ)")
+    base, label = {m: other[f"{other_names[0]}|{m}"] for m in metrics}, f"{other_names[0]} of {a.against}"
+else:
+    base, label = {m: values[f"last-frame|{m}"] for m in metrics}, "last-frame"
+for met in metrics:
+    diff = values[f"{model}|{met}"] - base[met]
     cols = []
     for h in range(diff.shape[1]):
         v = diff[:, h][np.isfinite(diff[:, h])]
         m, w = mean_ci95(v)
         cols.append(f"h{h + 1} {float(m):+.4f} ± {float(w):.4f} (n {len(v)})")
-    print(f"{model} - last-frame, {met}: " + "  ".join(cols))
+    print(f"{model} - {label}, {met}: " + "  ".join(cols))
