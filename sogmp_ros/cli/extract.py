@@ -45,6 +45,9 @@ def run(args) -> int:
         if code in res["warnings"]:
             print(f"sogmp extract: warning: {code} x{res['warnings'][code]}: {EXPLAIN[code]}", file=sys.stderr)
     print(f"lidar: {res['mount']}")
+    if res["scan_match"]:
+        from .replay import scan_match_line
+        print("scan matching: " + scan_match_line(res["scan_match"]))
     print(f"dataset: {res['out']} ({res['frames']} frames, {res['episodes']} episodes"
           + (f", warnings {res['warnings']})" if res["warnings"] else ")"))
     return 0

@@ -29,6 +29,9 @@ def add_odometry_arguments(p):
     p.add_argument("--velocity-source", choices=["twist", "poses"], default=None,
                    help="velocity of eq. 10: the odometry twist (default) or the motion of its poses (for odometry "
                         "whose twist is zero or wrong; see the twist_mismatch warning)")
+    p.add_argument("--pose-source", choices=["odometry", "scan-match"], default="odometry",
+                   help="the frames' poses: the odometry's as they are (default), or corrected by matching each scan "
+                        "on the last frames' (core/scanmatch.py; for wheel odometry that slips while turning)")
 
 
 def odometry_from_args(args, preset, odom_topic) -> dict:
@@ -41,7 +44,15 @@ def odometry_from_args(args, preset, odom_topic) -> dict:
             raise ValueError(f"odometry {odom_topic}: transforms carry no twist; use --velocity-source poses")
         source = "poses"
     return {"twist_in_odom_frame": bool(args.twist_in_odom_frame or preset.get("twist_in_odom_frame", False)),
-            "velocity_source": source}
+            "velocity_source": source, "pose_source": args.pose_source}
+
+
+def scan_match_line(counts: dict) -> str:
+    """One line on what the scan matching did (``FrameBuffer.scan_match_counts``)."""
+    n = sum(counts.values())
+    kept = {k: v for k, v in counts.items() if k not in ("matched", "first")}
+    return (f"{counts.get('matched', 0)} of {n} frames corrected, {counts.get('first', 0)} started a chain"
+            + "".join(f", {v} kept their odometry ({k.replace('_', ' ')})" for k, v in sorted(kept.items())))
 
 
 def add_mount_arguments(p):
@@ -123,6 +134,8 @@ def run(args) -> int:
               f"warnings {res.warnings})", file=sys.stderr)
         return 1
     print(f"lidar: {res.metrics['sensor_mount']['note']} ({res.metrics['sensor_mount']['source']})")
+    if res.metrics["odometry"]["pose_source"] == "scan-match":
+        print("scan matching: " + scan_match_line(res.metrics["odometry"]["scan_match"]))
     print(summary_line(res))
     print("wrote " + ", ".join(str(f) for f in res.files))
     return 0

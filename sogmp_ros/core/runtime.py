@@ -198,6 +198,7 @@ def prepare_predictor(c: dict, warn, cuda_available: bool | None = None) -> Prep
     from .grid import DEFAULT_GRID
     from .models import BASELINE_TYPES, MODEL_TYPES, STUDENT_TYPES, load_model
     from .pipeline import Predictor
+    from .scanmatch import POSE_SOURCES
     from .stream import VELOCITY_SOURCES
     model_types = (*MODEL_TYPES, *STUDENT_TYPES, *BASELINE_TYPES)
     if c["model_type"] not in model_types:
@@ -207,6 +208,8 @@ def prepare_predictor(c: dict, warn, cuda_available: bool | None = None) -> Prep
     if c.get("velocity_source", "twist") not in VELOCITY_SOURCES:
         raise StartupError(f"parameter velocity_source={c['velocity_source']!r}: expected one of "
                            f"{', '.join(VELOCITY_SOURCES)}")
+    if c.get("pose_source", "odometry") not in POSE_SOURCES:
+        raise StartupError(f"parameter pose_source={c['pose_source']!r}: expected one of {', '.join(POSE_SOURCES)}")
     cuda = torch.cuda.is_available() if cuda_available is None else cuda_available
     dev, prec, note = choose_device(c["device"], c["precision"], cuda, c["engine"])
     engine = c["engine"]

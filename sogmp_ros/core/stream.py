@@ -36,6 +36,11 @@ A frame is one scan paired with the robot's odometry pose [x, y, theta] and velo
 * **Gaps.** A frame more than ``max_frame_gap`` after the previous frame (scans lost, odometry
   gone for a while) restarts the buffer with it (``frame_gap``), so a window never spans a hole.
 * **Bad odometry.** A sample with a non-finite stamp, pose or twist is skipped (``odom_nan``).
+* **Pose source.** ``pose_source="scan-match"`` corrects each accepted frame's odometry pose by laying its
+  scan on the last frames' (``core/scanmatch.py``: for wheel odometry that slips, which smears the window by
+  degrees per frame); the correction restarts with the buffer. ``"odometry"`` (default) keeps the poses as
+  paired. The twist is the odometry's either way. ``FrameBuffer.scan_match_counts`` says how many frames were
+  matched and why others kept their odometry increment.
 
 Twist convention: nav_msgs/Odometry's twist is in the child (robot) frame, so ``v = twist.linear.x``.
 Some drivers (Spot) publish it in the odometry frame; ``twist_in_odom_frame=True`` rotates
@@ -68,6 +73,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .scan import ScanLayout
+from .scanmatch import POSE_SOURCES, MatchConfig, ScanOdometry
 
 # Notice codes. Informational: the normal flow of a stream.
 INFO_CODES = ("accepted", "waiting", "decimated")
@@ -210,7 +216,8 @@ class FrameBuffer:
                  tolerance: float | None = None, max_wait: float = 0.2, max_extrapolation: float = 0.1,
                  max_frame_gap: float | None = None, time_jump: float = 0.5, twist_in_odom_frame: bool = False,
                  max_pending: int = 32, max_odom_samples: int = 4096, period_window: int = 15,
-                 velocity_source: str = "twist", twist_check_window: float = 2.0):
+                 velocity_source: str = "twist", twist_check_window: float = 2.0, pose_source: str = "odometry",
+                 match_config: MatchConfig | None = None):
         if history < 1:
             raise ValueError(f"history must be >= 1, got {history}")
         if not (dt > 0 and math.isfinite(dt)):
@@ -227,6 +234,10 @@ class FrameBuffer:
         if velocity_source not in VELOCITY_SOURCES:
             raise ValueError(f"velocity_source must be one of {', '.join(VELOCITY_SOURCES)}, got {velocity_source!r}")
         self.velocity_source = velocity_source
+        if pose_source not in POSE_SOURCES:
+            raise ValueError(f"pose_source must be one of {', '.join(POSE_SOURCES)}, got {pose_source!r}")
+        self.pose_source = pose_source
+        self._scan_odometry = (ScanOdometry(match_config or MatchConfig()) if pose_source == "scan-match" else None)
         self.twist_check_window = float(twist_check_window)
         # twist check per sample: its stamp, and (|v - v_p|, |w - w_p|, |v_p|, |w_p|, |v_other - v_p|, |v|, |w|)
         self._twist_t: deque[float] = deque()
@@ -278,6 +289,11 @@ class FrameBuffer:
             return self.fixed_tolerance
         period = self.scan_period
         return 0.5 * self.dt if period is None or period > 0.75 * self.dt else 0.5 * period
+
+    @property
+    def scan_match_counts(self) -> dict:
+        """Frames by scan-matching outcome (``core/scanmatch.Match.status``); empty with ``pose_source="odometry"``."""
+        return {} if self._scan_odometry is None else dict(self._scan_odometry.counts)
 
     @property
     def odom_samples(self) -> int:
@@ -483,6 +499,10 @@ class FrameBuffer:
                        f"scan at t={scan.stamp:.3f} s is {scan.stamp - self._frames[-1].stamp:.3f} s after the "
                        f"previous frame (> max_frame_gap {self.max_frame_gap:.3f} s): buffer restarted")
             self._frames.clear()
+        if self._scan_odometry is not None:
+            if not self._frames:                                 # a (re)started buffer: a new chain of corrections
+                self._scan_odometry.reset()
+            pose = self._scan_odometry.update(scan.ranges, self._layout, pose).pose
         self._frames.append(_Frame(scan.stamp, scan.stamp_ns, scan.ranges, pose, twist))
         self.frames_accepted += 1
         self._note(up, "accepted", "scan", scan.stamp,

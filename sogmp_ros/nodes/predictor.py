@@ -70,7 +70,8 @@ class PredictorNode(_Node):
         self.costmap_cfg, self.device_note, self.grid = run.costmap_cfg, run.device_note, DEFAULT_GRID
         self.mount, self._base_frame = run.mount, ""   # the lidar on the robot; the odometry's child frame
         self.buffer = FrameBuffer(history=c["history"], dt=c["dt"], max_odom_gap=c["max_odom_gap"],
-                                  twist_in_odom_frame=c["twist_in_odom_frame"], velocity_source=c["velocity_source"])
+                                  twist_in_odom_frame=c["twist_in_odom_frame"], velocity_source=c["velocity_source"],
+                                  pose_source=c["pose_source"])
         self.counts: Counter = Counter()       # warnings and events by code (buffer codes + node codes)
         self.slot, self.latency = LatestSlot(), LatencyLog(maxlen=50)
         self._throttle, self._stats_throttle = Throttle(5.0), Throttle(10.0)   # warnings per code; the stats line

@@ -20,7 +20,8 @@ class ExtractError(RuntimeError):
 
 
 def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_frame=False, dt=0.1,
-            overwrite=False, progress=True, tolerance=None, mount=None, velocity_source="twist") -> dict:
+            overwrite=False, progress=True, tolerance=None, mount=None, velocity_source="twist",
+            pose_source="odometry") -> dict:
     """``mount``: the lidar's SensorMount; None: each bag's static transforms (``tools.replay.bag_mount``).
     It is stored in the dataset's meta.json, so training and evaluation move the scans as replay does."""
     from tqdm import tqdm
@@ -28,14 +29,14 @@ def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_fra
     from ..core.scan import ScanLayout
     from .replay import bag_mount
     scans, poses, vels, stamps, episodes = [], [], [], [], []
-    layout0, episode, warnings, notes = None, -1, {}, []
+    layout0, episode, warnings, notes, matched = None, -1, {}, [], {}
     for bag in bags:
         bag_lidar, info, code = bag_mount(bag, scan_topic, odom_topic, mount)
         notes.append(info)
         if code:
             warnings[code] = warnings.get(code, 0) + 1
         buf = FrameBuffer(history=16, dt=dt, twist_in_odom_frame=twist_in_odom_frame, tolerance=tolerance,
-                          velocity_source=velocity_source)
+                          velocity_source=velocity_source, pose_source=pose_source)
         episode += 1
         for m in tqdm(iter_scan_odom(bag, scan_topic, odom_topic), disable=not progress, desc=Path(bag).name,
                       unit="msg"):
@@ -70,6 +71,8 @@ def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_fra
                     vels.append(w.velocities[j])
                     stamps.append(w.stamps[j])
                     episodes.append(episode)
+        for code, n in buf.scan_match_counts.items():
+            matched[code] = matched.get(code, 0) + n
     if not scans:
         raise ExtractError(f"no frames could be extracted from {', '.join(map(str, bags))} ({warnings or 'no warnings'})")
     if not any(np.isfinite(r).any() for r in scans):
@@ -82,9 +85,9 @@ def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_fra
             "dt": dt, "scenario": "extracted", "robot": "unknown", "mount": layout0.mount.to_meta(),
             "source": {"bags": [str(b) for b in bags], "scan_topic": scan_topic, "odom_topic": odom_topic,
                        "twist_in_odom_frame": twist_in_odom_frame, "velocity_source": velocity_source,
-                       "tool": "sogmp extract", "warnings": warnings,
+                       "pose_source": pose_source, "scan_match": matched, "tool": "sogmp extract", "warnings": warnings,
                        "sensor_mount": notes}}
     write_dataset(out, np.stack(scans), np.stack(poses).astype(np.float32), np.stack(vels).astype(np.float32),
                   np.asarray(stamps, dtype=np.float64), ep.astype(np.int32), meta, overwrite=overwrite)
     return {"frames": len(scans), "episodes": int(ep.max()) + 1, "warnings": warnings, "out": str(out),
-            "mount": str(layout0.mount)}
+            "mount": str(layout0.mount), "scan_match": matched}

@@ -132,7 +132,7 @@ def bag_mount(bag, scan_topic: str, odom_topic: str, mount=None):
 
 
 def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/odom", twist_in_odom_frame=False,
-           velocity_source="twist", samples=8, horizon=6, seed=0, debug_topics=False, start=0.0, duration=0.0, every=1,
+           velocity_source="twist", pose_source="odometry", samples=8, horizon=6, seed=0, debug_topics=False, start=0.0, duration=0.0, every=1,
            preview_frames=80, progress=True, mount=None) -> ReplayResult:
     """``mount``: the lidar's SensorMount on the robot; None: from the bag's static transforms (``bag_mount``)."""
     from tqdm import tqdm
@@ -145,7 +145,7 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
     except BagError as e:
         raise ReplayError(str(e)) from None
     buf = FrameBuffer(history=predictor.history, dt=predictor.dt, twist_in_odom_frame=twist_in_odom_frame,
-                      velocity_source=velocity_source)
+                      velocity_source=velocity_source, pose_source=pose_source)
     frames: list[Frame] = []
     records: list[Record] = []
     warnings: dict[str, int] = {mount_warning: 1} if mount_warning else {}
@@ -249,7 +249,8 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
                            "frames": len(frames), "kept_fraction": round(len(frames) / max(scans_in, 1), 4),
                            "full_buffers": full, "predictions": len(records), "warnings": warnings,
                            "sensor_mount": mount_info,
-                           "odometry": {"twist_in_odom_frame": twist_in_odom_frame, "velocity_source": velocity_source},
+                           "odometry": {"twist_in_odom_frame": twist_in_odom_frame, "velocity_source": velocity_source,
+                                        "pose_source": pose_source, "scan_match": buf.scan_match_counts},
                            "written": writer.count})
     np.savez_compressed(out / "per_prediction.npz", **result.metrics.pop("_per_prediction"))
     (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2) + "\n")

@@ -1,0 +1,194 @@
+"""Scan-matched odometry (core/scanmatch.py) on simulated scans of a known room, and through FrameBuffer."""
+import math
+
+import numpy as np
+import pytest
+
+from sogmp_ros.core.scan import ScanLayout, SensorMount
+from sogmp_ros.core.scanmatch import MatchConfig, ScanOdometry, _compose, _relative
+from sogmp_ros.core.stream import FrameBuffer
+from sogmp_ros.sim.lidar import LidarConfig, scan
+from sogmp_ros.sim.world import polygon_edges, rectangle, square
+
+URG = LidarConfig(num_beams=682, fov_deg=240.0, range_min=0.02, range_max=5.6, noise_std=0.01)
+LAYOUT = ScanLayout.from_fields(URG.angle_min, URG.angle_increment, URG.num_beams, URG.range_min, URG.range_max)
+# a 9 x 7 m room with two boxes and a pillar: enough structure to fix x, y and heading
+ROOM = np.concatenate([polygon_edges(rectangle(-4.0, -3.0, 5.0, 4.0)), polygon_edges(square(2.0, 1.5, 0.6)),
+                       polygon_edges(square(-1.5, -1.8, 0.8)), polygon_edges(rectangle(3.0, -2.0, 3.3, -0.4))])
+# a 30 m corridor 2 m wide, no features along it
+CORRIDOR = np.concatenate([polygon_edges(rectangle(-15.0, -1.0, 15.0, 1.0))])
+
+
+def arc(n, v=0.5, w=0.8, dt=0.1, start=(0.0, 0.0, 0.3)):
+    """True poses of a robot driving an arc: [n, 3]."""
+    p, out = np.array(start, dtype=np.float64), []
+    for _ in range(n):
+        out.append(p.copy())
+        p = _compose(p, np.array([v * dt, 0.0, w * dt]))
+    return np.array(out)
+
+
+def slipping_odometry(truth, yaw_scale=1.5, v_scale=1.1):
+    """Odometry whose increments turn ``yaw_scale`` and travel ``v_scale`` times the truth's (a track-width
+    and a wheel-radius error): 0.8 rad/s reads as 1.2, 2.3 degrees too much per frame."""
+    odo = [truth[0].copy()]
+    for a, b in zip(truth[:-1], truth[1:]):
+        d = _relative(a, b)
+        odo.append(_compose(odo[-1], np.array([d[0] * v_scale, d[1] * v_scale, d[2] * yaw_scale])))
+    return np.array(odo)
+
+
+def scans(truth, world, seed=0):
+    rng = np.random.default_rng(seed)
+    return [scan(URG, p, world, rng=rng) for p in truth]
+
+
+def increment_errors(poses, truth):
+    """Per-frame error of the relative pose between consecutive frames: (|dxy| m, |dtheta| rad) arrays."""
+    e = np.array([_relative(_relative(a, b), _relative(c, d)) for a, b, c, d in
+                  zip(truth[:-1], truth[1:], poses[:-1], poses[1:])])
+    return np.hypot(e[:, 0], e[:, 1]), np.abs(e[:, 2])
+
+
+def test_scan_matching_removes_a_slipping_odometrys_heading_error():
+    truth = arc(25)
+    odo = slipping_odometry(truth)
+    so = ScanOdometry()
+    fixed = np.array([so.update(r, LAYOUT, p).pose for r, p in zip(scans(truth, ROOM), odo)])
+    oxy, oth = increment_errors(odo, truth)
+    fxy, fth = increment_errors(fixed, truth)
+    assert np.rad2deg(oth).min() > 2.0                       # the odometry: 2.3 degrees off every frame
+    assert np.rad2deg(fth).max() < 0.4 and np.rad2deg(fth).mean() < 0.15
+    assert fxy.max() < 0.015 and oxy.min() > 0.004
+    assert so.counts["matched"] == 24 and so.counts["first"] == 1
+    # over the window the heading no longer drifts: 24 frames of 2.3 degrees would be 55 degrees
+    assert abs(np.rad2deg(_relative(fixed[0], fixed[-1])[2] - _relative(truth[0], truth[-1])[2])) < 2.0
+
+
+def test_good_odometry_is_left_as_it_is():
+    truth = arc(12)
+    so = ScanOdometry()
+    fixed = np.array([so.update(r, LAYOUT, p).pose for r, p in zip(scans(truth, ROOM, seed=3), truth)])
+    fxy, fth = increment_errors(fixed, truth)
+    assert np.rad2deg(fth).max() < 0.25 and fxy.max() < 0.012
+
+
+def test_a_featureless_corridor_keeps_the_odometrys_forward_motion():
+    """Along a corridor the scans cannot tell how far the robot went: the correction must not slide."""
+    truth = arc(10, v=0.8, w=0.0, start=(0.0, 0.0, 0.0))
+    odo = slipping_odometry(truth, yaw_scale=1.0, v_scale=1.25)      # 2 cm too far per frame
+    so = ScanOdometry()
+    ms = [so.update(r, LAYOUT, p) for r, p in zip(scans(truth, CORRIDOR, seed=1), odo)]
+    for m in ms[1:]:
+        assert m.status in ("matched", "at_edge")
+        assert abs(m.correction[0]) <= 0.01 and abs(m.correction[1]) <= 0.01 and abs(m.correction[2]) < math.radians(0.3)
+
+
+def test_too_few_returns_keep_the_odometry_increment_and_say_so():
+    truth = arc(4)
+    odo = slipping_odometry(truth)
+    empty = np.full(LAYOUT.num_beams, np.inf, dtype=np.float32)
+    empty[:10] = 2.0                                           # 10 returns: below min_points
+    so = ScanOdometry()
+    ms = [so.update(r, LAYOUT, p) for r, p in zip([scans(truth, ROOM)[0], empty, empty, empty], odo)]
+    assert [m.status for m in ms] == ["first", "few_points", "few_points", "few_points"]
+    for m, p in zip(ms, odo):
+        np.testing.assert_allclose(m.pose, p, atol=1e-9)       # the first pose is the odometry's, then its increments
+
+
+def test_a_mounted_lidar_is_matched_in_the_robot_frame():
+    """A lidar 0.3 m ahead, turned by 90 degrees: the corrected poses are still the robot's."""
+    mount = SensorMount(0.3, 0.05, math.pi / 2)
+    layout = ScanLayout.from_fields(URG.angle_min, URG.angle_increment, URG.num_beams, URG.range_min, URG.range_max, mount)
+    truth = arc(15)
+    lidar = np.array([mount.place(*p) for p in truth])
+    odo = slipping_odometry(truth)
+    so = ScanOdometry()
+    fixed = np.array([so.update(r, layout, p).pose for r, p in zip(scans(lidar, ROOM), odo)])
+    fxy, fth = increment_errors(fixed, truth)
+    assert np.rad2deg(fth).max() < 0.4 and fxy.max() < 0.015
+
+
+def feed_buffer(buf, truth, odo, rs, t0=100.0):
+    """Scans at 10 Hz with odometry at their stamps (then one more odometry sample to release the last)."""
+    for k, (p, r) in enumerate(zip(odo, rs)):
+        t = t0 + 0.1 * k
+        buf.add_odom(t, p, [0.5, 0.8])
+        buf.add_scan(t, r, LAYOUT)
+    buf.add_odom(t0 + 0.1 * len(odo), odo[-1], [0.5, 0.8])
+
+
+def test_frame_buffer_windows_carry_the_matched_poses_and_restart_their_chain():
+    truth = arc(12)
+    odo = slipping_odometry(truth)
+    rs = scans(truth, ROOM)
+    plain, matched = FrameBuffer(history=10), FrameBuffer(history=10, pose_source="scan-match")
+    feed_buffer(plain, truth, odo, rs)
+    feed_buffer(matched, truth, odo, rs)
+    wp, wm = plain.window(), matched.window()
+    np.testing.assert_allclose(wp.poses, odo[-10:], atol=1e-9)          # odometry: the poses as paired
+    np.testing.assert_array_equal(wm.ranges, wp.ranges)
+    np.testing.assert_array_equal(wm.velocities, wp.velocities)         # the twist is the odometry's
+    _, th_p = increment_errors(wp.poses, truth[-10:])
+    _, th_m = increment_errors(wm.poses, truth[-10:])
+    assert np.rad2deg(th_p).min() > 2.0 and np.rad2deg(th_m).max() < 0.4
+    assert matched.scan_match_counts == {"first": 1, "matched": 11} and plain.scan_match_counts == {}
+    # deterministic: the same messages give the same poses (node = replay)
+    again = FrameBuffer(history=10, pose_source="scan-match")
+    feed_buffer(again, truth, odo, rs)
+    np.testing.assert_array_equal(again.window().poses, wm.poses)
+    # a bag that loops: the buffer restarts, and so does the chain, from the odometry pose of its first frame,
+    # so the same messages again give the same window as a fresh buffer
+    feed_buffer(matched, truth, odo, rs, t0=50.0)
+    assert matched.scan_match_counts["first"] == 2
+    np.testing.assert_array_equal(matched.window().poses, wm.poses)
+
+
+def test_bad_pose_source_and_config_are_refused():
+    with pytest.raises(ValueError, match="pose_source must be one of odometry, scan-match"):
+        FrameBuffer(pose_source="icp")
+    with pytest.raises(ValueError, match="max_range"):
+        MatchConfig(max_range=0.0)
+
+
+def room_bag(path, n=24):
+    """A ROS 1 bag of the room scans with the slipping odometry; -> (path, truth, odometry)."""
+    from sogmp_ros.data.bags import BagWriter
+    truth = arc(n)
+    odo = slipping_odometry(truth)
+    with BagWriter(path, "ros1", lidar=URG, pedestrians=False) as w:
+        for k, (r, p) in enumerate(zip(scans(truth, ROOM), odo)):
+            w.write(10.0 + 0.1 * k, r, p, np.array([0.5, 1.2]))
+    return path, truth, odo
+
+
+def test_extract_and_replay_take_the_pose_source(tmp_path, capsys):
+    import json
+
+    import torch
+
+    from sogmp_ros.cli.main import main as sogmp
+    from sogmp_ros.core.models import SOGMP, ModelConfig, save_model
+    from sogmp_ros.data.dataset import load_dataset
+    bag, truth, odo = room_bag(tmp_path / "room.bag")
+    for src in ("odometry", "scan-match"):
+        assert sogmp(["extract", str(bag), "--out", str(tmp_path / src), "--pose-source", src, "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "scan matching: 23 of 24 frames corrected, 1 started a chain" in printed
+    plain, matched = load_dataset(tmp_path / "odometry"), load_dataset(tmp_path / "scan-match")
+    assert len(plain) == len(matched) == 24
+    assert matched.meta["source"]["pose_source"] == "scan-match" and matched.meta["source"]["scan_match"] == {
+        "first": 1, "matched": 23}
+    assert plain.meta["source"]["scan_match"] == {}
+    _, th_p = increment_errors(plain.poses.astype(np.float64), truth)
+    _, th_m = increment_errors(matched.poses.astype(np.float64), truth)
+    assert np.rad2deg(th_p).min() > 2.0 and np.rad2deg(th_m).max() < 0.4
+    torch.manual_seed(0)
+    model = save_model(tmp_path / "m.pt", SOGMP(ModelConfig(model_type="sogmp")), {})
+    out = tmp_path / "replay"
+    assert sogmp(["replay", str(bag), "--model", str(model), "--pose-source", "scan-match", "--samples", "1",
+                  "--horizon", "2", "--no-progress", "--out", str(out)]) == 0
+    assert "scan matching: 23 of 24 frames corrected" in capsys.readouterr().out
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["odometry"]["pose_source"] == "scan-match" and m["odometry"]["scan_match"]["matched"] == 23
+    assert m["predictions"] == 24 - 9
