@@ -520,6 +520,7 @@ def test_bad_model_or_parameters_fail_with_one_line(model_files, tmp_path):
                  ({"model_path": str(model_files["sogmp++"]), "device": "tpu"}, StartupError, "device"),
                  ({"model_path": str(model_files["sogmp++"]), "velocity_source": "gps"}, StartupError,
                   "velocity_source"),
+                 ({"model_path": str(model_files["sogmp++"]), "pose_source": "icp"}, StartupError, "pose_source"),
                  ({"model_path": str(model_files["sogmp++"]), "sensor_mount": [0.3, 0.0]}, StartupError, "sensor_mount"),
                  ({"model_path": str(model_files["sogmp++"]), "sensor_mount": [0.3, float("nan"), 0.0]}, StartupError,
                   "sensor_mount"),

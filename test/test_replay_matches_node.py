@@ -24,9 +24,10 @@ pytestmark = pytest.mark.timeout(180)
 
 # the same run as seen by the lidar at the robot's origin, by one mounted off-centre, turned and upside down
 # (its scans mirrored, the mount given to both), and by a lidar in another frame with no mount given (both warn);
-# "poses": odometry with a zero twist, both told to take the velocity from the poses (velocity_source)
+# "poses": odometry with a zero twist, both told to take the velocity from the poses (velocity_source);
+# "scan-match": both correct the odometry by scan matching (pose_source)
 CASES = {"origin": ("base_link", None), "mounted": ("laser", (0.15, -0.05, 0.3)), "unmounted": ("laser", None),
-         "poses": ("base_link", None)}
+         "poses": ("base_link", None), "scan-match": ("base_link", None)}
 
 
 @pytest.mark.parametrize("case", list(CASES))
@@ -53,6 +54,8 @@ def test_replay_and_node_agree(tmp_path, case):
     mount_args = [] if mount is None else ["--sensor-mount", *map(str, mount), "--upside-down"]
     if case == "poses":   # not a mount: the odometry parameter, on both sides
         mount_params, mount_args = [Parameter("velocity_source", value="poses")], ["--velocity-source", "poses"]
+    if case == "scan-match":
+        mount_params, mount_args = [Parameter("pose_source", value="scan-match")], ["--pose-source", "scan-match"]
 
     ctx = Context()
     rclpy.init(context=ctx)
@@ -91,6 +94,7 @@ def test_replay_and_node_agree(tmp_path, case):
             else:
                 time.sleep(0.02)
         warned = node.counts["scan_frame"]
+        matched = node.buffer.scan_match_counts
         twist_warned = node.counts["twist_mismatch"]
     finally:
         node.close()
@@ -102,6 +106,7 @@ def test_replay_and_node_agree(tmp_path, case):
     assert len(got) == 4, sorted(got)
     assert (warned > 0) == (case == "unmounted")         # a scan frame the mount does not account for
     assert twist_warned == 0
+    assert (matched.get("matched", 0) >= 12) == (case == "scan-match")
 
     out = tmp_path / "replay"
     assert sogmp(["replay", str(bag), "--out", str(out), "--model", str(mpath), "--samples", "3", "--horizon", "2",
