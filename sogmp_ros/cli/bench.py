@@ -42,7 +42,7 @@ MODELS_BENCH_TYPES = MODEL_TYPES + STUDENT_TYPES + BASELINE_TYPES
 
 def add_arguments(p):
     p.add_argument("--what", default="mapping,prediction",
-                   help="comma list: mapping, prediction, cuda (the prediction job on the GPU only), training, models, node, soak")
+                   help="comma list: mapping, scanmatch (pose_source scan-match, per frame), prediction, cuda (the prediction job on the GPU only), training, models, node, soak")
     p.add_argument("--model-types", default=None,
                    help="models: comma list of model types (default: all, " + ", ".join(MODELS_BENCH_TYPES) + ")")
     p.add_argument("--bag", default=None, help="node: bag to play into the node (default: the shipped demo bag)")
@@ -77,7 +77,7 @@ def timeit(fn, repeats: int, warmup: int = 2) -> float:
     return statistics.median(ts)
 
 
-BENCH_WHATS = ("mapping", "prediction", "cuda", "training", "models", "node", "soak")
+BENCH_WHATS = ("mapping", "scanmatch", "prediction", "cuda", "training", "models", "node", "soak")
 
 
 def alternating_rounds(jobs: dict, repeats: int, warmup: int = 1, errors: dict | None = None,
@@ -214,6 +214,38 @@ def bench_mapping(repeats: int) -> dict:
         ref = timeit(lambda: map_logodds_reference(comp, L), reps, warmup=1)
         res[f"batch{batch}"] = {"vectorised_ms": round(fast, 3), "reference_loop_ms": round(ref, 2),
                                 "speedup": round(ref / fast, 1), "per_window_vectorised_ms": round(fast / batch, 3)}
+    return res
+
+
+def bench_scanmatch(repeats: int, frames: int = 30) -> dict:
+    """``pose_source: scan-match`` (core/scanmatch.py): ms per frame of ``ScanOdometry.update``, the median over
+    ``repeats`` runs of ``frames`` frames of a robot turning at 0.8 rad/s in the simulated office, per lidar."""
+    import numpy as np
+
+    from ..core.scan import ScanLayout
+    from ..core.scanmatch import ScanOdometry, _compose
+    from ..sim.lidar import scan
+    from ..sim.profiles import sensor
+    from ..sim.world import make_scenario
+    world = make_scenario("office")
+    seg = world.lidar_segments
+    start = np.array([*world.sample_free(np.random.default_rng(0), 1, 1.0)[0], 0.3])
+    poses = [start]
+    for _ in range(frames - 1):
+        poses.append(_compose(poses[-1], np.array([0.05, 0.0, 0.08])))
+    res = {}
+    for name in ("hokuyo-urg-04lx", "hokuyo-utm-30lx", "velodyne-vlp16-2d"):
+        lidar = sensor(name)
+        L = ScanLayout.from_fields(lidar.angle_min, lidar.angle_increment, lidar.num_beams, lidar.range_min,
+                                   lidar.range_max)
+        rng = np.random.default_rng(1)
+        rs = [scan(lidar, p, seg, rng=rng) for p in poses]
+
+        def run(rs=rs, L=L):
+            so = ScanOdometry()
+            for r, p in zip(rs, poses):
+                so.update(r, L, p)
+        res[name] = {"beams": lidar.num_beams, "ms_per_frame": round(timeit(run, repeats, warmup=1) / frames, 2)}
     return res
 
 
@@ -510,6 +542,8 @@ def run(args) -> int:
                           "threads": torch.get_num_threads()}}
     if "mapping" in what:
         report["mapping"] = bench_mapping(args.repeats)
+    if "scanmatch" in what:
+        report["scanmatch"] = bench_scanmatch(max(3, args.repeats // 4))
     if "prediction" in what:
         report["prediction"] = bench_prediction(max(3, args.repeats // 2), precisions=precisions, progress=True)
     if ("prediction" in what or "cuda" in what) and torch.cuda.is_available():

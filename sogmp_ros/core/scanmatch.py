@@ -119,26 +119,28 @@ def robot_points(ranges: np.ndarray, layout: ScanLayout, max_range: float) -> np
 
 
 class DistanceField:
-    """Truncated distance (m) to the nearest of some points, on a square grid centred on the origin."""
+    """Truncated distance (m) to the nearest of some points, on a grid of ``resolution`` cells over the square
+    [-half, half]^2 (points outside it are dropped). Only the box around the points (plus ``truncate``) is stored,
+    with a border of ``truncate`` cells that every query outside it is clipped onto."""
 
     def __init__(self, points: np.ndarray, half: float, resolution: float, truncate: float):
         self.half, self.res, self.truncate = float(half), float(resolution), float(truncate)
-        n = self.n = int(math.ceil(2.0 * self.half / self.res))
-        free = np.ones((n, n), dtype=bool)
+        n = int(math.ceil(2.0 * self.half / self.res))
         ij = np.floor((points + self.half) / self.res).astype(np.int64)
         ij = ij[((ij >= 0) & (ij < n)).all(1)]
-        free[ij[:, 0], ij[:, 1]] = False
-        # the field plus one ceiling cell at the end: points outside the grid look it up
-        self.values = np.append(np.minimum(distance_transform_edt(free) * self.res, self.truncate).ravel(),
-                                self.truncate)
+        pad = int(math.ceil(self.truncate / self.res)) + 1
+        lo = ij.min(0) - pad if len(ij) else np.zeros(2, dtype=np.int64)
+        size = (ij.max(0) + pad + 1 - lo) if len(ij) else np.ones(2, dtype=np.int64)
+        free = np.ones(tuple(size), dtype=bool)
+        free[ij[:, 0] - lo[0], ij[:, 1] - lo[1]] = False
+        field = np.full((size[0] + 2, size[1] + 2), self.truncate)           # + the border
+        field[1:-1, 1:-1] = np.minimum(distance_transform_edt(free) * self.res, self.truncate)
+        self.values, self.lo, self.shape = field.ravel(), lo, field.shape
 
-    def mean_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Mean field value over the last axis of point coordinates x, y [..., M] -> [...]."""
-        i = np.floor((x + self.half) / self.res).astype(np.int64)
-        j = np.floor((y + self.half) / self.res).astype(np.int64)
-        inside = (i >= 0) & (i < self.n) & (j >= 0) & (j < self.n)
-        flat = np.where(inside, i * self.n + j, self.n * self.n)
-        return self.values[flat].mean(-1)
+    def index(self, v: np.ndarray, axis: int) -> np.ndarray:
+        """Coordinates along x (axis 0) or y (1) -> row / column in the bordered field (outside: the border)."""
+        k = np.floor((v + self.half) / self.res).astype(np.int64) - self.lo[axis] + 1
+        return np.clip(k, 0, self.shape[axis] - 1)
 
 
 def search(field: DistanceField, q: np.ndarray, theta: np.ndarray, dx: np.ndarray, dy: np.ndarray,
@@ -148,12 +150,12 @@ def search(field: DistanceField, q: np.ndarray, theta: np.ndarray, dx: np.ndarra
     c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
     x = c * q[None, :, 0] - s * q[None, :, 1]                                     # [A, M]
     y = s * q[None, :, 0] + c * q[None, :, 1]
-    X = x[:, None, None, :] + dx[None, :, None, None]                             # [A, X, 1, M]
-    Y = y[:, None, None, :] + dy[None, None, :, None]                             # [A, 1, Y, M]
-    X, Y = np.broadcast_arrays(X, Y)
+    i = field.index(x[:, None, :] + dx[None, :, None], 0)                         # [A, X, M] rows
+    j = field.index(y[:, None, :] + dy[None, :, None], 1)                         # [A, Y, M] columns
+    flat = i[:, :, None, :] * field.shape[1] + j[:, None, :, :]                   # [A, X, Y, M]
     cost = (cfg.cost_per_rad * np.abs(theta)[:, None, None]
             + cfg.cost_per_m * np.hypot(dx[None, :, None], dy[None, None, :]))
-    return field.mean_at(X, Y) + cost
+    return field.values[flat].mean(-1) + cost
 
 
 @dataclass(frozen=True)
