@@ -192,3 +192,27 @@ def test_extract_and_replay_take_the_pose_source(tmp_path, capsys):
     m = json.loads((out / "metrics.json").read_text())
     assert m["odometry"]["pose_source"] == "scan-match" and m["odometry"]["scan_match"]["matched"] == 23
     assert m["predictions"] == 24 - 9
+
+
+def test_a_model_trained_on_scan_matched_poses_warns_when_run_on_raw_odometry(tmp_path, capsys):
+    import torch
+
+    from sogmp_ros.cli.main import main as sogmp
+    from sogmp_ros.core.models import SOGMP, ModelConfig, save_model
+    from sogmp_ros.core.runtime import prepare_predictor
+    from sogmp_ros.nodes.predictor_params import predictor_parameters
+    torch.manual_seed(0)
+    path = save_model(tmp_path / "m.pt", SOGMP(ModelConfig(model_type="sogmp")), {"pose_source": "scan-match"})
+    warned = []
+    c = {name: default for name, default, *_ in predictor_parameters()}
+    c.update(model_type="sogmp", model_path=str(path), engine="torch", device="cpu")
+    prepare_predictor(c, warned.append)
+    assert len(warned) == 1 and "pose_source=scan-match" in warned[0] and "pose_source=odometry" in warned[0]
+    warned.clear()
+    prepare_predictor({**c, "pose_source": "scan-match"}, warned.append)
+    assert warned == []
+    bag, _, _ = room_bag(tmp_path / "room.bag", n=12)
+    assert sogmp(["replay", str(bag), "--model", str(path), "--samples", "1", "--horizon", "1", "--no-progress",
+                  "--out", str(tmp_path / "r")]) == 0
+    err = capsys.readouterr().err
+    assert "warning:" in err and "--pose-source scan-match" in err

@@ -9,12 +9,17 @@ cells that are occupied in the next frame's grid (both through the prediction pi
 
     python docs/experiments/odom_registration.py /work/data/mines2 /work/data/sim_urg
     python docs/experiments/odom_registration.py --fit /work/data/mines2      # the skid-rover profile's numbers
+    python docs/experiments/odom_registration.py --pose-source scan-match /work/data/mines2 /work/data/sim_urg
+
+``--pose-source scan-match`` first corrects each dataset's poses as the pipeline's ``pose_source: scan-match``
+does (``core/scanmatch.py``, frame by frame in each episode) and then measures the same on them (session 23).
 
 ``--fit`` registers every consecutive pair and fits the per-frame noise model of ``sim/profiles.py``'s skid-rover
 (least squares on the median errors, above the search's own floor measured on the simulator's clean odometry),
 the track-width error (the heading correction's slope against the turn), the correlation of the translation
 correction with the stamps' irregularity, and the range noise between scans of a standing robot.
 """
+import functools
 import sys
 import numpy as np
 from scipy.ndimage import distance_transform_edt
@@ -47,10 +52,30 @@ def score(F, q, th, dx, dy):
     return F[i, j].mean(-1)
 
 
+POSE_SOURCE = "odometry"
+
+
+@functools.lru_cache(maxsize=4)
+def load(path):
+    """The dataset, its poses corrected by scan matching with ``POSE_SOURCE = "scan-match"``."""
+    d = load_dataset(path)
+    if POSE_SOURCE == "scan-match":
+        from sogmp_ros.core.scan import ScanLayout
+        from sogmp_ros.core.scanmatch import ScanOdometry
+        L, so, P = ScanLayout.from_meta(d.meta), ScanOdometry(), np.array(d.poses, dtype=np.float64)
+        for k in range(len(P)):
+            if k == 0 or d.episodes[k] != d.episodes[k - 1]:
+                so.reset()
+            P[k] = so.update(d.scans[k], L, P[k]).pose
+        print(f"{path}: poses corrected by scan matching: {dict(so.counts)}")
+        d.poses = P.astype(d.poses.dtype)
+    return d
+
+
 def register(path, max_pairs=300, seed=0):
     """One row per registered pair: |v|, |w|, dtheta (deg), dx, dy (m), truncated distance before / after the
     correction, signed v, signed w, stamp gap (s)."""
-    d = load_dataset(path); m = d.meta
+    d = load(path); m = d.meta
     ang = m["angle_min"] + np.arange(m["num_beams"]) * m["angle_increment"]
     S, P, V, E = d.scans, d.poses, d.velocities, d.episodes
     k = np.where(E[1:] == E[:-1])[0] + 1
@@ -112,7 +137,7 @@ def persistence(path, max_windows=600):
     from sogmp_ros.core.pipeline import Predictor
     from sogmp_ros.core.scan import ScanLayout
     from sogmp_ros.data.dataset import WindowIndex
-    d = load_dataset(path); L = ScanLayout.from_meta(d.meta); win = WindowIndex(d, split=None, length=11)
+    d = load(path); L = ScanLayout.from_meta(d.meta); win = WindowIndex(d, split=None, length=11)
     pred = Predictor(SOGMP())                       # inputs only: the network is not run
     idx = np.linspace(0, len(win) - 1, min(len(win), max_windows)).round().astype(int)
     out = []
@@ -131,7 +156,10 @@ if __name__ == "__main__":
         for path in sys.argv[2:]:
             fit(path)
         sys.exit(0)
-    for path in sys.argv[1:]:
+    args = sys.argv[1:]
+    if args[0] == "--pose-source":
+        POSE_SOURCE, args = args[1], args[2:]
+    for path in args:
         q = persistence(path)
         print(f"{path}: occupied cells still occupied one frame later: {q[:, 0].mean():.2f} of {len(q)} windows; by |w| "
               + ", ".join(f"[{lo}, {hi}) {q[(q[:, 2] >= lo) & (q[:, 2] < hi), 0].mean():.2f}"

@@ -114,7 +114,11 @@ def run(args) -> int:
         for note in notes:
             print(f"sogmp replay: {note}")
         mount = mount_from_args(args)
-        model, _ = load_model(resolve_model_path(args.model), device=args.device)
+        model, card = load_model(resolve_model_path(args.model), device=args.device)
+        from ..core.runtime import pose_source_mismatch
+        note = pose_source_mismatch(card, args.pose_source, args.model)
+        if note:
+            print(f"sogmp replay: warning: {note}", file=sys.stderr)
         pred = Predictor(model, device=args.device, precision=args.precision, compile=args.compile,
                          engine=args.engine)
         if args.compile and not pred.compiled:

@@ -184,6 +184,16 @@ def scan_frame_warning(scan_frame: str, base_frame: str, mount) -> str | None:
             f"[x, y, yaw] (and sensor_upside_down) from its static transform")
 
 
+def pose_source_mismatch(card: dict, pose_source: str, path) -> str | None:
+    """A warning when the model card says the model was trained on poses from another ``pose_source``
+    (a fine-tune on scan-matched bags, run on raw odometry: its history would be smeared as it never saw)."""
+    trained = (card or {}).get("pose_source")
+    if trained is None or trained == pose_source:
+        return None
+    return (f"{path} was trained on frames with pose_source={trained}, but this run uses pose_source={pose_source}: "
+            f"set pose_source {trained} (replay / extract: --pose-source {trained}) to give it the poses it learned on")
+
+
 def prepare_predictor(c: dict, warn, cuda_available: bool | None = None) -> Prepared:
     """The predictor node's start-up from its parameter dict ``c`` (nodes/predictor_params.py): checks the
     choices, loads the model (``ModelLoadError``, one line), builds the Predictor on its device and engine and
@@ -220,6 +230,9 @@ def prepare_predictor(c: dict, warn, cuda_available: bool | None = None) -> Prep
     with warnings.catch_warnings():   # torch's unpickler warns about some corrupt files: the error says it
         warnings.simplefilter("ignore")
         model, card = load_model(path, expected_type=c["model_type"])
+    note_ps = pose_source_mismatch(card, c.get("pose_source", "odometry"), path)
+    if note_ps:
+        warn(note_ps)
     trained = getattr(model.cfg, "history", c["history"])
     if trained != c["history"]:
         warn(f"parameter history={c['history']} but {path} was trained with history={trained}")
