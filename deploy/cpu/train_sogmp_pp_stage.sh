@@ -20,12 +20,16 @@
 #         bash deploy/cpu/train_sogmp_pp_stage.sh                                            (session 21)
 #     D=/work/data OUT=/work/ckpt/s22g STEPS=1200 LIMIT=3700 LR=1e-4 SEED=221 FT_STEPS=0 SSIM=100 SKID=1 PREC=fp32 \
 #         bash deploy/cpu/train_sogmp_pp_stage.sh                                            (session 22)
+#     D=/work/data OUT=/work/ckpt/s23g STEPS=800 LIMIT=2700 LR=6e-5 SEED=231 FT_STEPS=0 SSIM=100 SKID=2 PREC=fp32 \
+#         bash deploy/cpu/train_sogmp_pp_stage.sh                                            (session 23)
 # The fine-tune is session 20's recipe (mines_exp2 at twice the simulated set's weight, --ssim-weight 100); sessions
 # 12-13 ran it with equal weights and no SSIM term.
 # SSIM=W adds the SSIM term to the generic stage's loss (sogmp train --ssim-weight W; default 0: the paper's loss).
 # GAP=W counts the BCE of the targets' gap cells 1 + W times in the generic stage (sogmp train --gap-weight W; default 0).
 # ROLL=K trains K-step rollouts (sogmp train --rollout-steps K; default 1, the paper's one-step training).
-# SKID=1 adds the session-22 skid-rover sets (office_skid, lobby_skid: poor wheel odometry) to the mix.
+# SKID=1 adds the session-22 skid-rover sets (office_skid, lobby_skid: poor wheel odometry) to the mix; SKID=2 adds
+# them with their poses corrected by scan matching (office_skid_sm, lobby_skid_sm, made by
+# docs/experiments/rematch_dataset.py: for a model run with pose_source scan-match, session 23).
 # WIDE=1 adds the session-17 sensors (sick-tim571, ydlidar-x4) in the office and lobby worlds to the mix.
 # FT_STEPS=0 skips the fine-tune and its replay. PREC (default auto) is --precision of both stages: auto trains in
 # bf16 only on a CPU that runs it natively (AMX / AVX-512 BF16), else fp32 (session 14: bf16 on an AVX2-only CPU is
@@ -38,6 +42,8 @@ STEPS=${STEPS:-5500}; LIMIT=${LIMIT:-6300}; FT_STEPS=${FT_STEPS:-500}; FT_LIMIT=
 # Peak learning rate and seeds of the generic stage and the fine-tune (session 12: 3e-4, 23, 24).
 LR=${LR:-3e-4}; SEED=${SEED:-23}; FT_SEED=${FT_SEED:-24}; PREC=${PREC:-auto}; WIDE=${WIDE:-0}; ROLL=${ROLL:-1}
 SSIM=${SSIM:-0}; GAP=${GAP:-0}; SKID=${SKID:-0}
+# pose sources of the mines_exp1 replays (session 23: both, for a model meant to run with pose_source scan-match)
+REPLAY_POSES=${REPLAY_POSES:-$([ "$SKID" = 2 ] && echo "odometry scan-match" || echo odometry)}
 mkdir -p "$OUT"
 SOGMP="python -m sogmp_ros.cli.main"
 export PYTHONUNBUFFERED=1
@@ -52,9 +58,16 @@ if [ "$WIDE" = 1 ]; then
     for name in office_wide lobby_wide; do [ -d $D/$name ] || sim_dataset $name $D/$name 2; done
     MIX="--data $D/office_wide --weight 1.5 --data $D/lobby_wide --weight 0.75"
 fi
-if [ "$SKID" = 1 ]; then
+if [ "$SKID" = 1 ] || [ "$SKID" = 2 ]; then
     for name in office_skid lobby_skid; do [ -d $D/$name ] || sim_dataset $name $D/$name 2; done
-    MIX="$MIX --data $D/office_skid --weight 1.5 --data $D/lobby_skid --weight 0.5"
+    SFX=""
+    if [ "$SKID" = 2 ]; then
+        SFX=_sm
+        for name in office_skid lobby_skid; do
+            [ -d $D/${name}_sm ] || python docs/experiments/rematch_dataset.py $D/$name $D/${name}_sm
+        done
+    fi
+    MIX="$MIX --data $D/office_skid$SFX --weight 1.5 --data $D/lobby_skid$SFX --weight 0.5"
 fi
 
 log "generic stage: $STEPS steps, limit $LIMIT s"
@@ -74,9 +87,12 @@ MODELS="$MODELS $OUT/sogmp_pp_mines.pt"
 fi
 
 for m in $MODELS; do
-    $SOGMP replay data/real/mines_exp1.bag --scan-topic /scan --odom-topic /odom --model $m --samples 8 --horizon 6 \
-        --every 10 --seed 0 --no-progress --out $OUT/replay_mines1_$(basename $m .pt) > $OUT/replay.log 2>&1
-    log "replay $m rc $?"
+    for ps in $REPLAY_POSES; do
+        SUF=$([ "$ps" = odometry ] || echo _sm)
+        $SOGMP replay data/real/mines_exp1.bag --scan-topic /scan --odom-topic /odom --model $m --samples 8 --horizon 6 \
+            --every 10 --seed 0 --pose-source $ps --no-progress --out $OUT/replay_mines1_$(basename $m .pt)$SUF > $OUT/replay.log 2>&1
+        log "replay $m ($ps) rc $?"
+    done
 done
 $SOGMP eval --data $D/lobby --split test --model $OUT/sogmp_pp.pt last-frame --horizons 10 --samples 32 --max-windows 48 \
     --out $OUT/lobby48 > $OUT/eval_lobby.log 2>&1
