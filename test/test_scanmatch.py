@@ -137,6 +137,14 @@ def test_frame_buffer_windows_carry_the_matched_poses_and_restart_their_chain():
     again = FrameBuffer(history=10, pose_source="scan-match")
     feed_buffer(again, truth, odo, rs)
     np.testing.assert_array_equal(again.window().poses, wm.poses)
+    # the corrected chain has drifted from the odometry frame; a pose in it maps back through the newest frame
+    np.testing.assert_allclose(wm.odom_poses, odo[-10:], atol=1e-9)
+    np.testing.assert_array_equal(wp.odom_poses, wp.poses)
+    assert np.abs(wm.poses[-1] - odo[-1]).max() > 0.05
+    np.testing.assert_allclose(wm.to_odometry_frame(wm.poses[-1]), odo[-1], atol=1e-9)
+    ahead = _compose(wm.poses[-1], np.array([0.3, 0.1, 0.2]))             # e.g. the predicted reference
+    np.testing.assert_allclose(wm.to_odometry_frame(ahead), _compose(odo[-1], np.array([0.3, 0.1, 0.2])), atol=1e-9)
+    np.testing.assert_array_equal(wp.to_odometry_frame(ahead), ahead)
     # a bag that loops: the buffer restarts, and so does the chain, from the odometry pose of its first frame,
     # so the same messages again give the same window as a fresh buffer
     feed_buffer(matched, truth, odo, rs, t0=50.0)
@@ -192,6 +200,19 @@ def test_extract_and_replay_take_the_pose_source(tmp_path, capsys):
     m = json.loads((out / "metrics.json").read_text())
     assert m["odometry"]["pose_source"] == "scan-match" and m["odometry"]["scan_match"]["matched"] == 23
     assert m["predictions"] == 24 - 9
+    # the published grids sit at the odometry-frame pose of the prediction frame (the planner's frame), not the
+    # corrected chain's: eq. 10 over the horizon (2 steps) with the twist (0.5 m/s, 1.2 rad/s) from the newest odometry pose
+    from test_replay import read_grids
+
+    from sogmp_ros.core.occgrid import grid_origin
+    from sogmp_ros.core.transforms import quaternion_to_yaw
+    last = read_grids(out / "predictions")[-1]
+    o = last.info.origin
+    ref = np.array([odo[-1][0] + 0.1 * np.cos(odo[-1][2]), odo[-1][1] + 0.1 * np.sin(odo[-1][2]), odo[-1][2] + 0.24])
+    want = grid_origin(ref)
+    yaw = quaternion_to_yaw(o.orientation.x, o.orientation.y, o.orientation.z, o.orientation.w)
+    np.testing.assert_allclose((o.position.x, o.position.y), want[:2], atol=1e-4)
+    assert abs((yaw - want[2] + np.pi) % (2 * np.pi) - np.pi) < 1e-4
 
 
 def test_a_model_trained_on_scan_matched_poses_warns_when_run_on_raw_odometry(tmp_path, capsys):

@@ -129,13 +129,25 @@ class _WindowFields(NamedTuple):
 class Window(_WindowFields):
     """The model input of the newest ``history`` frames, oldest first. Unpacks as the 5-tuple
     ``(ranges, poses, velocities, stamps, layout)``; ``stamps_ns`` (int64 [T], the exact stamps
-    given to ``add_scan``, else round(stamp * 1e9)) is an attribute, for seeded sampling."""
+    given to ``add_scan``, else round(stamp * 1e9)) is an attribute, for seeded sampling, and so is
+    ``odom_poses`` (float64 [T, 3], the odometry's own poses: ``poses`` unless scan matching corrected them)."""
 
-    def __new__(cls, ranges, poses, velocities, stamps, layout, stamps_ns=None):
+    def __new__(cls, ranges, poses, velocities, stamps, layout, stamps_ns=None, odom_poses=None):
         self = super().__new__(cls, ranges, poses, velocities, stamps, layout)
         self.stamps_ns = (np.rint(np.asarray(stamps) * 1e9).astype(np.int64) if stamps_ns is None
                           else np.asarray(stamps_ns, dtype=np.int64))
+        self.odom_poses = np.asarray(poses if odom_poses is None else odom_poses, dtype=np.float64)
         return self
+
+    def to_odometry_frame(self, pose) -> np.ndarray:
+        """A pose [3] in the frame of ``poses`` (e.g. ``Observation.reference``) -> the odometry frame, where
+        published grids and the planner live: through the newest frame, whose pose is known in both. The
+        identity unless scan matching corrected the poses (core/scanmatch.py: the corrected chain drifts)."""
+        from .scanmatch import _compose, _relative
+        pose = np.asarray(pose, dtype=np.float64)
+        if np.array_equal(self.odom_poses[-1], np.asarray(self.poses[-1], dtype=np.float64)):
+            return pose
+        return _compose(self.odom_poses[-1], _relative(np.asarray(self.poses[-1], dtype=np.float64), pose))
 
 
 @dataclass
@@ -152,6 +164,7 @@ class _Frame:
     ranges: np.ndarray   # float32 [N]
     pose: np.ndarray     # float64 [3]
     twist: np.ndarray    # float64 [2]
+    odom_pose: np.ndarray | None = None   # float64 [3] the odometry's, where scan matching corrected ``pose``
 
 
 def stamp_to_ns(stamp) -> int:
@@ -322,7 +335,8 @@ class FrameBuffer:
         f = list(self._frames)
         return Window(ranges=np.stack([x.ranges for x in f]), poses=np.stack([x.pose for x in f]),
                       velocities=np.stack([x.twist for x in f]), stamps=np.array([x.stamp for x in f]),
-                      layout=self._layout, stamps_ns=np.array([x.stamp_ns for x in f], dtype=np.int64))
+                      layout=self._layout, stamps_ns=np.array([x.stamp_ns for x in f], dtype=np.int64),
+                      odom_poses=np.stack([x.pose if x.odom_pose is None else x.odom_pose for x in f]))
 
     def last_frames(self, k: int) -> Window | None:
         """The newest ``k`` frames (``k <= len(self)``; e.g. the frames one call accepted), full or not."""
@@ -331,7 +345,8 @@ class FrameBuffer:
         f = list(self._frames)[-k:]
         return Window(ranges=np.stack([x.ranges for x in f]), poses=np.stack([x.pose for x in f]),
                       velocities=np.stack([x.twist for x in f]), stamps=np.array([x.stamp for x in f]),
-                      layout=self._layout, stamps_ns=np.array([x.stamp_ns for x in f], dtype=np.int64))
+                      layout=self._layout, stamps_ns=np.array([x.stamp_ns for x in f], dtype=np.int64),
+                      odom_poses=np.stack([x.pose if x.odom_pose is None else x.odom_pose for x in f]))
 
     # ------------------------------------------------------------------ input
     def _out_of_order(self, up: Update, source: str, stamp: float, newest: float | None) -> bool:
@@ -499,11 +514,12 @@ class FrameBuffer:
                        f"scan at t={scan.stamp:.3f} s is {scan.stamp - self._frames[-1].stamp:.3f} s after the "
                        f"previous frame (> max_frame_gap {self.max_frame_gap:.3f} s): buffer restarted")
             self._frames.clear()
+        odom_pose = None
         if self._scan_odometry is not None:
             if not self._frames:                                 # a (re)started buffer: a new chain of corrections
                 self._scan_odometry.reset()
-            pose = self._scan_odometry.update(scan.ranges, self._layout, pose).pose
-        self._frames.append(_Frame(scan.stamp, scan.stamp_ns, scan.ranges, pose, twist))
+            odom_pose, pose = pose, self._scan_odometry.update(scan.ranges, self._layout, pose).pose
+        self._frames.append(_Frame(scan.stamp, scan.stamp_ns, scan.ranges, pose, twist, odom_pose))
         self.frames_accepted += 1
         self._note(up, "accepted", "scan", scan.stamp,
                    f"scan at t={scan.stamp:.3f} s paired with odometry ({how}); {len(self._frames)}/{self.history} frames")

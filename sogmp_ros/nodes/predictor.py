@@ -185,7 +185,7 @@ class PredictorNode(_Node):
                                       torch.from_numpy(w.velocities)[None], horizon=c["horizon"],
                                       num_samples=c["num_samples"], generator=gen, return_steps=bool(self.pub_steps))
         obs = pred.observation
-        ref = obs.reference[0].double().cpu().numpy()
+        ref = w.to_odometry_frame(obs.reference[0].double().cpu().numpy())   # published in the odometry frame
         stamp_ns = int(w.stamps_ns[-1])
 
         def send(pub, values, encoding="probability", at_ns=None):   # every grid: the same stamp, frame and origin

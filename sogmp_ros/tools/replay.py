@@ -59,6 +59,7 @@ class Frame:
     velocity: np.ndarray
     layout: object
     epoch: int
+    odom_pose: np.ndarray = None    # [3] the odometry's pose (differs from ``pose`` with scan matching)
 
 
 @dataclass
@@ -172,14 +173,15 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
         new = buf.last_frames(k)
         for j in range(k):
             frames.append(Frame(float(new.stamps[j]), int(new.stamps_ns[j]), new.ranges[j], new.poses[j],
-                                new.velocities[j], new.layout, epoch))
+                                new.velocities[j], new.layout, epoch, new.odom_poses[j]))
             run = frames[-H:]
             if len(run) == H and run[0].epoch == epoch:
                 full += 1
                 if (full - 1) % every == 0:
                     predict(Window(np.stack([f.ranges for f in run]), np.stack([f.pose for f in run]),
                                    np.stack([f.velocity for f in run]), np.array([f.stamp for f in run]),
-                                   run[-1].layout, np.array([f.stamp_ns for f in run], dtype=np.int64)))
+                                   run[-1].layout, np.array([f.stamp_ns for f in run], dtype=np.int64),
+                                   np.stack([f.odom_pose for f in run])))
 
     def predict(w):
         gen = seeded_generator(seed, int(w.stamps_ns[-1]))
@@ -190,14 +192,15 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
             obs = Observation(grids=obs.grids, local_map=None, reference=obs.reference)
         means, stds = predictor.rollout_stats(obs, horizon, samples, generator=gen, return_steps=True)  # [1, n, X, Y]
         mean_n, std_n = means[0, -1], stds[0, -1]
-        ref = obs.reference[0].double().cpu().numpy()
+        ref = obs.reference[0].double().cpu().numpy()          # the frames' chain: targets are placed in it
+        pub = w.to_odometry_frame(ref)                          # the odometry frame: what is published
         stamp_ns = int(w.stamps_ns[-1])
-        writer.write("prediction/mean", mean_n, ref, "probability", odom_frame, stamp_ns, grid)
-        writer.write("prediction/std", std_n, ref, "std", odom_frame, stamp_ns, grid)
+        writer.write("prediction/mean", mean_n, pub, "probability", odom_frame, stamp_ns, grid)
+        writer.write("prediction/std", std_n, pub, "std", odom_frame, stamp_ns, grid)
         if debug_topics:
-            writer.write("prediction/input", obs.grids[0, -1], ref, "probability", odom_frame, stamp_ns, grid)
+            writer.write("prediction/input", obs.grids[0, -1], pub, "probability", odom_frame, stamp_ns, grid)
             if predictor.use_map:
-                writer.write("prediction/local_map", obs.local_map[0], ref, "probability", odom_frame, stamp_ns, grid)
+                writer.write("prediction/local_map", obs.local_map[0], pub, "probability", odom_frame, stamp_ns, grid)
         records.append(Record(len(frames) - 1, stamp_ns, ref, means[0].half().cpu().numpy(),
                               std_n.half().cpu().numpy(), obs.grids[0, -1].half().cpu().numpy(),
                               m_all[0].half().cpu().numpy()))
