@@ -191,6 +191,15 @@ def test_extract_and_replay_take_the_pose_source(tmp_path, capsys):
     _, th_p = increment_errors(plain.poses.astype(np.float64), truth)
     _, th_m = increment_errors(matched.poses.astype(np.float64), truth)
     assert np.rad2deg(th_p).min() > 2.0 and np.rad2deg(th_m).max() < 0.4
+    # a model trained on the scan-matched frames says so in its card (the node and replay check it)
+    from sogmp_ros.core.models import load_model
+    for src in ("odometry", "scan-match"):
+        assert sogmp(["train", "--data", str(tmp_path / src), "--model", "sogmp", "--out", str(tmp_path / f"{src}.ckpt"),
+                      "--steps", "1", "--batch-size", "1", "--device", "cpu", "--precision", "fp32", "--val-every", "0",
+                      "--no-progress", "--export", str(tmp_path / f"{src}.pt")]) == 0
+        card = load_model(tmp_path / f"{src}.pt")[1]
+        assert card["training"]["data"][0]["pose_source"] == src
+        assert card.get("pose_source") == (None if src == "odometry" else "scan-match")
     torch.manual_seed(0)
     model = save_model(tmp_path / "m.pt", SOGMP(ModelConfig(model_type="sogmp")), {})
     out = tmp_path / "replay"

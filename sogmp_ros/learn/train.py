@@ -94,7 +94,10 @@ def describe_source(path, d, split: str | None) -> dict:
     """What a model card says of one training dataset: where it came from, not just its path."""
     scen = d.meta.get("scenario")
     eps = d.split_episodes(split) if split else sorted(set(np.unique(d.episodes).tolist()))
-    return {"path": str(path), "source": d.meta.get("source"),
+    src = d.meta.get("source")
+    # poses corrected by scan matching: by `sogmp extract --pose-source` (source) or docs/experiments/rematch_dataset.py
+    poses = d.meta.get("pose_source") or (src.get("pose_source") if isinstance(src, dict) else None) or "odometry"
+    return {"path": str(path), "source": src, "pose_source": poses,
             "scenario": scen.get("name") if isinstance(scen, dict) else scen, "seed": d.meta.get("seed"),
             "frames": int(len(d.episodes)), "split": split or "all", "episodes": len(eps),
             "split_frames": int(np.isin(d.episodes, eps).sum())}
@@ -550,6 +553,9 @@ class Trainer:
                          **({"rollout_steps": self.cfg.rollout_steps} if self.cfg.rollout_steps > 1 else {}),
                          "precision": self.cfg.precision, "seed": self.cfg.seed,
                          **({"stopped_early": self.stopped_early} if self.stopped_early else {})},
+            # the node and replay warn when run with other poses than these (core/runtime.pose_source_mismatch)
+            **({"pose_source": "scan-match"} if any(s.get("pose_source") == "scan-match" for s in self.train.sources)
+               else {}),
             **({"init": {"path": str(self.cfg.init), "training": self.init_card.get("training"),
                          "best_validation_loss": self.init_card.get("best_validation_loss")}}
                if self.init_card is not None else {}),
