@@ -65,6 +65,19 @@ def test_scan_matching_removes_a_slipping_odometrys_heading_error():
     assert abs(np.rad2deg(_relative(fixed[0], fixed[-1])[2] - _relative(truth[0], truth[-1])[2])) < 2.0
 
 
+def test_the_callers_pose_array_may_be_overwritten_in_place():
+    """Correcting a pose array in place (P[k] = update(..., P[k]).pose) must give what fresh arrays give."""
+    truth = arc(10)
+    odo = slipping_odometry(truth)
+    rs = scans(truth, ROOM)
+    fresh = ScanOdometry()
+    want = np.array([fresh.update(r, LAYOUT, p.copy()).pose for r, p in zip(rs, odo)])
+    P, so = odo.copy(), ScanOdometry()
+    for k in range(len(P)):
+        P[k] = so.update(rs[k], LAYOUT, P[k]).pose
+    np.testing.assert_array_equal(P, want)
+
+
 def test_good_odometry_is_left_as_it_is():
     truth = arc(12)
     so = ScanOdometry()

@@ -190,7 +190,7 @@ class ScanOdometry:
     def update(self, ranges, layout: ScanLayout, odom_pose) -> Match:
         """One frame, oldest first: its ranges [N], beam layout and odometry pose [x, y, theta] -> :class:`Match`."""
         cfg = self.cfg
-        raw = np.asarray(odom_pose, dtype=np.float64).reshape(3)
+        raw = np.array(odom_pose, dtype=np.float64).reshape(3)          # a copy: the caller may reuse its array
         reach = min(cfg.max_range, layout.range_max)
         pts = robot_points(ranges, layout, reach)
         near = pts[np.hypot(pts[:, 0] - layout.mount.x, pts[:, 1] - layout.mount.y) <= reach - cfg.score_margin]
