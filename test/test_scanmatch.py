@@ -168,8 +168,10 @@ def test_frame_buffer_windows_carry_the_matched_poses_and_restart_their_chain():
 def test_bad_pose_source_and_config_are_refused():
     with pytest.raises(ValueError, match="pose_source must be one of odometry, scan-match"):
         FrameBuffer(pose_source="icp")
-    with pytest.raises(ValueError, match="max_range"):
+    with pytest.raises(ValueError, match="max_range must be a positive number"):
         MatchConfig(max_range=0.0)
+    with pytest.raises(ValueError, match="score_margin must be in"):
+        MatchConfig(score_margin=7.0)
 
 
 def room_bag(path, n=24):

@@ -69,13 +69,13 @@ class MatchConfig:
     def __post_init__(self):
         if min(self.submap_frames, self.points, self.min_points, self.coarse_rounds) < 1:
             raise ValueError("submap_frames, points, min_points and coarse_rounds must be >= 1")
-        if not 0 <= self.score_margin < self.max_range:
-            raise ValueError(f"scan matching score_margin must be in [0, max_range), got {self.score_margin}")
         for name in ("max_range", "resolution", "truncate", "coarse_theta_deg", "coarse_theta_step_deg",
-                     "coarse_xy", "coarse_xy_step", "fine_theta_step_deg", "fine_xy_step"):
+                     "coarse_xy", "coarse_xy_step", "fine_theta_step_deg", "fine_xy_step", "join_gap"):
             v = getattr(self, name)
             if not (v > 0 and math.isfinite(v)):
                 raise ValueError(f"scan matching {name} must be a positive number, got {v}")
+        if not 0 <= self.score_margin < self.max_range:
+            raise ValueError(f"scan matching score_margin must be in [0, max_range), got {self.score_margin}")
 
 
 def _compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
