@@ -20,7 +20,7 @@
 #         bash deploy/cpu/train_sogmp_pp_stage.sh                                            (session 21)
 #     D=/work/data OUT=/work/ckpt/s22g STEPS=1200 LIMIT=3700 LR=1e-4 SEED=221 FT_STEPS=0 SSIM=100 SKID=1 PREC=fp32 \
 #         bash deploy/cpu/train_sogmp_pp_stage.sh                                            (session 22)
-#     D=/work/data OUT=/work/ckpt/s23g STEPS=800 LIMIT=2700 LR=6e-5 SEED=231 FT_STEPS=0 SSIM=100 SKID=2 PREC=fp32 \
+#     D=/work/data OUT=/work/ckpt/s23g STEPS=600 LIMIT=2400 LR=6e-5 SEED=231 FT_STEPS=0 SSIM=100 SKID=2 PREC=fp32 \
 #         bash deploy/cpu/train_sogmp_pp_stage.sh                                            (session 23)
 # The fine-tune is session 20's recipe (mines_exp2 at twice the simulated set's weight, --ssim-weight 100); sessions
 # 12-13 ran it with equal weights and no SSIM term.

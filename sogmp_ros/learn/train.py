@@ -90,6 +90,13 @@ class TrainConfig:
     rollout_steps: int = 1                       # SOGMP: > 1 trains K-step rollouts (module docstring)
 
 
+def _bag_pose_source(sources: list[dict]) -> str | None:
+    """The one pose source of the training sets extracted from bags, or None (none, or mixed)."""
+    bags = {s["pose_source"] for s in sources if isinstance(s.get("source"), dict)
+            and s["source"].get("tool") == "sogmp extract"}
+    return bags.pop() if len(bags) == 1 else None
+
+
 def describe_source(path, d, split: str | None) -> dict:
     """What a model card says of one training dataset: where it came from, not just its path."""
     scen = d.meta.get("scenario")
@@ -553,9 +560,10 @@ class Trainer:
                          **({"rollout_steps": self.cfg.rollout_steps} if self.cfg.rollout_steps > 1 else {}),
                          "precision": self.cfg.precision, "seed": self.cfg.seed,
                          **({"stopped_early": self.stopped_early} if self.stopped_early else {})},
-            # the node and replay warn when run with other poses than these (core/runtime.pose_source_mismatch)
-            **({"pose_source": "scan-match"} if any(s.get("pose_source") == "scan-match" for s in self.train.sources)
-               else {}),
+            # a model trained on recorded bags learns their poses: when all of those were scan-matched, the node and
+            # replay warn if it runs on raw odometry (core/runtime.pose_source_mismatch). Simulated sets (clean, or
+            # slipping and rematched) are listed per set only: a generic model runs either way.
+            **({"pose_source": "scan-match"} if _bag_pose_source(self.train.sources) == "scan-match" else {}),
             **({"init": {"path": str(self.cfg.init), "training": self.init_card.get("training"),
                          "best_validation_loss": self.init_card.get("best_validation_loss")}}
                if self.init_card is not None else {}),
