@@ -330,13 +330,7 @@ class FrameBuffer:
 
     def window(self) -> Window | None:
         """The newest ``history`` frames, or None while the buffer is not full."""
-        if not self.ready:
-            return None
-        f = list(self._frames)
-        return Window(ranges=np.stack([x.ranges for x in f]), poses=np.stack([x.pose for x in f]),
-                      velocities=np.stack([x.twist for x in f]), stamps=np.array([x.stamp for x in f]),
-                      layout=self._layout, stamps_ns=np.array([x.stamp_ns for x in f], dtype=np.int64),
-                      odom_poses=np.stack([x.pose if x.odom_pose is None else x.odom_pose for x in f]))
+        return self.last_frames(self.history) if self.ready else None
 
     def last_frames(self, k: int) -> Window | None:
         """The newest ``k`` frames (``k <= len(self)``; e.g. the frames one call accepted), full or not."""
