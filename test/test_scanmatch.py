@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from sogmp_ros.core.scan import ScanLayout, SensorMount
-from sogmp_ros.core.scanmatch import MatchConfig, ScanOdometry, _compose, _relative
+from sogmp_ros.core.scanmatch import MatchConfig, ScanOdometry
+from sogmp_ros.core.se2 import compose, relative
 from sogmp_ros.core.stream import FrameBuffer
 from sogmp_ros.sim.lidar import LidarConfig, scan
 from sogmp_ros.sim.world import polygon_edges, rectangle, square
@@ -24,7 +25,7 @@ def arc(n, v=0.5, w=0.8, dt=0.1, start=(0.0, 0.0, 0.3)):
     p, out = np.array(start, dtype=np.float64), []
     for _ in range(n):
         out.append(p.copy())
-        p = _compose(p, np.array([v * dt, 0.0, w * dt]))
+        p = compose(p, np.array([v * dt, 0.0, w * dt]))
     return np.array(out)
 
 
@@ -33,8 +34,8 @@ def slipping_odometry(truth, yaw_scale=1.5, v_scale=1.1):
     and a wheel-radius error): 0.8 rad/s reads as 1.2, 2.3 degrees too much per frame."""
     odo = [truth[0].copy()]
     for a, b in zip(truth[:-1], truth[1:]):
-        d = _relative(a, b)
-        odo.append(_compose(odo[-1], np.array([d[0] * v_scale, d[1] * v_scale, d[2] * yaw_scale])))
+        d = relative(a, b)
+        odo.append(compose(odo[-1], np.array([d[0] * v_scale, d[1] * v_scale, d[2] * yaw_scale])))
     return np.array(odo)
 
 
@@ -45,7 +46,7 @@ def scans(truth, world, seed=0):
 
 def increment_errors(poses, truth):
     """Per-frame error of the relative pose between consecutive frames: (|dxy| m, |dtheta| rad) arrays."""
-    e = np.array([_relative(_relative(a, b), _relative(c, d)) for a, b, c, d in
+    e = np.array([relative(relative(a, b), relative(c, d)) for a, b, c, d in
                   zip(truth[:-1], truth[1:], poses[:-1], poses[1:])])
     return np.hypot(e[:, 0], e[:, 1]), np.abs(e[:, 2])
 
@@ -62,7 +63,7 @@ def test_scan_matching_removes_a_slipping_odometrys_heading_error():
     assert fxy.max() < 0.015 and oxy.min() > 0.004
     assert so.counts["matched"] == 24 and so.counts["first"] == 1
     # over the window the heading no longer drifts: 24 frames of 2.3 degrees would be 55 degrees
-    assert abs(np.rad2deg(_relative(fixed[0], fixed[-1])[2] - _relative(truth[0], truth[-1])[2])) < 2.0
+    assert abs(np.rad2deg(relative(fixed[0], fixed[-1])[2] - relative(truth[0], truth[-1])[2])) < 2.0
 
 
 def test_the_callers_pose_array_may_be_overwritten_in_place():
@@ -155,8 +156,8 @@ def test_frame_buffer_windows_carry_the_matched_poses_and_restart_their_chain():
     np.testing.assert_array_equal(wp.odom_poses, wp.poses)
     assert np.abs(wm.poses[-1] - odo[-1]).max() > 0.05
     np.testing.assert_allclose(wm.to_odometry_frame(wm.poses[-1]), odo[-1], atol=1e-9)
-    ahead = _compose(wm.poses[-1], np.array([0.3, 0.1, 0.2]))             # e.g. the predicted reference
-    np.testing.assert_allclose(wm.to_odometry_frame(ahead), _compose(odo[-1], np.array([0.3, 0.1, 0.2])), atol=1e-9)
+    ahead = compose(wm.poses[-1], np.array([0.3, 0.1, 0.2]))             # e.g. the predicted reference
+    np.testing.assert_allclose(wm.to_odometry_frame(ahead), compose(odo[-1], np.array([0.3, 0.1, 0.2])), atol=1e-9)
     np.testing.assert_array_equal(wp.to_odometry_frame(ahead), ahead)
     # a bag that loops: the buffer restarts, and so does the chain, from the odometry pose of its first frame,
     # so the same messages again give the same window as a fresh buffer

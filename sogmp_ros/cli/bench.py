@@ -223,7 +223,8 @@ def bench_scanmatch(repeats: int, frames: int = 30) -> dict:
     import numpy as np
 
     from ..core.scan import ScanLayout
-    from ..core.scanmatch import ScanOdometry, _compose
+    from ..core.scanmatch import ScanOdometry
+    from ..core.se2 import compose
     from ..sim.lidar import scan
     from ..sim.profiles import sensor
     from ..sim.world import make_scenario
@@ -232,7 +233,7 @@ def bench_scanmatch(repeats: int, frames: int = 30) -> dict:
     start = np.array([*world.sample_free(np.random.default_rng(0), 1, 1.0)[0], 0.3])
     poses = [start]
     for _ in range(frames - 1):
-        poses.append(_compose(poses[-1], np.array([0.05, 0.0, 0.08])))
+        poses.append(compose(poses[-1], np.array([0.05, 0.0, 0.08])))
     res = {}
     for name in ("hokuyo-urg-04lx", "hokuyo-utm-30lx", "velodyne-vlp16-2d"):
         lidar = sensor(name)

@@ -42,6 +42,7 @@ import numpy as np
 from scipy.ndimage import distance_transform_edt
 
 from .scan import ScanLayout
+from .se2 import compose, relative, to_frame
 
 POSE_SOURCES = ("odometry", "scan-match")
 
@@ -76,28 +77,6 @@ class MatchConfig:
                 raise ValueError(f"scan matching {name} must be a positive number, got {v}")
         if not 0 <= self.score_margin < self.max_range:
             raise ValueError(f"scan matching score_margin must be in [0, max_range), got {self.score_margin}")
-
-
-def _compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """SE(2) a (+) b: pose b given in a's frame -> the parent frame."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    th = (a[2] + b[2] + math.pi) % (2.0 * math.pi) - math.pi
-    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], th])
-
-
-def _relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a^-1 (+) b: pose b in a's frame."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    th = (b[2] - a[2] + math.pi) % (2.0 * math.pi) - math.pi
-    return np.array([c * dx + s * dy, -s * dx + c * dy, th])
-
-
-def _to_frame(pose: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Points p [K, 2] in the parent frame -> the frame of ``pose``."""
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    dx, dy = p[:, 0] - pose[0], p[:, 1] - pose[1]
-    return np.stack([c * dx + s * dy, -s * dx + c * dy], 1)
 
 
 def _from_frame(pose: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -197,10 +176,10 @@ class ScanOdometry:
         if self._pose is None:
             guess, result = raw.copy(), ("first", np.zeros(3), math.nan, math.nan)
         else:
-            guess = _compose(self._pose, _relative(self._raw, raw))
+            guess = compose(self._pose, relative(self._raw, raw))
             result = self._match(guess, near)
         status, corr, before, after = result
-        pose = _compose(guess, np.array([corr[0], corr[1], corr[2]])) if status == "matched" else guess
+        pose = compose(guess, np.array([corr[0], corr[1], corr[2]])) if status == "matched" else guess
         self.counts[status] += 1
         self._raw, self._pose = raw, pose
         if len(pts):
@@ -213,7 +192,7 @@ class ScanOdometry:
         ref = np.concatenate(list(self._submap)) if self._submap else np.zeros((0, 2))
         if len(pts) < cfg.min_points or len(ref) < cfg.min_points:
             return "few_points", np.zeros(3), math.nan, math.nan
-        field = DistanceField(_to_frame(guess, ref), cfg.max_range + cfg.coarse_xy + cfg.truncate,
+        field = DistanceField(to_frame(guess, ref), cfg.max_range + cfg.coarse_xy + cfg.truncate,
                               cfg.resolution, cfg.truncate)
         q = pts[_even(len(pts), cfg.points)]
         th, xy = self._coarse_th, self._coarse_xy

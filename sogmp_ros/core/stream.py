@@ -74,6 +74,7 @@ import numpy as np
 
 from .scan import ScanLayout
 from .scanmatch import POSE_SOURCES, MatchConfig, ScanOdometry
+from .se2 import compose, extrapolate, relative, wrap
 
 # Notice codes. Informational: the normal flow of a stream.
 INFO_CODES = ("accepted", "waiting", "decimated")
@@ -143,11 +144,10 @@ class Window(_WindowFields):
         """A pose [3] in the frame of ``poses`` (e.g. ``Observation.reference``) -> the odometry frame, where
         published grids and the planner live: through the newest frame, whose pose is known in both. The
         identity unless scan matching corrected the poses (core/scanmatch.py: the corrected chain drifts)."""
-        from .scanmatch import _compose, _relative
         pose = np.asarray(pose, dtype=np.float64)
         if np.array_equal(self.odom_poses[-1], np.asarray(self.poses[-1], dtype=np.float64)):
             return pose
-        return _compose(self.odom_poses[-1], _relative(np.asarray(self.poses[-1], dtype=np.float64), pose))
+        return compose(self.odom_poses[-1], relative(np.asarray(self.poses[-1], dtype=np.float64), pose))
 
 
 @dataclass
@@ -172,18 +172,6 @@ def stamp_to_ns(stamp) -> int:
     and extract all take a message's stamp in seconds as ``stamp_to_ns(stamp) * 1e-9``, so they feed
     :class:`FrameBuffer` the same floats to the last bit."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
-def _wrap(a):
-    """Wrap angle(s) to [-pi, pi)."""
-    return (np.asarray(a, dtype=np.float64) + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def _extrapolate(pose: np.ndarray, twist: np.ndarray, delta: float) -> np.ndarray:
-    """Eq. 10 over ``delta`` seconds (negative: backwards): constant v, w from ``pose``."""
-    v, w = twist
-    return np.array([pose[0] + v * math.cos(pose[2]) * delta, pose[1] + v * math.sin(pose[2]) * delta,
-                     float(_wrap(pose[2] + w * delta))])
 
 
 class PoseVelocity:
@@ -212,7 +200,7 @@ class PoseVelocity:
         span = stamp - t0
         if not 0.0 < span <= self.max_gap:
             return None
-        dth = float(_wrap(pose[2] - p0[2]))
+        dth = float(wrap(pose[2] - p0[2]))
         th = p0[2] + 0.5 * dth
         v = ((pose[0] - p0[0]) * math.cos(th) + (pose[1] - p0[1]) * math.sin(th)) / span
         return v, dth / span
@@ -381,7 +369,7 @@ class FrameBuffer:
         v_odom = math.cos(pose[2]) * vx + math.sin(pose[2]) * vy   # odometry-frame velocity -> forward speed
         v, v_other = (v_odom, vx) if self.twist_in_odom_frame else (vx, v_odom)
         pose = pose.copy()
-        pose[2] = float(_wrap(pose[2]))
+        pose[2] = float(wrap(pose[2]))
         from_poses = self._pose_velocity.update(stamp, pose)
         if self.velocity_source == "poses":
             v, w = from_poses if from_poses is not None else (0.0, 0.0)
@@ -535,7 +523,7 @@ class FrameBuffer:
             a = (t - t0) / (t1 - t0)
             p0, p1 = self._odom_pose[k - 1], self._odom_pose[k]
             pose = np.array([p0[0] + a * (p1[0] - p0[0]), p0[1] + a * (p1[1] - p0[1]),
-                             float(_wrap(p0[2] + a * _wrap(p1[2] - p0[2])))])
+                             float(wrap(p0[2] + a * wrap(p1[2] - p0[2])))])
             twist = self._odom_twist[k - 1] + a * (self._odom_twist[k] - self._odom_twist[k - 1])
             return pose, twist, "interpolated", None
         if k == 0:                                               # every sample is after the scan
@@ -545,7 +533,7 @@ class FrameBuffer:
                                           f"no odometry before the scan at t={t:.3f} s (oldest sample is {gap:.3f} s "
                                           f"later, > max_extrapolation {self.max_extrapolation} s): scan skipped")
             p, w = self._odom_pose[0], self._odom_twist[0]
-            return _extrapolate(p, w, -gap), w.copy(), f"extrapolated back {gap:.3f} s", None
+            return extrapolate(p, w, -gap), w.copy(), f"extrapolated back {gap:.3f} s", None
         assert final, "a scan newer than all odometry is paired only once it stops waiting"
         gap = t - ts[-1]                                         # every sample is before the scan
         if gap > self.max_extrapolation:
@@ -554,4 +542,4 @@ class FrameBuffer:
                                       f"(> max_extrapolation {self.max_extrapolation} s after waiting "
                                       f"{self.max_wait} s): scan skipped")
         p, w = self._odom_pose[-1], self._odom_twist[-1]
-        return _extrapolate(p, w, gap), w.copy(), f"extrapolated {gap:.3f} s", None
+        return extrapolate(p, w, gap), w.copy(), f"extrapolated {gap:.3f} s", None
