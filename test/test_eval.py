@@ -154,6 +154,20 @@ def test_shards_merge_to_the_unsharded_run_and_a_stopped_run_resumes(tmp_path, m
     assert "shard" not in merged and merged["windows"] == 18
     # one shard twice is refused
     assert sogmp(["eval", "--merge", str(tmp_path / "s0"), str(tmp_path / "s0"), "--out", str(tmp_path / "x")]) == 2
+    # a model evaluated later on the same windows joins the earlier run with its per-window values (paired tests)
+    other = str(save_model(tmp_path / "o.pt", SOGMP(ModelConfig(model_type="sogmp_nemc")), {}))
+    o_args = [a if a != model else other for a in args]
+    assert sogmp(["eval", *o_args, "--out", str(tmp_path / "later")]) == 0
+    assert sogmp(["eval", "--merge", str(tmp_path / "full"), str(tmp_path / "later"), "--out", str(tmp_path / "j")]) == 0
+    j = E.load_per_window(tmp_path / "j")
+    later = E.load_per_window(tmp_path / "later")["_per_window"]["values"]
+    assert list(j["models"]) == ["sogmp:m", "last-frame", "sogmp_nemc:o"]
+    for src, name in ((a, "sogmp:m"), (later, "sogmp_nemc:o"), (a, "last-frame")):
+        assert np.array_equal(j["_per_window"]["values"][name]["wmse"], src[name]["wmse"], equal_nan=True)
+    assert j["models"]["sogmp:m"] == full["models"]["sogmp:m"]
+    # other windows are refused
+    assert sogmp(["eval", *o_args, "--max-windows", "5", "--out", str(tmp_path / "fewer")]) == 0
+    assert sogmp(["eval", "--merge", str(tmp_path / "full"), str(tmp_path / "fewer"), "--out", str(tmp_path / "y")]) == 2
 
     # a run stopped after two chunks resumes with the three it had not done, and ends where the full run does
     calls, real = [], E._score_pairs

@@ -36,14 +36,15 @@ def add_arguments(p):
     p.add_argument("--entropy-horizon", type=int, default=5, help="the prediction step of --entropy (default 5)")
     p.add_argument("--merge", nargs="+", action="extend", default=None, metavar="DIR",
                    help="instead of evaluating: merge the DIRs into --out: shards of one run (per_window.npz), "
-                        "or runs of other models under the same protocol")
+                        "or runs of other models under the same protocol (their per-window values too where every "
+                        "DIR has per_window.npz and the same windows)")
 
 
 def run(args) -> int:
     from ..core.engines import EngineError
     from ..core.models import ModelLoadError
     from ..data.dataset import DatasetError
-    from ..learn.evaluate import evaluate, load_per_window, merge_results, merge_shards, write_outputs
+    from ..learn.evaluate import evaluate, load_per_window, merge_models, merge_results, merge_shards, write_outputs
     from pathlib import Path
     if args.entropy:
         return _entropy(args)
@@ -53,6 +54,8 @@ def run(args) -> int:
             parts = [json.loads((Path(d) / "metrics.json").read_text()) for d in args.merge]
             if any("shard" in r for r in parts):
                 res = merge_shards([load_per_window(d) for d in args.merge])
+            elif all((Path(d) / "per_window.npz").exists() for d in args.merge):
+                res = merge_models([load_per_window(d) for d in args.merge])    # keeps per_window.npz
             else:
                 res = merge_results(parts)
         except (OSError, ValueError, KeyError) as e:

@@ -320,6 +320,28 @@ def merge_results(results: list[dict]) -> dict:
     return out
 
 
+def merge_models(results: list[dict]) -> dict:
+    """:func:`merge_results` with the per-window values (results with ``"_per_window"``, see
+    ``load_per_window``): evaluations of other models over the same protocol and the same windows -> one result
+    whose per_window.npz holds every model, so that paired tests (``docs/experiments/fig3_claims.py``) can
+    compare a model run later with the ones run before. A predictor in several runs must have the same values."""
+    merged = merge_results(results)               # the protocol check and the duplicate check of the means
+    meta = {k: v for k, v in results[0].items() if k not in ("models", "calibration", "_per_window", "shard")}
+    pos = results[0]["_per_window"]["positions"]
+    values, calib = {}, {}
+    for r in results:
+        raw = r["_per_window"]
+        if not np.array_equal(raw["positions"], pos):
+            raise ValueError("cannot merge evaluations of different windows (per_window.npz positions differ)")
+        for name, v in raw["values"].items():
+            if name in values and any(not np.array_equal(values[name][k], v[k], equal_nan=True) for k in v):
+                raise ValueError(f"model {name!r} appears twice with different per-window values")
+            values[name] = v
+        calib.update(raw["calib"])
+    out = summarize(meta, {n: values[n] for n in merged["models"]}, calib, pos)
+    return out
+
+
 def write_outputs(result: dict, out_dir) -> list[Path]:
     """metrics.json, metrics.csv (model, metric, horizon, mean, ci95) and a Fig. 3-like PNG."""
     out = Path(out_dir)
