@@ -10,7 +10,7 @@ import pytest
 from sogmp_ros.cli.main import build_parser
 
 REPO = Path(__file__).resolve().parents[1]
-SCRIPTS = ["deploy/cpu/train_sogmp_pp_stage.sh", "deploy/gpu/train_sogmp_pp.sh"]
+SCRIPTS = ["deploy/cpu/train_sogmp_pp_stage.sh", "deploy/gpu/train_sogmp_pp.sh", "deploy/cpu/train_baseline_stage.sh"]
 
 
 def recipes():
@@ -42,3 +42,27 @@ def test_the_training_scripts_take_their_data_from_the_shared_recipes(script):
     text = (REPO / script).read_text()
     assert ". deploy/datasets.sh" in text and "sim_dataset " in text
     assert "sim --scenario" not in text, "a dataset recipe belongs in deploy/datasets.sh"
+
+
+def test_the_baseline_stage_trains_the_steps_left_of_the_budget_and_evaluates(tmp_path):
+    """deploy/cpu/train_baseline_stage.sh with SOGMP=echo: each command it would run parses with the CLI, a stage
+    warm-starts from the committed model and trains only the steps its card has not done, none when it is done."""
+    (tmp_path / "m.json").write_text('{"total_steps": 700}')
+    (tmp_path / "m.pt").write_bytes(b"")
+    env = {**os.environ, "SOGMP": "echo", "D": str(tmp_path / "d"), "OUT": str(tmp_path / "o"), "SEED": "7",
+           "INIT": str(tmp_path / "m.pt")}
+    p = subprocess.run(["bash", "deploy/cpu/train_baseline_stage.sh"], cwd=REPO, env=env, capture_output=True,
+                       text=True, check=True)
+    assert "sim --scenario lobby" in p.stdout                       # the missing lobby set from its recipe
+    argv = shlex.split((tmp_path / "o" / "train_deeptracking.log").read_text())
+    args = build_parser("train").parse_args(argv)
+    assert (argv[0], args.model, args.steps, args.init, args.seed, args.lr) == (
+        "train", "deeptracking", 800, str(tmp_path / "m.pt"), 7, 1e-3)
+    for name, windows in (("eval48.log", 48), ("eval1000.log", 1000)):
+        argv = shlex.split((tmp_path / "o" / name).read_text())
+        args = build_parser("eval").parse_args(argv)
+        assert argv[0] == "eval" and args.max_windows == windows and args.model[0].endswith("deeptracking.pt")
+    (tmp_path / "m.json").write_text('{"total_steps": 1500}')
+    p = subprocess.run(["bash", "deploy/cpu/train_baseline_stage.sh"], cwd=REPO, env=env, capture_output=True,
+                       text=True, check=True)
+    assert "nothing to train" in p.stdout
