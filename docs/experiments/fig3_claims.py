@@ -29,6 +29,7 @@ def verdicts(a, b, metric):
 
 
 S, PP, NE, CL = find("sogmp:"), find("sogmp++:"), find("sogmp_nemc:"), find("convlstm:")
+PD, DT = find("phydnet:"), find("deeptracking:")
 H = res["horizons"]
 print(f"{res['windows']} windows, {res['samples']} samples; per horizon 1..{H}: yes = better (95 % CI of the paired "
       f"difference above 0), no = worse, ~ = not distinguishable")
@@ -36,6 +37,10 @@ claims = [("SOGMP better than SOGMP_NEMC", S, NE, ("wmse", "ssim", "ospa")),
           ("SOGMP++ better than SOGMP_NEMC", PP, NE, ("wmse", "ssim", "ospa")),
           ("SOGMP better than ConvLSTM", S, CL, ("wmse", "ssim", "ospa")),
           ("SOGMP++ better than ConvLSTM", PP, CL, ("wmse", "ssim", "ospa")),
+          ("SOGMP better than PhyDNet", S, PD, ("wmse", "ssim", "ospa")),
+          ("SOGMP++ better than PhyDNet", PP, PD, ("wmse", "ssim", "ospa")),
+          ("SOGMP better than DeepTracking", S, DT, ("wmse", "ssim", "ospa")),
+          ("SOGMP++ better than DeepTracking", PP, DT, ("wmse", "ssim", "ospa")),
           ("SOGMP++ better than SOGMP", PP, S, ("wmse", "ssim", "ospa"))]
 for text, a, b, metrics in claims:
     if a is None or b is None:
