@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from sogmp_ros.core.se2 import compose, extrapolate, relative, to_frame, wrap
+from sogmp_ros.core.se2 import compose, extrapolate, from_frame, relative, to_frame, wrap
 from sogmp_ros.core.transforms import se2_apply, se2_inverse_apply
 
 
@@ -16,6 +16,7 @@ def test_compose_and_relative_by_hand():
     np.testing.assert_allclose(compose(a, b), [1.0, 2.5, -math.pi], atol=1e-12)   # pi wraps to -pi
     np.testing.assert_allclose(relative(a, np.array([1.0, 3.0, 0.0])), [1.0, 0.0, -math.pi / 2], atol=1e-12)
     np.testing.assert_allclose(to_frame(a, np.array([[1.0, 3.0], [0.0, 2.0]])), [[1.0, 0.0], [0.0, 1.0]], atol=1e-12)
+    np.testing.assert_allclose(from_frame(a, np.array([[1.0, 0.0], [0.0, 1.0]])), [[1.0, 3.0], [0.0, 2.0]], atol=1e-12)
 
 
 def test_wrap_range():
@@ -35,6 +36,7 @@ def test_round_trips_and_torch_agree(seed):
     p = rng.uniform(-5, 5, (4, 2))
     back = torch.stack(se2_apply(torch.tensor(a), *torch.tensor(to_frame(a, p)).T), 1).numpy()
     np.testing.assert_allclose(back, p, atol=1e-12)
+    np.testing.assert_allclose(from_frame(a, to_frame(a, p)), p, atol=1e-12)
 
 
 def test_extrapolate_is_eq10():

@@ -42,7 +42,7 @@ import numpy as np
 from scipy.ndimage import distance_transform_edt
 
 from .scan import ScanLayout
-from .se2 import compose, relative, to_frame
+from .se2 import compose, from_frame, relative, to_frame
 
 POSE_SOURCES = ("odometry", "scan-match")
 
@@ -77,12 +77,6 @@ class MatchConfig:
                 raise ValueError(f"scan matching {name} must be a positive number, got {v}")
         if not 0 <= self.score_margin < self.max_range:
             raise ValueError(f"scan matching score_margin must be in [0, max_range), got {self.score_margin}")
-
-
-def _from_frame(pose: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Points p [K, 2] in the frame of ``pose`` -> the parent frame."""
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    return np.stack([pose[0] + c * p[:, 0] - s * p[:, 1], pose[1] + s * p[:, 0] + c * p[:, 1]], 1)
 
 
 def robot_points(ranges: np.ndarray, layout: ScanLayout, max_range: float) -> np.ndarray:
@@ -183,7 +177,7 @@ class ScanOdometry:
         self.counts[status] += 1
         self._raw, self._pose = raw, pose
         if len(pts):
-            self._submap.append(_from_frame(pose, _join(pts, cfg.join_gap, 0.5 * cfg.resolution)))
+            self._submap.append(from_frame(pose, _join(pts, cfg.join_gap, 0.5 * cfg.resolution)))
         return Match(pose, corr if status == "matched" else np.zeros(3), status, before, after)
 
     def _match(self, guess: np.ndarray, pts: np.ndarray):

@@ -7,6 +7,7 @@ Conventions: a pose is the child frame in the parent frame; angles are wrapped t
     compose(a, b)      a (+) b      b given in a's frame -> the parent frame
     relative(a, b)     a^-1 (+) b   b in a's frame
     to_frame(a, p)     points p [K, 2] in the parent frame -> a's frame
+    from_frame(a, p)   points p [K, 2] in a's frame -> the parent frame
     extrapolate(p, (v, w), dt)      constant forward speed v and turn rate w for dt seconds (paper Eq. 10)
 """
 from __future__ import annotations
@@ -39,6 +40,12 @@ def to_frame(pose: np.ndarray, p: np.ndarray) -> np.ndarray:
     c, s = math.cos(pose[2]), math.sin(pose[2])
     dx, dy = p[:, 0] - pose[0], p[:, 1] - pose[1]
     return np.stack([c * dx + s * dy, -s * dx + c * dy], 1)
+
+
+def from_frame(pose: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Points p [K, 2] in the frame of ``pose`` -> the parent frame [K, 2]."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.stack([pose[0] + c * p[:, 0] - s * p[:, 1], pose[1] + s * p[:, 0] + c * p[:, 1]], 1)
 
 
 def extrapolate(pose: np.ndarray, twist, delta: float) -> np.ndarray:
