@@ -22,6 +22,7 @@ def test_compose_and_relative_by_hand():
 def test_wrap_range():
     np.testing.assert_allclose(wrap([math.pi, -math.pi, 3 * math.pi, 0.25]), [-math.pi, -math.pi, -math.pi, 0.25])
     assert -math.pi <= float(wrap(7.0)) < math.pi
+    assert wrap(np.float32([4.0])).dtype == np.float32 and wrap(np.array([4.0])).dtype == np.float64
 
 
 @pytest.mark.parametrize("seed", range(3))

@@ -3,6 +3,7 @@ or minus another run's model over the same windows / predictions (``--against``)
 
     python docs/experiments/paired_ci.py DIR [MODEL_NAME] [METRIC ...]      (defaults: the first model; ospa wmse)
     python docs/experiments/paired_ci.py DIR [MODEL_NAME] [METRIC ...] --against DIR2    (DIR2's first model)
+    python docs/experiments/paired_ci.py DIR ... --wins      (also: in how many rows the model is better, median)
 
 DIR is a ``sogmp eval`` output (its per_window.npz) or a ``sogmp replay`` output (its per_prediction.npz). Each
 horizon pairs the windows / predictions that have a value for both; ``--against`` needs the same protocol in both
@@ -33,6 +34,7 @@ p = argparse.ArgumentParser()
 p.add_argument("dir", type=Path)
 p.add_argument("rest", nargs="*", help="[MODEL_NAME] [METRIC ...]")
 p.add_argument("--against", type=Path, default=None, help="another run of the same protocol: its first model")
+p.add_argument("--wins", action="store_true", help="also the rows where the model is better, and the median difference")
 a = p.parse_args()
 values, names = load(a.dir)
 model = a.rest[0] if a.rest and a.rest[0] in names else names[0]
@@ -51,5 +53,7 @@ for met in metrics:
     for h in range(diff.shape[1]):
         v = diff[:, h][np.isfinite(diff[:, h])]
         m, w = mean_ci95(v)
-        cols.append(f"h{h + 1} {float(m):+.4f} ± {float(w):.4f} (n {len(v)})")
+        better = int((v > 0).sum() if met == "ssim" else (v < 0).sum())
+        extra = f", better in {better}, median {float(np.median(v)):+.4f}" if a.wins else ""
+        cols.append(f"h{h + 1} {float(m):+.4f} ± {float(w):.4f} (n {len(v)}{extra})")
     print(f"{model} - {label}, {met}: " + "  ".join(cols))

@@ -18,8 +18,9 @@ import numpy as np
 
 
 def wrap(a):
-    """Angle(s) wrapped to [-pi, pi) (float64 array, or 0-d array for a scalar)."""
-    return (np.asarray(a, dtype=np.float64) + math.pi) % (2.0 * math.pi) - math.pi
+    """Angle(s) wrapped to [-pi, pi), in the dtype of ``a`` (a 0-d float64 array for a Python number). The one
+    numpy angle wrap of the project: the stream, scan matching, the simulator's robots and the DWA planner."""
+    return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -338,8 +338,7 @@ def merge_models(results: list[dict]) -> dict:
                 raise ValueError(f"model {name!r} appears twice with different per-window values")
             values[name] = v
         calib.update(raw["calib"])
-    out = summarize(meta, {n: values[n] for n in merged["models"]}, calib, pos)
-    return out
+    return summarize(meta, {n: values[n] for n in merged["models"]}, calib, pos)
 
 
 def write_outputs(result: dict, out_dir) -> list[Path]:

@@ -52,11 +52,8 @@ from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from ..core.se2 import wrap as wrap_angle
 from .costmap import INSCRIBED, MAX_NON_OBSTACLE, Costmap
-
-
-def wrap_angle(a):
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 @dataclass(frozen=True)

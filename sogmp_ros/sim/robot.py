@@ -19,12 +19,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from ..core.se2 import wrap as wrap_angle  # noqa: F401 (runner and navigate import it from here)
 from .world import RobotProfile, Scenario
-
-
-def wrap_angle(a):
-    """Wrap angles to [-pi, pi)."""
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 def unicycle_step(pose: np.ndarray, v: float, w: float, dt: float) -> np.ndarray:
