@@ -3,6 +3,7 @@ stage and the GPU run, each a valid `sogmp sim` command line."""
 import os
 import shlex
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -66,3 +67,30 @@ def test_the_baseline_stage_trains_the_steps_left_of_the_budget_and_evaluates(tm
     p = subprocess.run(["bash", "deploy/cpu/train_baseline_stage.sh"], cwd=REPO, env=env, capture_output=True,
                        text=True, check=True)
     assert "nothing to train" in p.stdout
+
+
+def test_the_baseline_stage_resumes_a_surviving_checkpoint_exactly(tmp_path):
+    """A previous stage's fp32 checkpoint at $OUT/$MODEL.ckpt is resumed (--resume, the run's total --steps, the
+    checkpoint's own seed so the data order carries on) instead of warm-starting from the committed model."""
+    import torch
+    out = tmp_path / "o"
+    out.mkdir()
+    torch.save({"step": 776, "config": {"seed": 3}}, out / "deeptracking.ckpt")
+    (tmp_path / "m.json").write_text('{"total_steps": 700}')
+    (tmp_path / "m.pt").write_bytes(b"")
+    env = {**os.environ, "SOGMP": "echo", "D": str(tmp_path / "d"), "OUT": str(out), "SEED": "7",
+           "INIT": str(tmp_path / "m.pt"), "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}"}
+    p = subprocess.run(["bash", "deploy/cpu/train_baseline_stage.sh"], cwd=REPO, env=env, capture_output=True,
+                       text=True, check=True)
+    assert "776 of 1500 steps done, this stage trains up to 724" in p.stdout
+    argv = shlex.split((out / "train_deeptracking.log").read_text())
+    args = build_parser("train").parse_args(argv)
+    assert (args.resume, args.init, args.steps, args.seed, args.out) == (True, None, 1500, 3, str(out / "deeptracking.ckpt"))
+    torch.save({"step": 1500, "config": {"seed": 3}}, out / "deeptracking.ckpt")
+    p = subprocess.run(["bash", "deploy/cpu/train_baseline_stage.sh"], cwd=REPO, env=env, capture_output=True,
+                       text=True, check=True)
+    assert "nothing to train" in p.stdout
+    (out / "deeptracking.ckpt").write_bytes(b"not a checkpoint")
+    p = subprocess.run(["bash", "deploy/cpu/train_baseline_stage.sh"], cwd=REPO, env=env, capture_output=True,
+                       text=True)
+    assert p.returncode == 1 and "is not a training checkpoint" in p.stdout

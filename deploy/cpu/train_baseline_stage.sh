@@ -5,13 +5,18 @@
 # and 54 s on the AVX2 one (fp32, session 19), so the budget is spread over sessions: each stage warm-starts from
 # the committed fp16 model (models/$MODEL.pt, --init) when there is one and trains the steps still missing. The
 # lr is constant, so a stage differs from one long run only by a fresh Adam state and a new data order (SEED).
+# When the previous stage's fp32 checkpoint survived (it is 11.3 MB for DeepTracking, over the 10 MB a committed
+# file may have, so it lives outside the repository) put it at $OUT/$MODEL.ckpt: the stage then resumes it exactly
+# (--resume: Adam's state and the data order carry on, as in one run; session 25 did this) instead of warm-starting.
 # Bounded by --time-limit; the export's card adds up the steps (total_steps). Then the lobby evaluations: the
 # 48-window protocol of docs/eval/lobby48_convlstm and the 1,000 windows of Fig. 3 (docs/eval/fig3_lobby1000),
 # which `sogmp eval --merge docs/eval/fig3_lobby1000 $OUT/fig3 --out DIR` joins with per-window values.
 # Nothing is copied into models/: compare first (docs/results.md).
 #
 #     D=/work/data OUT=/work/ckpt/s24 MODEL=deeptracking SEED=0 LIMIT=5700 bash deploy/cpu/train_baseline_stage.sh   (session 24: stage 1)
-#     D=/work/data OUT=/work/ckpt/sNN MODEL=deeptracking SEED=1 LIMIT=... bash deploy/cpu/train_baseline_stage.sh    (the next stage)
+#     D=/work/data OUT=/work/ckpt/sNN MODEL=deeptracking SEED=1 LIMIT=... bash deploy/cpu/train_baseline_stage.sh    (a next stage)
+#     mkdir -p /work/ckpt/s25; cp /work/ckpt/s24/deeptracking.ckpt /work/ckpt/s25/
+#     D=/work/data OUT=/work/ckpt/s25 MODEL=deeptracking LIMIT=5900 bash deploy/cpu/train_baseline_stage.sh            (session 25: resumed)
 set -u
 D=${D:-/work/data}
 OUT=${OUT:-/work/ckpt/baseline}
@@ -24,17 +29,22 @@ log() { echo "[$(date +%T)] $*" | tee -a "$OUT/stage.log"; }
 . deploy/datasets.sh
 [ -d $D/lobby ] || sim_dataset lobby $D/lobby 2
 
-DONE=0; INIT_ARG=""
-if [ -f "$INIT" ]; then
+DONE=0; INIT_ARG=""; CKPT=$OUT/$MODEL.ckpt
+if [ -f "$CKPT" ]; then
+    read -r DONE SEED < <(python -c "import sys, torch; c = torch.load(sys.argv[1], map_location='cpu', weights_only=False)
+print(c['step'], c['config']['seed'])" "$CKPT") || { log "$CKPT is not a training checkpoint"; exit 1; }
+    INIT_ARG="--resume"; STEPS=$BUDGET   # --steps is the run's total when resuming; its seed keeps the data order
+elif [ -f "$INIT" ]; then
     DONE=$(python -c "import json, sys; print(json.load(open(sys.argv[1]))['total_steps'])" "${INIT%.pt}.json") || exit 1
-    INIT_ARG="--init $INIT"
+    INIT_ARG="--init $INIT"; STEPS=$((BUDGET - DONE))
+else
+    STEPS=$BUDGET
 fi
-STEPS=$((BUDGET - DONE))
-if [ "$STEPS" -le 0 ]; then log "$INIT has $DONE of $BUDGET steps: nothing to train"; exit 0; fi
-log "$MODEL: $DONE of $BUDGET steps done, this stage trains up to $STEPS (limit $LIMIT s) ${INIT_ARG}"
+if [ "$DONE" -ge "$BUDGET" ]; then log "$MODEL has $DONE of $BUDGET steps: nothing to train"; exit 0; fi
+log "$MODEL: $DONE of $BUDGET steps done, this stage trains up to $((BUDGET - DONE)) (limit $LIMIT s) ${INIT_ARG}"
 $SOGMP train --model $MODEL $INIT_ARG --data $D/lobby --steps $STEPS --batch-size 16 --lr 1e-3 --seed $SEED --threads 2 \
     --ckpt-every 100 --val-every 100000 --precision $PREC --time-limit $LIMIT --no-progress \
-    --out $OUT/$MODEL.ckpt --export $OUT/$MODEL.pt > $OUT/train_$MODEL.log 2>&1
+    --out $CKPT --export $OUT/$MODEL.pt > $OUT/train_$MODEL.log 2>&1
 log "train rc $?: $(tail -n 2 $OUT/train_$MODEL.log | tr '\n' ' ')"
 
 $SOGMP eval --data $D/lobby --split test --model $OUT/$MODEL.pt last-frame --horizons 10 --samples 32 --max-windows 48 \
