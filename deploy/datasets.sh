@@ -9,7 +9,7 @@ SOGMP=${SOGMP:-python -m sogmp_ros.cli.main}
 MIX_PROFILES=hokuyo-urg-04lx,hokuyo-utm-30lx,velodyne-vlp16-2d     # session 5's mix
 WIDE_PROFILES=sick-tim571,ydlidar-x4                               # session 17's wider lidars
 MIX_ROBOTS=turtlebot2,jackal,spot           # what `--robot random` drew before skid-rover (session 22) existed
-SIM_DATASETS="office_legs lobby_dark outdoor_dark sim_urg lobby office_wide lobby_wide office_skid lobby_skid heldout_indoor_rplidar"
+SIM_DATASETS="office_legs lobby_dark outdoor_dark sim_urg lobby office_wide lobby_wide office_skid lobby_skid heldout_indoor_rplidar outdoor indoor"
 
 # dataset_recipe NAME -> "FRAMES SIM-ARGS..." (the full-size frame count first)
 dataset_recipe() {
@@ -26,6 +26,9 @@ dataset_recipe() {
         lobby_skid)   echo "8000 --scenario lobby --profile $MIX_PROFILES --robot skid-rover --dark 0.3 --episode-frames 300,900 --seed 222" ;;
         # the held-out sensor and world of issue 11 (never trained on): test split only
         heldout_indoor_rplidar) echo "3000 --scenario indoor --profile rplidar-a2 --robot spot --episode-frames 500 --seed 21 --split-fractions 0 0 1" ;;
+        # Fig. 3's other two scenarios (issue 14; the session-2 sets of docs/eval/outdoor and docs/eval/indoor)
+        outdoor)      echo "16000 --scenario outdoor --seed 0" ;;
+        indoor)       echo "16000 --scenario indoor --seed 0" ;;
         *) echo "unknown dataset $1 (known: $SIM_DATASETS)" >&2; return 1 ;;
     esac
 }

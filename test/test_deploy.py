@@ -11,7 +11,8 @@ import pytest
 from sogmp_ros.cli.main import build_parser
 
 REPO = Path(__file__).resolve().parents[1]
-SCRIPTS = ["deploy/cpu/train_sogmp_pp_stage.sh", "deploy/gpu/train_sogmp_pp.sh", "deploy/cpu/train_baseline_stage.sh"]
+SCRIPTS = ["deploy/cpu/train_sogmp_pp_stage.sh", "deploy/gpu/train_sogmp_pp.sh", "deploy/cpu/train_baseline_stage.sh",
+           "deploy/cpu/fig3_scenarios.sh"]
 
 
 def recipes():
@@ -52,7 +53,8 @@ def test_the_baseline_stage_trains_the_steps_left_of_the_budget_and_evaluates(tm
     (tmp_path / "m.pt").write_bytes(b"")
     env = {**os.environ, "SOGMP": "echo", "D": str(tmp_path / "d"), "OUT": str(tmp_path / "o"), "SEED": "7",
            "INIT": str(tmp_path / "m.pt")}
-    p = subprocess.run(["bash", "deploy/cpu/train_baseline_stage.sh"], cwd=REPO, env=env, capture_output=True,
+    p = subprocess.run(["bash", "deploy/cpu/train_baseline_stage.sh",
+           "deploy/cpu/fig3_scenarios.sh"], cwd=REPO, env=env, capture_output=True,
                        text=True, check=True)
     assert "sim --scenario lobby" in p.stdout                       # the missing lobby set from its recipe
     argv = shlex.split((tmp_path / "o" / "train_deeptracking.log").read_text())
@@ -64,7 +66,8 @@ def test_the_baseline_stage_trains_the_steps_left_of_the_budget_and_evaluates(tm
         args = build_parser("eval").parse_args(argv)
         assert argv[0] == "eval" and args.max_windows == windows and args.model[0].endswith("deeptracking.pt")
     (tmp_path / "m.json").write_text('{"total_steps": 1500}')
-    p = subprocess.run(["bash", "deploy/cpu/train_baseline_stage.sh"], cwd=REPO, env=env, capture_output=True,
+    p = subprocess.run(["bash", "deploy/cpu/train_baseline_stage.sh",
+           "deploy/cpu/fig3_scenarios.sh"], cwd=REPO, env=env, capture_output=True,
                        text=True, check=True)
     assert "nothing to train" in p.stdout
 
@@ -80,17 +83,42 @@ def test_the_baseline_stage_resumes_a_surviving_checkpoint_exactly(tmp_path):
     (tmp_path / "m.pt").write_bytes(b"")
     env = {**os.environ, "SOGMP": "echo", "D": str(tmp_path / "d"), "OUT": str(out), "SEED": "7",
            "INIT": str(tmp_path / "m.pt"), "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}"}
-    p = subprocess.run(["bash", "deploy/cpu/train_baseline_stage.sh"], cwd=REPO, env=env, capture_output=True,
+    p = subprocess.run(["bash", "deploy/cpu/train_baseline_stage.sh",
+           "deploy/cpu/fig3_scenarios.sh"], cwd=REPO, env=env, capture_output=True,
                        text=True, check=True)
     assert "776 of 1500 steps done, this stage trains up to 724" in p.stdout
     argv = shlex.split((out / "train_deeptracking.log").read_text())
     args = build_parser("train").parse_args(argv)
     assert (args.resume, args.init, args.steps, args.seed, args.out) == (True, None, 1500, 3, str(out / "deeptracking.ckpt"))
     torch.save({"step": 1500, "config": {"seed": 3}}, out / "deeptracking.ckpt")
-    p = subprocess.run(["bash", "deploy/cpu/train_baseline_stage.sh"], cwd=REPO, env=env, capture_output=True,
+    p = subprocess.run(["bash", "deploy/cpu/train_baseline_stage.sh",
+           "deploy/cpu/fig3_scenarios.sh"], cwd=REPO, env=env, capture_output=True,
                        text=True, check=True)
     assert "nothing to train" in p.stdout
     (out / "deeptracking.ckpt").write_bytes(b"not a checkpoint")
-    p = subprocess.run(["bash", "deploy/cpu/train_baseline_stage.sh"], cwd=REPO, env=env, capture_output=True,
+    p = subprocess.run(["bash", "deploy/cpu/train_baseline_stage.sh",
+           "deploy/cpu/fig3_scenarios.sh"], cwd=REPO, env=env, capture_output=True,
                        text=True)
     assert p.returncode == 1 and "is not a training checkpoint" in p.stdout
+
+
+def test_the_scenario_shards_evaluate_fig3s_models_on_their_chunks_of_the_same_windows(tmp_path):
+    """deploy/cpu/fig3_scenarios.sh with SOGMP=echo: the outdoor set from its recipe, the session-8 SOGMP models
+    taken out of git, and one `sogmp eval` shard of the 1,000 windows that the CLI parses; a bad scenario is refused."""
+    env = {**os.environ, "SOGMP": "echo", "D": str(tmp_path / "d"), "OUT": str(tmp_path / "o"), "SCEN": "outdoor",
+           "SHARD": "1/4"}
+    p = subprocess.run(["bash", "deploy/cpu/fig3_scenarios.sh"], cwd=REPO, env=env, capture_output=True, text=True,
+                       check=True)
+    sim, ev = p.stdout.splitlines()
+    assert build_parser("sim").parse_args(shlex.split(sim)).scenario == "outdoor"
+    argv = shlex.split(ev)
+    args = build_parser("eval").parse_args(argv)
+    assert (argv[0], args.shard, args.max_windows, args.samples, args.split, args.resume) == (
+        "eval", "1/4", 1000, 32, "test", True)
+    assert [Path(m).name for m in args.model] == ["sogmp_1500.pt", "sogmp_pp_2000.pt", "sogmp_nemc.pt",
+                                                  "deeptracking.pt", "last-frame", "local-map", "last-or-map"]
+    assert args.out.endswith("fig3_outdoor1000_shard1of4")
+    assert (tmp_path / "o" / "sogmp_1500.pt").stat().st_size > 1e6         # git show 060cec9:models/sogmp.pt
+    p = subprocess.run(["bash", "deploy/cpu/fig3_scenarios.sh"], cwd=REPO, env={**env, "SCEN": "moon"},
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and "SCEN must be outdoor or indoor" in p.stderr
