@@ -244,6 +244,27 @@ def test_time_limit_stops_at_a_step_boundary_checkpoints_and_the_card_says_so(ti
     assert again.step == 3 and again.stopped_early is None
 
 
+def test_the_card_validates_the_final_weights_when_the_last_step_is_no_multiple_of_val_every(tiny_dataset, tmp_path):
+    """A run ending between two validations validates its last step (the card showed an older one before, session
+    25); so does a resume of a finished run whose checkpoint lacks it; a run that validated its last step does not
+    validate it twice."""
+    from sogmp_ros.core.models import load_model
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "v.ckpt", max_steps=3, val_every=2), progress=False)
+    tr.fit()
+    assert [h["step"] for h in tr.history if h["kind"] == "val"] == [2, 3]
+    _, card = load_model(tr.export(tmp_path / "v.pt"))
+    assert card["validation"]["step"] == 3
+    tr.history = [h for h in tr.history if not (h["kind"] == "val" and h["step"] == 3)]
+    tr.save()                                             # as a checkpoint from before the fix would be
+    again = Trainer(cfg(tiny_dataset, tmp_path / "v.ckpt", max_steps=3, val_every=2), progress=False)
+    again.load(tmp_path / "v.ckpt")
+    again.fit()                                           # no step left to train: only the missing validation
+    assert again.step == 3 and [h["step"] for h in again.history if h["kind"] == "val"] == [2, 3]
+    exact = Trainer(cfg(tiny_dataset, tmp_path / "w.ckpt", max_steps=4, val_every=2), progress=False)
+    exact.fit()
+    assert [h["step"] for h in exact.history if h["kind"] == "val"] == [2, 4]
+
+
 def test_precision_auto_is_bf16_only_where_the_device_runs_it_natively(tiny_dataset, tmp_path, monkeypatch):
     from sogmp_ros.core import pipeline
     from sogmp_ros.learn import train as train_mod

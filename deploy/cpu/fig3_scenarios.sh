@@ -10,11 +10,11 @@
 # merged table per window with `sogmp eval --merge FIG3_DIR NEW_DIR --out DIR`). ConvLSTM (25 MB fp16) and PhyDNet
 # (76 MB) cannot be committed, so they are GPU work (deploy/gpu/session.sh).
 #
-#     SCEN=outdoor SHARD=0/4 OUT=/work/ckpt/sNN bash deploy/cpu/fig3_scenarios.sh
+#     SCEN=outdoor SHARD=0/8 OUT=/work/ckpt/sNN bash deploy/cpu/fig3_scenarios.sh
 set -u
 D=${D:-/work/data}
 OUT=${OUT:-/work/ckpt/fig3}
-SCEN=${SCEN:-outdoor}; SHARD=${SHARD:-0/4}; PREC=${PREC:-bf16}
+SCEN=${SCEN:-outdoor}; SHARD=${SHARD:-0/8}; PREC=${PREC:-bf16}
 SOGMP=${SOGMP:-python -m sogmp_ros.cli.main}
 export PYTHONUNBUFFERED=1
 case "$SCEN" in outdoor|indoor) ;; *) echo "SCEN must be outdoor or indoor, got $SCEN" >&2; exit 2 ;; esac

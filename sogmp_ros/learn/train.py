@@ -515,8 +515,6 @@ class Trainer:
                     if self.rank == 0:
                         bar.write(f"time limit {cfg.time_limit:g} s reached: stopping at step {self.step} of {total}"
                                   f" (the lr schedule assumed {total}); --resume continues")
-                    if cfg.val_every and self.step % cfg.val_every:
-                        self._validate_and_keep_best()            # the card's validation is of these weights
                     break
             if self.stopped_early is None and self.pos + B > len(perm):   # epoch finished
                 self.epoch += 1
@@ -524,6 +522,9 @@ class Trainer:
                 self._validate_and_keep_best()
                 self.save()
         bar.close()
+        val = [h for h in self.history if h["kind"] == "val"]
+        if cfg.val_every and (not val or val[-1]["step"] != self.step):
+            self._validate_and_keep_best()                # the card's validation is of the final weights
         self.save()
         return last
 
