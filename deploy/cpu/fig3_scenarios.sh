@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Fig. 3's outdoor and indoor scenarios on 1,000 test windows (issue 14), on the CPU, one shard at a time so that
-# the work spreads over sessions: shard K of N evaluates chunks K, K+N, ... of the same 1,000 windows, and its output
-# directory (per_window.npz, ~1 MB) is committed under docs/eval/. When all N are there,
+# the work spreads over sessions: shard K of N evaluates chunks K, K+N, ... of the same 1,000 windows, and its
+# output (metrics.*, calibration.csv, per_window.npz: ~0.5 MB for 125 windows; not eval_state.npz, the resume state)
+# is committed under docs/eval/. With all N there,
 #     sogmp eval --merge docs/eval/fig3_${SCEN}1000_shard*of$N --out docs/eval/fig3_${SCEN}1000
 # gives the table the unsharded run gives (merge_shards checks each shard is there once, with the same protocol).
 # The models are Fig. 3's lobby ones (docs/eval/fig3_lobby1000): SOGMP and SOGMP++ of commit 060cec9 (24,000 and
