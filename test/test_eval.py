@@ -187,3 +187,31 @@ def test_shards_merge_to_the_unsharded_run_and_a_stopped_run_resumes(tmp_path, m
     assert json.loads((tmp_path / "r" / "metrics.json").read_text())["models"] == full["models"]
     # the state of other settings is not mixed in
     assert sogmp(["eval", *args[:-1], "--samples", "2", "--resume", "--out", str(tmp_path / "r")]) == 2
+
+
+def test_each_model_file_is_fingerprinted_and_a_changed_file_is_not_merged_or_resumed(tmp_path, capsys):
+    """metrics.json names the sha256 of every model file; a shard, a merge partner or a resumed state whose model
+    file differs under the same name is refused (session 25: a shard had loaded an older models/deeptracking.pt)."""
+    import hashlib
+    data = static_dataset(tmp_path / "static", frames=40)
+    torch.manual_seed(0)
+    model = save_model(tmp_path / "m.pt", SOGMP(ModelConfig(model_type="sogmp")), {})
+    args = ["--data", str(data), "--model", str(model), "last-frame", "--horizons", "2", "--samples", "2",
+            "--batch", "4", "--no-progress"]
+    assert sogmp(["eval", *args, "--shard", "0/2", "--out", str(tmp_path / "s0")]) == 0
+    s0 = json.loads((tmp_path / "s0" / "metrics.json").read_text())
+    assert s0["model_files"] == {"sogmp:m": hashlib.sha256(model.read_bytes()).hexdigest()}   # none for last-frame
+    assert sogmp(["eval", *args, "--shard", "1/2", "--resume", "--out", str(tmp_path / "r1")]) == 0
+    torch.manual_seed(1)                                   # the same name, other weights
+    save_model(model, SOGMP(ModelConfig(model_type="sogmp")), {})
+    assert sogmp(["eval", *args, "--shard", "1/2", "--out", str(tmp_path / "s1")]) == 0
+    capsys.readouterr()
+    assert sogmp(["eval", "--merge", str(tmp_path / "s0"), str(tmp_path / "s1"), "--out", str(tmp_path / "x")]) == 2
+    assert "'sogmp:m' was loaded from different files" in capsys.readouterr().err
+    assert sogmp(["eval", "--merge", str(tmp_path / "s0"), str(tmp_path / "r1"), "--out", str(tmp_path / "ok")]) == 0
+    merged = json.loads((tmp_path / "ok" / "metrics.json").read_text())
+    assert merged["model_files"] == s0["model_files"] and "shard" not in merged
+    # a stopped run's state is of the old file: resuming it with the new one is refused, not mixed in
+    (tmp_path / "r1" / "metrics.json").unlink()
+    assert sogmp(["eval", *args, "--shard", "1/2", "--resume", "--out", str(tmp_path / "r1")]) == 2
+    assert "evaluation state of other settings" in capsys.readouterr().err

@@ -18,10 +18,15 @@ values are averaged over test windows with a 95 % Student-t confidence interval 
 into the future frame), ``last-frame-nemc`` (the newest grid left in its own frame), ``local-map``
 (the SOGMP++ local static map m, binarised as the model sees it: is the static structure alone
 enough?) and ``last-or-map`` (the cell-wise max of the last frame and m).
+
+Provenance: ``model_files`` in the result maps each model's name to the sha256 of the file it was loaded
+from. A resumed run and the merges refuse a model whose file changed (session 25: a shard had loaded the
+previous ``models/deeptracking.pt`` under the same name).
 """
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,6 +57,7 @@ class Contender:
     name: str
     predictor: Predictor
     trivial: bool
+    file_sha256: str | None = None       # of the model file (None: a trivial predictor)
 
 
 def resolve(name_or_path: str, device="cpu", precision="fp32", engine="torch") -> Contender:
@@ -63,7 +69,8 @@ def resolve(name_or_path: str, device="cpu", precision="fp32", engine="torch") -
     path = resolve_model_path(name_or_path)
     model, card = load_model(path, device=device)
     label = name_or_path if name_or_path in ("sogmp", "sogmp++") else f"{model.cfg.model_type}:{path.stem}"
-    return Contender(label, Predictor(model, device=device, precision=precision, engine=engine), False)
+    return Contender(label, Predictor(model, device=device, precision=precision, engine=engine), False,
+                     hashlib.sha256(Path(path).read_bytes()).hexdigest())
 
 
 def select_windows(data, split: str, length: int, max_windows: int = 0, name="dataset"):
@@ -104,10 +111,12 @@ def evaluate(data_dir, models: list[str], horizons: int = 10, samples: int = 32,
     layout = ScanLayout.from_meta(data.meta)
     contenders = [resolve(m, device, precision, engine) for m in models]
     out = {"data": str(data_dir), "split": split, "windows": int(len(idx)), "horizons": horizons,
-           "samples": samples, "seed": seed, "frames": frames, "batch": batch, "models": {}}
+           "samples": samples, "seed": seed, "frames": frames, "batch": batch,
+           "model_files": {c.name: c.file_sha256 for c in contenders if not c.trivial}, "models": {}}
     starts = list(range(0, len(idx), batch))[k_shard::n_shards]          # this shard's chunks
     key = json.dumps({**{k: out[k] for k in (*PROTOCOL_KEYS, "batch")}, "models": list(models),
-                      "precision": precision, "engine": engine, "shard": list(shard)}, sort_keys=True)
+                      "precision": precision, "engine": engine, "shard": list(shard),
+                      "model_files": out["model_files"]}, sort_keys=True)
     values = {c.name: {k: np.full((len(idx), horizons), np.nan) for k in METRICS} for c in contenders}
     # reliability of the published std, per horizon (shared frames, models only): M.std_calibration sums
     calib = {c.name: [None] * horizons for c in contenders if not c.trivial and frames == "shared"}
@@ -248,6 +257,18 @@ def load_per_window(out_dir) -> dict:
     return res
 
 
+def merged_model_files(results: list[dict]) -> dict:
+    """The ``model_files`` of several results, joined -> {name: sha256}; ValueError when a model name was loaded
+    from different files. Results from before session 25 have none and add nothing."""
+    files = {}
+    for r in results:
+        for name, sha in (r.get("model_files") or {}).items():
+            if files.setdefault(name, sha) != sha:
+                raise ValueError(f"model {name!r} was loaded from different files (sha256 {files[name][:12]} vs "
+                                 f"{sha[:12]}): evaluate it again from one file")
+    return files
+
+
 def merge_shards(results: list[dict]) -> dict:
     """The shards k = 0..n-1 of one evaluation (results with ``"_per_window"``, see ``load_per_window``) -> the
     result the unsharded run gives: the same protocol and models, every shard once, else ValueError."""
@@ -258,6 +279,7 @@ def merge_shards(results: list[dict]) -> dict:
         raise ValueError(f"need each of the {n} shards exactly once, got "
                          + ", ".join(str(r.get("shard", "unsharded")) for r in shards))
     meta = {k: v for k, v in shards[0].items() if k not in ("models", "calibration", "_per_window", "shard")}
+    meta["model_files"] = merged_model_files(shards)
     for r in shards[1:]:
         diff = [k for k in (*PROTOCOL_KEYS, "batch") if r.get(k) != meta.get(k)]
         if diff or list(r["models"]) != list(shards[0]["models"]):
@@ -305,6 +327,7 @@ def merge_results(results: list[dict]) -> dict:
     if not results:
         raise ValueError("nothing to merge")
     out = {k: results[0].get(k) for k in PROTOCOL_KEYS}
+    out["model_files"] = merged_model_files(results)
     out["models"] = {}
     for r in results:
         diff = [k for k in PROTOCOL_KEYS if r.get(k) != out[k]]
@@ -327,6 +350,7 @@ def merge_models(results: list[dict]) -> dict:
     compare a model run later with the ones run before. A predictor in several runs must have the same values."""
     merged = merge_results(results)               # the protocol check and the duplicate check of the means
     meta = {k: v for k, v in results[0].items() if k not in ("models", "calibration", "_per_window", "shard")}
+    meta["model_files"] = merged["model_files"]
     pos = results[0]["_per_window"]["positions"]
     values, calib = {}, {}
     for r in results:
