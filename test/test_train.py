@@ -265,6 +265,21 @@ def test_the_card_validates_the_final_weights_when_the_last_step_is_no_multiple_
     assert [h["step"] for h in exact.history if h["kind"] == "val"] == [2, 4]
 
 
+def test_an_epoch_ending_on_a_validation_step_validates_it_once(tiny_dataset, tmp_path):
+    """The epoch-end validation and the val_every one fall on the same step when an epoch ends at a multiple of
+    val_every: one validation row for that step, and a run ending there adds no third."""
+    probe = Trainer(cfg(tiny_dataset, tmp_path / "p.ckpt", batch_size=16), progress=False)
+    n = probe.steps_per_epoch
+    assert n >= 2
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "e.ckpt", batch_size=16, epochs=2, val_every=n), progress=False)
+    tr.fit()
+    assert tr.step == 2 * n and tr.epoch == 2
+    assert [h["step"] for h in tr.history if h["kind"] == "val"] == [n, 2 * n]
+    odd = Trainer(cfg(tiny_dataset, tmp_path / "o.ckpt", batch_size=16, epochs=1, val_every=n + 1), progress=False)
+    odd.fit()                                             # the epoch end validates; the final check adds nothing
+    assert [h["step"] for h in odd.history if h["kind"] == "val"] == [n]
+
+
 def test_precision_auto_is_bf16_only_where_the_device_runs_it_natively(tiny_dataset, tmp_path, monkeypatch):
     from sogmp_ros.core import pipeline
     from sogmp_ros.learn import train as train_mod

@@ -519,14 +519,19 @@ class Trainer:
             if self.stopped_early is None and self.pos + B > len(perm):   # epoch finished
                 self.epoch += 1
                 self.pos = 0
-                self._validate_and_keep_best()
+                if not self._validated_now():             # val_every may have just validated this step
+                    self._validate_and_keep_best()
                 self.save()
         bar.close()
-        val = [h for h in self.history if h["kind"] == "val"]
-        if cfg.val_every and (not val or val[-1]["step"] != self.step):
+        if cfg.val_every and not self._validated_now():
             self._validate_and_keep_best()                # the card's validation is of the final weights
         self.save()
         return last
+
+    def _validated_now(self) -> bool:
+        """Whether the newest validation in the history is of the current step's weights."""
+        val = [h for h in self.history if h["kind"] == "val"]
+        return bool(val) and val[-1]["step"] == self.step
 
     def _out_of_time(self, started: float) -> bool:
         """Whether ``time_limit`` has passed since ``started``; every rank takes rank 0's answer, so all stop at
