@@ -118,7 +118,9 @@ def test_the_scenario_shards_evaluate_fig3s_models_on_their_chunks_of_the_same_w
     assert [Path(m).name for m in args.model] == ["sogmp_1500.pt", "sogmp_pp_2000.pt", "sogmp_nemc.pt",
                                                   "deeptracking.pt", "last-frame", "local-map", "last-or-map"]
     assert args.out.endswith("fig3_outdoor1000_shard1of4")
-    assert (tmp_path / "o" / "sogmp_1500.pt").stat().st_size > 1e6         # git show 060cec9:models/sogmp.pt
+    for name, shipped in (("sogmp_1500.pt", "sogmp.pt"), ("sogmp_pp_2000.pt", "sogmp_pp.pt")):   # deploy/fig3_models.sh
+        want = subprocess.run(["git", "show", f"060cec9:models/{shipped}"], cwd=REPO, capture_output=True, check=True)
+        assert len(want.stdout) > 1e6 and (tmp_path / "o" / name).read_bytes() == want.stdout
     p = subprocess.run(["bash", "deploy/cpu/fig3_scenarios.sh"], cwd=REPO, env={**env, "SCEN": "moon"},
                        capture_output=True, text=True)
     assert p.returncode == 2 and "SCEN must be outdoor or indoor" in p.stderr

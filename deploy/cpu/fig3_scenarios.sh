@@ -24,8 +24,7 @@ mkdir -p "$OUT"
 . deploy/datasets.sh
 [ -d $D/$SCEN ] || sim_dataset $SCEN $D/$SCEN 2 || exit 1
 if [ -z "${MODELS:-}" ]; then
-    git show 060cec9:models/sogmp.pt > $OUT/sogmp_1500.pt && git show 060cec9:models/sogmp_pp.pt > $OUT/sogmp_pp_2000.pt \
-        || exit 1
+    . deploy/fig3_models.sh; fig3_lobby_models "$OUT" || exit 1
     MODELS="$OUT/sogmp_1500.pt $OUT/sogmp_pp_2000.pt models/sogmp_nemc.pt models/deeptracking.pt last-frame local-map last-or-map"
 fi
 $SOGMP eval --data $D/$SCEN --split test --model $MODELS --horizons 10 --samples 32 --max-windows 1000 \
