@@ -1,0 +1,32 @@
+"""Markdown rows of a Fig. 3 table, read from one `sogmp eval` directory's metrics.json (so no number is typed):
+one row per model, WMSE / SSIM / OSPA means at the chosen horizons, the best value of each column in bold.
+
+    python docs/experiments/fig3_table.py EVAL_DIR [--horizons 1 3 6 10]
+"""
+import argparse
+import json
+from pathlib import Path
+
+ap = argparse.ArgumentParser()
+ap.add_argument("eval_dir")
+ap.add_argument("--horizons", type=int, nargs="+", default=[1, 3, 6, 10])
+a = ap.parse_args()
+d = json.loads((Path(a.eval_dir) / "metrics.json").read_text())
+models, hs = d["models"], a.horizons
+if max(hs) > d["horizons"] or min(hs) < 1:
+    ap.error(f"horizons must be in 1..{d['horizons']}")
+cols = [(m, h) for m in ("wmse", "ssim", "ospa") for h in hs]
+fmt = {"wmse": "{:.3f}", "ssim": "{:.3f}", "ospa": "{:.2f}"}
+best = {}
+for m, h in cols:
+    vals = [fmt[m].format(v[m]["mean"][h - 1]) for v in models.values()]
+    best[m, h] = max(vals, key=float) if m == "ssim" else min(vals, key=float)
+print(f"{d['windows']} windows, {d['samples']} samples, split {d['split']} of {d['data']}")
+print("| model | " + " | ".join(f"{m.upper()} h{h}" for m, h in cols) + " |")
+print("|---" * (len(cols) + 1) + "|")
+for name, v in models.items():
+    cells = []
+    for m, h in cols:
+        s = fmt[m].format(v[m]["mean"][h - 1])
+        cells.append(f"**{s}**" if s == best[m, h] else s)
+    print(f"| {name} | " + " | ".join(cells) + " |")
