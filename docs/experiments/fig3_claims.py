@@ -30,6 +30,7 @@ def verdicts(a, b, metric):
 
 S, PP, NE, CL = find("sogmp:"), find("sogmp++:"), find("sogmp_nemc:"), find("convlstm:")
 PD, DT = find("phydnet:"), find("deeptracking:")
+LF = "last-frame" if "last-frame" in vals else None
 H = res["horizons"]
 print(f"{res['windows']} windows, {res['samples']} samples; per horizon 1..{H}: yes = better (95 % CI of the paired "
       f"difference above 0), no = worse, ~ = not distinguishable")
@@ -41,12 +42,16 @@ claims = [("SOGMP better than SOGMP_NEMC", S, NE, ("wmse", "ssim", "ospa")),
           ("SOGMP++ better than PhyDNet", PP, PD, ("wmse", "ssim", "ospa")),
           ("SOGMP better than DeepTracking", S, DT, ("wmse", "ssim", "ospa")),
           ("SOGMP++ better than DeepTracking", PP, DT, ("wmse", "ssim", "ospa")),
-          ("SOGMP++ better than SOGMP", PP, S, ("wmse", "ssim", "ospa"))]
+          ("SOGMP++ better than SOGMP", PP, S, ("wmse", "ssim", "ospa")),
+          # not the paper's claims: the do-nothing bar of issue 11
+          ("SOGMP better than last frame", S, LF, ("wmse", "ssim", "ospa")),
+          ("SOGMP++ better than last frame", PP, LF, ("wmse", "ssim", "ospa")),
+          ("DeepTracking better than last frame", DT, LF, ("wmse", "ssim", "ospa"))]
 for text, a, b, metrics in claims:
     if a is None or b is None:
         print(f"{text}: not in this evaluation")
         continue
     for m in metrics:
         v, d = verdicts(a, b, m)
-        print(f"{text:32s} {m.upper():5s} " + " ".join(f"h{h + 1}:{x}" for h, x in enumerate(v))
+        print(f"{text:36s} {m.upper():5s} " + " ".join(f"h{h + 1}:{x}" for h, x in enumerate(v))
               + "   mean diff " + " ".join(f"{x:+.3f}" for x in d))
