@@ -62,7 +62,8 @@ acc = {name: {h: np.zeros(6) for h in HS} for name in ("model", "last-frame")}
 ospa = {name: {h: [] for h in HS} for name in READS}
 for s in range(0, len(idx), 8):
     b = {k: torch.from_numpy(v) for k, v in win.batch(idx[s:s + 8]).items()}
-    obs = pred.observe(b["scans"][:, :10], L, b["poses"][:, :10], b["velocities"][:, :10], horizon=max(HS))      # m only for a model that reads it
+    # the local map m only for a model that reads it (SOGMP++), as the predictor decides
+    obs = pred.observe(b["scans"][:, :10], L, b["poses"][:, :10], b["velocities"][:, :10], horizon=max(HS))
     T = pred.targets(b["scans"][:, 10:], L, b["poses"][:, 10:], obs.reference).float()
     P = pred.rollout_stats(obs, max(HS), 16, generator=seeded_generator(0, s), return_steps=True)[0]
     LF = trivial_grid("last-frame", obs.grids[:, -1], None)

@@ -530,8 +530,8 @@ class Trainer:
 
     def _validated_now(self) -> bool:
         """Whether the newest validation in the history is of the current step's weights."""
-        val = [h for h in self.history if h["kind"] == "val"]
-        return bool(val) and val[-1]["step"] == self.step
+        last = next((h for h in reversed(self.history) if h["kind"] == "val"), None)
+        return last is not None and last["step"] == self.step
 
     def _out_of_time(self, started: float) -> bool:
         """Whether ``time_limit`` has passed since ``started``; every rank takes rank 0's answer, so all stop at
