@@ -105,6 +105,24 @@ def test_phydnet_filters_are_derivatives_and_the_moment_loss_by_hand():
     assert baseline_loss(small("convlstm"), logits, target)[2] == {}
 
 
+def test_phydnet_latent_stays_bounded_once_training_moves_the_combination():
+    """Two Adam steps at lr 1e-3 move every c_{i,j} by about 1e-3. Without the GroupNorm on the derivative maps
+    (module docstring) the exact 7 x 7 high-order filters then multiply h by ~200 per frame: |h| reached 1e29 after
+    14 frames and the rollout gave NaN from step 2 (session 27, found by deploy/gpu/session.sh's CPU check)."""
+    model = small("phydnet")
+    with torch.no_grad():
+        w = model.phycell.combine.weight
+        w.copy_(torch.empty_like(w).uniform_(-2e-3, 2e-3, generator=torch.Generator().manual_seed(3)))
+    x = frames(b=1, t=30)
+    state = model.init_state(1)
+    with torch.no_grad():
+        for t in range(30):
+            state = model.observe(x[:, t], state)
+        assert state[0].abs().max() < 50
+        mean, _ = model.rollout_stats(x[:, :10], None, 10)
+        assert torch.isfinite(mean).all()
+
+
 @pytest.mark.parametrize("kind", BASELINE_TYPES)
 def test_save_load_round_trip_and_errors(kind, tmp_path):
     model = small(kind)

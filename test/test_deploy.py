@@ -12,7 +12,7 @@ from sogmp_ros.cli.main import build_parser
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPTS = ["deploy/cpu/train_sogmp_pp_stage.sh", "deploy/gpu/train_sogmp_pp.sh", "deploy/cpu/train_baseline_stage.sh",
-           "deploy/cpu/fig3_scenarios.sh"]
+           "deploy/cpu/fig3_scenarios.sh", "deploy/gpu/session.sh"]
 
 
 def recipes():
@@ -124,3 +124,29 @@ def test_the_scenario_shards_evaluate_fig3s_models_on_their_chunks_of_the_same_w
     p = subprocess.run(["bash", "deploy/cpu/fig3_scenarios.sh"], cwd=REPO, env={**env, "SCEN": "moon"},
                        capture_output=True, text=True)
     assert p.returncode == 2 and "SCEN must be outdoor or indoor" in p.stderr
+
+
+def test_the_gpu_session_trains_the_uncommittable_baselines_and_evaluates_fig3s_windows(tmp_path):
+    """deploy/gpu/session.sh with SOGMP=echo: each command it would run parses with the CLI; both baselines train
+    on SOGMP's budget, and every world is evaluated on the 1,000 windows of the committed CPU tables, on the GPU
+    with the last frame (the per-window check of `sogmp eval --merge`) and the last frame alone on the CPU."""
+    work, out = tmp_path / "w", tmp_path / "o"
+    work.mkdir()
+    for m in ("phydnet", "convlstm"):
+        (work / f"{m}.pt").write_bytes(b"")          # what training would export (echo exports nothing)
+    env = {**os.environ, "SOGMP": "echo", "WORK": str(work), "OUT": str(out), "DEVICE": "cuda-dry"}
+    subprocess.run(["bash", "deploy/gpu/session.sh"], cwd=REPO, env=env, capture_output=True, text=True, check=True)
+    for m in ("phydnet", "convlstm"):
+        a = build_parser("train").parse_args(shlex.split((work / f"train_{m}.log").read_text()))
+        assert (a.model, a.steps, a.batch_size, a.lr, a.seed, a.data) == (m, 1500, 16, 1e-3, 0, [f"{work}/lobby"])
+        assert a.device == "cuda-dry" and 0 < a.time_limit < 560
+    for w in ("lobby", "outdoor", "indoor"):
+        sim = shlex.split((work / f"sim_{w}.log").read_text())
+        assert build_parser("sim").parse_args(sim).scenario == w
+        gpu = build_parser("eval").parse_args(shlex.split((work / f"eval_{w}.log").read_text()))
+        cpu = build_parser("eval").parse_args(shlex.split((work / f"eval_{w}_cpu_last.log").read_text()))
+        assert gpu.model == [f"{work}/phydnet.pt", f"{work}/convlstm.pt", "last-frame"] and cpu.model == ["last-frame"]
+        for a in (gpu, cpu):     # the protocol of docs/eval/fig3_*1000
+            assert (a.split, a.horizons, a.samples, a.max_windows, a.seed) == ("test", 10, 32, 1000, 0)
+        assert (gpu.device, cpu.device) == ("cuda-dry", "cpu")
+    assert (out / "session.log").exists() and (out / "fig3_gpu.tar.gz").exists()

@@ -1,7 +1,9 @@
 """Markdown rows of a Fig. 3 table, read from one `sogmp eval` directory's metrics.json (so no number is typed):
 one row per model, WMSE / SSIM / OSPA means at the chosen horizons, the best value of each column in bold.
 
-    python docs/experiments/fig3_table.py EVAL_DIR [--horizons 1 3 6 10]
+    python docs/experiments/fig3_table.py EVAL_DIR [--horizons 1 3 6 10] [--label NAME=TEXT ...]
+
+--label gives a model's row a readable name (NAME as metrics.json spells it, e.g. sogmp:sogmp_1500); repeat it.
 """
 import argparse
 import json
@@ -10,9 +12,13 @@ from pathlib import Path
 ap = argparse.ArgumentParser()
 ap.add_argument("eval_dir")
 ap.add_argument("--horizons", type=int, nargs="+", default=[1, 3, 6, 10])
+ap.add_argument("--label", action="append", default=[], metavar="NAME=TEXT")
 a = ap.parse_args()
 d = json.loads((Path(a.eval_dir) / "metrics.json").read_text())
 models, hs = d["models"], a.horizons
+labels = dict(x.split("=", 1) for x in a.label if "=" in x)
+if len(labels) != len(a.label) or set(labels) - set(models):
+    ap.error(f"--label takes NAME=TEXT with NAME one of {', '.join(models)}")
 if max(hs) > d["horizons"] or min(hs) < 1:
     ap.error(f"horizons must be in 1..{d['horizons']}")
 cols = [(m, h) for m in ("wmse", "ssim", "ospa") for h in hs]
@@ -29,4 +35,4 @@ for name, v in models.items():
     for m, h in cols:
         s = fmt[m].format(v[m]["mean"][h - 1])
         cells.append(f"**{s}**" if s == best[m, h] else s)
-    print(f"| {name} | " + " | ".join(cells) + " |")
+    print(f"| {labels.get(name, name)} | " + " | ".join(cells) + " |")

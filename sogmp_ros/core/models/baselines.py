@@ -35,7 +35,7 @@ BASELINE_TYPES = ("convlstm", "phydnet", "deeptracking")
 # test/test_baselines.py, and what the SOGMP paper's Table 1 (appendix, "Inference Speed and Model
 # Size") quotes for its baselines. The architectures are written from the original papers with
 # widths chosen to come close to Table 1 (each module's docstring says how).
-BASELINE_PARAMETER_COUNTS = {"convlstm": 12_502_416, "phydnet": 38_144_610, "deeptracking": 935_393}
+BASELINE_PARAMETER_COUNTS = {"convlstm": 12_502_416, "phydnet": 38_157_154, "deeptracking": 935_393}
 PAPER_BASELINE_PARAMETERS = {"convlstm": 12.44e6, "phydnet": 37.17e6, "deeptracking": 0.95e6}
 PAPER_BASELINE_PARAMETER_COUNTS = {k: f"{v / 1e6:.2f}M" for k, v in PAPER_BASELINE_PARAMETERS.items()}  # as printed
 

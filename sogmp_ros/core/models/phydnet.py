@@ -11,14 +11,20 @@ PhyDNet splits a shared latent space into two recurrent branches (paper Fig. 2, 
 PhyCell (paper eqs. 4-6), h the F-channel latent, e_t = E_p(E(u_t)):
 
     h~    = h_{t-1} + Phi(h_{t-1})                     prediction: one Euler step of dh/dt = Phi(h)
-    K_t   = tanh(W * cat[h~, e_t] + b)                 gain
+    K_t   = sigmoid(W * cat[h~, e_t] + b)              gain, in (0, 1)
     h_t   = h~ + K_t o (e_t - h~)                      correction with the observation
-    Phi(h)= sum_{i,j < q} c_{i,j} d^{i+j} h / dx^i dy^j
+    Phi(h)= sum_{i,j < q} c_{i,j} N(d^{i+j} h / dx^i dy^j)
 
 The partial derivatives are q x q = 7 x 7 = 49 convolution filters w_{i,j} (i, j = 0..6, i along
 the grid's first axis), the same 49 filters applied to every channel of h; a 1 x 1 convolution over
 the F x 49 derivative maps gives the coefficients c_{i,j} (a linear combination of every channel's
-derivatives per output channel). A filter w_{i,j} is a derivative d^{i+j}/dx^i dy^j when its moment
+derivatives per output channel). N is a GroupNorm over the derivative maps (q groups of q maps per
+channel: the maps of one order i), as in the authors' code, which normalises its derivative features
+before the 1 x 1 combination. It is needed: the exact high-order filters have taps up to 400, so
+without it the Euler step multiplies h by ~200 per frame as soon as training moves c off zero
+(measured after two Adam steps at lr 1e-3: |h| 3 -> 1e29 over 14 frames, NaN in the rollout). The gain
+is a sigmoid, as in the authors' code (the paper writes tanh): h_t is then a convex combination of
+h~ and e_t, while a tanh gain near -1 doubles h~ every frame (|h| 1e8 after 30 frames even with N). A filter w_{i,j} is a derivative d^{i+j}/dx^i dy^j when its moment
 matrix M(w)_{a,b} = sum_{u,v} w[u,v] u^a v^b / (a! b!) (u, v = -3..3 the offsets from the centre) is
 the Kronecker delta Delta_{i,j}; the moment loss sum_{i,j} ||M(w_{i,j}) - Delta_{i,j}||_F^2 keeps them
 so, as a training-time regulariser (``moment_weight``). The filters start at the exact solution
@@ -29,14 +35,14 @@ Layers (ours; the paper's widths are for other data), F = 128 latent channels at
     E            conv3x3(1 -> 32) + GN + LReLU, conv3x3/2(32 -> 64) + GN + LReLU,
                  conv3x3/2(64 -> 128) + GN + LReLU                          [B,128,16,16]
     E_p, E_r     conv3x3(128 -> 128) + GN + LReLU each
-    PhyCell      49 filters 7x7, conv1x1(128*49 -> 128), gain conv3x3(256 -> 128)
+    PhyCell      49 filters 7x7, GN(7 x 128 groups), conv1x1(128*49 -> 128), gain conv3x3(256 -> 128)
     ConvLSTM     3 cells (core/models/sogmp.ConvLSTMCell, without peepholes), hidden 256-256-256,
                  5 x 5 kernels, over E_r's output
     D_p, D_r     conv3x3(128 -> 128), conv3x3(256 -> 128), + GN + LReLU
     D            convT4x4/2(128 -> 64) + GN + LReLU, convT4x4/2(64 -> 32) + GN + LReLU,
                  conv3x3(32 -> 1): logits [B,1,64,64]
-    total        38,144,610 parameters; the SOGMP paper's Table 1 quotes 37.17M without the layers
-                 (2.6 % more here; the ConvLSTM branch holds 36.0M of them).
+    total        38,157,154 parameters; the SOGMP paper's Table 1 quotes 37.17M without the layers
+                 (2.7 % more here; the ConvLSTM branch holds 36.0M of them).
 
 GroupNorm (8 groups) rather than BatchNorm: the same in training and at inference, for any batch.
 Multi-step prediction (``baselines.py``): the predicted grid is fed back as the next input u (PhyDNet's
@@ -113,6 +119,7 @@ class PhyCell(nn.Module):
         self.register_buffer("moments", a.float(), persistent=False)          # [q^2, q^2], not a weight
         # filter k = (i, j) has moments Delta_{i,j}: column k of A^-1
         self.filters = nn.Parameter(torch.linalg.inv(a).T.reshape(q * q, 1, q, q).float())
+        self.norm = nn.GroupNorm(channels * q, channels * q * q)              # N: q groups of q maps per channel
         self.combine = nn.Conv2d(channels * q * q, channels, 1)               # the c_{i,j}
         nn.init.zeros_(self.combine.weight)
         nn.init.zeros_(self.combine.bias)
@@ -122,12 +129,12 @@ class PhyCell(nn.Module):
         """sum c_{i,j} d^{i+j} h: [B,F,H,W] -> [B,F,H,W]."""
         f = h.shape[1]
         d = F.conv2d(h, self.filters.repeat(f, 1, 1, 1).to(h.dtype), padding=self.q // 2, groups=f)  # [B,F*49,H,W]
-        return self.combine(d)
+        return self.combine(self.norm(d))
 
     def forward(self, e, h):
         h = h.float()
         h_pred = h + self.phi(h).float()                                      # prediction (fp32 state)
-        k = torch.tanh(self.gain(torch.cat([h_pred, e.to(h_pred.dtype)], 1)).float())
+        k = torch.sigmoid(self.gain(torch.cat([h_pred, e.to(h_pred.dtype)], 1)).float())
         return h_pred + k * (e.float() - h_pred)                              # correction
 
     def moment_loss(self):
