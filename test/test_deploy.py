@@ -127,14 +127,16 @@ def test_the_scenario_shards_evaluate_fig3s_models_on_their_chunks_of_the_same_w
 
 
 def test_the_gpu_session_trains_the_uncommittable_baselines_and_evaluates_fig3s_windows(tmp_path):
-    """deploy/gpu/session.sh with SOGMP=echo: each command it would run parses with the CLI; both baselines train
-    on SOGMP's budget, and every world is evaluated on the 1,000 windows of the committed CPU tables, on the GPU
-    with the last frame (the per-window check of `sogmp eval --merge`) and the last frame alone on the CPU."""
+    """deploy/gpu/session.sh with SOGMP=echo: each command it would run parses with the CLI; the baselines train
+    on SOGMP's budget (PhyDNet by default, MODELS= adds ConvLSTM), and every world is evaluated on the 1,000
+    windows of the committed CPU tables, on the GPU with the last frame (the per-window check of
+    `sogmp eval --merge`) and the last frame alone on the CPU."""
     work, out = tmp_path / "w", tmp_path / "o"
     work.mkdir()
     for m in ("phydnet", "convlstm"):
         (work / f"{m}.pt").write_bytes(b"")          # what training would export (echo exports nothing)
-    env = {**os.environ, "SOGMP": "echo", "WORK": str(work), "OUT": str(out), "DEVICE": "cuda-dry"}
+    env = {**os.environ, "SOGMP": "echo", "WORK": str(work), "OUT": str(out), "DEVICE": "cuda-dry",
+           "MODELS": "phydnet convlstm"}
     subprocess.run(["bash", "deploy/gpu/session.sh"], cwd=REPO, env=env, capture_output=True, text=True, check=True)
     for m in ("phydnet", "convlstm"):
         a = build_parser("train").parse_args(shlex.split((work / f"train_{m}.log").read_text()))
@@ -150,3 +152,9 @@ def test_the_gpu_session_trains_the_uncommittable_baselines_and_evaluates_fig3s_
             assert (a.split, a.horizons, a.samples, a.max_windows, a.seed) == ("test", 10, 32, 1000, 0)
         assert (gpu.device, cpu.device) == ("cuda-dry", "cpu")
     assert (out / "session.log").exists() and (out / "fig3_gpu.tar.gz").exists()
+    # by default PhyDNet alone: ConvLSTM's committed command retrains session 7's model on the CPU (session 27)
+    work2 = tmp_path / "w2"
+    env = {**env, "WORK": str(work2), "OUT": str(tmp_path / "o2"), "MODELS": ""}
+    del env["MODELS"]
+    subprocess.run(["bash", "deploy/gpu/session.sh"], cwd=REPO, env=env, capture_output=True, text=True, check=True)
+    assert (work2 / "train_phydnet.log").exists() and not (work2 / "train_convlstm.log").exists()
