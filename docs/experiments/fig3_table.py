@@ -4,6 +4,7 @@ one row per model, WMSE / SSIM / OSPA means at the chosen horizons, the best val
     python docs/experiments/fig3_table.py EVAL_DIR [--horizons 1 3 6 10] [--label NAME=TEXT ...]
 
 --label gives a model's row a readable name (NAME as metrics.json spells it, e.g. sogmp:sogmp_1500); repeat it.
+--readable names the rows of Fig. 3's models as docs/results.md does (READABLE below; --label overrides).
 """
 import argparse
 import json
@@ -13,12 +14,21 @@ ap = argparse.ArgumentParser()
 ap.add_argument("eval_dir")
 ap.add_argument("--horizons", type=int, nargs="+", default=[1, 3, 6, 10])
 ap.add_argument("--label", action="append", default=[], metavar="NAME=TEXT")
+ap.add_argument("--readable", action="store_true")
+READABLE = {"sogmp:sogmp_1500": "SOGMP (`sogmp_1500.pt`)", "sogmp++:sogmp_pp_2000": "SOGMP++ (`sogmp_pp_2000.pt`)",
+            "sogmp_nemc:sogmp_nemc": "SOGMP_NEMC (`models/sogmp_nemc.pt`)",
+            "deeptracking:deeptracking": "DeepTracking (`models/deeptracking.pt`)",
+            "convlstm:convlstm_s27": "ConvLSTM (`convlstm_s27.pt`: session 7's command, retrained)",
+            "convlstm:convlstm": "ConvLSTM (`convlstm.pt`)", "last-frame": "last frame", "local-map": "local map m",
+            "last-or-map": "max(last frame, m)"}
 a = ap.parse_args()
 d = json.loads((Path(a.eval_dir) / "metrics.json").read_text())
 models, hs = d["models"], a.horizons
 labels = dict(x.split("=", 1) for x in a.label if "=" in x)
 if len(labels) != len(a.label) or set(labels) - set(models):
     ap.error(f"--label takes NAME=TEXT with NAME one of {', '.join(models)}")
+if a.readable:
+    labels = {**{k: v for k, v in READABLE.items() if k in models}, **labels}
 if max(hs) > d["horizons"] or min(hs) < 1:
     ap.error(f"horizons must be in 1..{d['horizons']}")
 cols = [(m, h) for m in ("wmse", "ssim", "ospa") for h in hs]
