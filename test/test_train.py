@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 import torch
 
+from sogmp_ros.cli.main import build_parser
+
 from sogmp_ros.core.models import save_model
 from sogmp_ros.data.dataset import write_dataset
 from sogmp_ros.learn.train import Trainer, TrainConfig, make_batch
@@ -278,6 +280,21 @@ def test_an_epoch_ending_on_a_validation_step_validates_it_once(tiny_dataset, tm
     odd = Trainer(cfg(tiny_dataset, tmp_path / "o.ckpt", batch_size=16, epochs=1, val_every=n + 1), progress=False)
     odd.fit()                                             # the epoch end validates; the final check adds nothing
     assert [h["step"] for h in odd.history if h["kind"] == "val"] == [n]
+
+
+def test_steps_alone_run_that_many_steps_over_several_epochs(tiny_dataset, tmp_path):
+    """`sogmp train --steps N` on a set of fewer than N batches trains N steps (session 27: a per-world run asked
+    for 1,500 steps stopped silently after the indoor set's 723, one epoch); with --epochs too, the first limit."""
+    probe = Trainer(cfg(tiny_dataset, tmp_path / "p.ckpt", batch_size=16), progress=False)
+    n = probe.steps_per_epoch
+    assert probe.total_steps == n                          # neither: one epoch, as before
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "s.ckpt", batch_size=16, max_steps=n + 1), progress=False)
+    tr.fit()
+    assert n >= 2 and tr.step == n + 1 and tr.epoch == 1 and tr.pos == 16
+    capped = Trainer(cfg(tiny_dataset, tmp_path / "c.ckpt", batch_size=16, max_steps=n + 2, epochs=1), progress=False)
+    assert capped.total_steps == n
+    args = build_parser("train").parse_args(["train", "--data", "D", "--out", "o.ckpt", "--steps", "1500"])
+    assert args.epochs is None and args.steps == 1500
 
 
 def test_precision_auto_is_bf16_only_where_the_device_runs_it_natively(tiny_dataset, tmp_path, monkeypatch):

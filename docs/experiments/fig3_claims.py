@@ -5,6 +5,7 @@ A - B for SSIM) over the same windows, its mean and 95 % Student-t CI; "yes" whe
 is below 0, "~" where it contains 0. Models are matched by the start of their eval name (sogmp:, sogmp++:, ...).
 
     python docs/experiments/fig3_claims.py EVAL_DIR
+    python docs/experiments/fig3_claims.py EVAL_DIR --pair A B [--pair A B ...]   (any two predictors, by exact name)
 """
 import sys
 
@@ -15,6 +16,9 @@ from sogmp_ros.learn.evaluate import load_per_window
 
 res = load_per_window(sys.argv[1])
 vals = res["_per_window"]["values"]
+pairs = [sys.argv[i + 1:i + 3] for i, a in enumerate(sys.argv) if a == "--pair"]
+if any(len(p) != 2 or not set(p) <= set(vals) for p in pairs):
+    sys.exit(f"--pair takes two predictors of {', '.join(vals)}")
 
 
 def find(prefix):
@@ -47,6 +51,8 @@ claims = [("SOGMP better than SOGMP_NEMC", S, NE, ("wmse", "ssim", "ospa")),
           ("SOGMP better than last frame", S, LF, ("wmse", "ssim", "ospa")),
           ("SOGMP++ better than last frame", PP, LF, ("wmse", "ssim", "ospa")),
           ("DeepTracking better than last frame", DT, LF, ("wmse", "ssim", "ospa"))]
+if pairs:
+    claims = [(f"{a} better than {b}", a, b, ("wmse", "ssim", "ospa")) for a, b in pairs]
 for text, a, b, metrics in claims:
     if a is None or b is None:
         print(f"{text}: not in this evaluation")

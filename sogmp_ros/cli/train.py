@@ -37,8 +37,11 @@ def add_arguments(p):
     p.add_argument("--rollout-steps", type=int, default=1, metavar="K",
                    help="SOGMP: train K-step rollouts, each step fed the model's own prediction, loss averaged over "
                         "the steps (ours; default 1: the paper's one-step teacher-forced training)")
-    p.add_argument("--epochs", type=int, default=1)
-    p.add_argument("--steps", type=int, default=0, help="stop after this many steps in total (0: epochs decide)")
+    p.add_argument("--epochs", type=int, default=None,
+                   help="passes over the training windows (default: 1, or as many as --steps needs)")
+    p.add_argument("--steps", type=int, default=0,
+                   help="stop after this many steps in total, over as many epochs as that takes (0: epochs decide); "
+                        "with --epochs too, whichever ends first")
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--lr", type=float, default=5e-4)
     p.add_argument("--lr-final", type=float, default=None,

@@ -69,7 +69,7 @@ class TrainConfig:
     decay_start: int = 0                         # step at which the cosine decay begins
     weight_decay: float = 1e-3
     beta: float = 0.01
-    epochs: int = 1
+    epochs: int | None = None                    # None: 1, or as many as max_steps needs
     max_steps: int = 0                           # 0: epochs decide
     precision: str = "auto"                      # auto (bf16 where native, else fp32) | fp32 | bf16 | fp16 (CUDA)
     device: str = "auto"
@@ -266,6 +266,8 @@ class Trainer:
 
     @property
     def total_steps(self) -> int:
+        if self.cfg.epochs is None:                  # --steps alone runs that many steps, over several epochs
+            return self.cfg.max_steps or self.steps_per_epoch
         total = self.cfg.epochs * self.steps_per_epoch
         return min(total, self.cfg.max_steps) if self.cfg.max_steps else total
 
