@@ -19,7 +19,8 @@ READABLE = {"sogmp:sogmp_1500": "SOGMP (`sogmp_1500.pt`)", "sogmp++:sogmp_pp_200
             "sogmp_nemc:sogmp_nemc": "SOGMP_NEMC (`models/sogmp_nemc.pt`)",
             "deeptracking:deeptracking": "DeepTracking (`models/deeptracking.pt`)",
             "convlstm:convlstm_s27": "ConvLSTM (`convlstm_s27.pt`: session 7's command, retrained)",
-            "convlstm:convlstm": "ConvLSTM (`convlstm.pt`)", "last-frame": "last frame", "local-map": "local map m",
+            "convlstm:convlstm": "ConvLSTM (`convlstm.pt`)",
+            "sogmp:sogmp_indoor": "SOGMP trained on this world (`sogmp_indoor.pt`)", "last-frame": "last frame", "local-map": "local map m",
             "last-or-map": "max(last frame, m)"}
 a = ap.parse_args()
 d = json.loads((Path(a.eval_dir) / "metrics.json").read_text())

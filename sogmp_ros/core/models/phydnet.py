@@ -24,10 +24,12 @@ before the 1 x 1 combination. It is needed: the exact high-order filters have ta
 without it the Euler step multiplies h by ~200 per frame as soon as training moves c off zero
 (measured after two Adam steps at lr 1e-3: |h| 3 -> 1e29 over 14 frames, NaN in the rollout). The gain
 is a sigmoid, as in the authors' code (the paper writes tanh): h_t is then a convex combination of
-h~ and e_t, while a tanh gain near -1 doubles h~ every frame (|h| 1e8 after 30 frames even with N). A filter w_{i,j} is a derivative d^{i+j}/dx^i dy^j when its moment
-matrix M(w)_{a,b} = sum_{u,v} w[u,v] u^a v^b / (a! b!) (u, v = -3..3 the offsets from the centre) is
-the Kronecker delta Delta_{i,j}; the moment loss sum_{i,j} ||M(w_{i,j}) - Delta_{i,j}||_F^2 keeps them
-so, as a training-time regulariser (``moment_weight``). The filters start at the exact solution
+h~ and e_t, while a tanh gain near -1 doubles h~ every frame (|h| 1e8 after 30 frames even with N).
+
+A filter w_{i,j} is a derivative d^{i+j}/dx^i dy^j when its moment matrix
+M(w)_{a,b} = sum_{u,v} w[u,v] u^a v^b / (a! b!) (u, v = -3..3 the offsets from the centre) is the
+Kronecker delta Delta_{i,j}; the moment loss sum_{i,j} ||M(w_{i,j}) - Delta_{i,j}||_F^2 keeps them so,
+as a training-time regulariser (``moment_weight``). The filters start at the exact solution
 (the inverse of the moment map) and the 1 x 1 combination at zero, so the cell starts as h~ = h.
 
 Layers (ours; the paper's widths are for other data), F = 128 latent channels at 16 x 16:
@@ -126,7 +128,7 @@ class PhyCell(nn.Module):
         self.gain = nn.Conv2d(2 * channels, channels, 3, padding=1)
 
     def phi(self, h):
-        """sum c_{i,j} d^{i+j} h: [B,F,H,W] -> [B,F,H,W]."""
+        """sum c_{i,j} N(d^{i+j} h): [B,F,H,W] -> [B,F,H,W]."""
         f = h.shape[1]
         d = F.conv2d(h, self.filters.repeat(f, 1, 1, 1).to(h.dtype), padding=self.q // 2, groups=f)  # [B,F*49,H,W]
         return self.combine(self.norm(d))
