@@ -1,6 +1,6 @@
 # Fig. 3's SOGMP and SOGMP++ (docs/results.md, session 8): the 24,000 / 32,000-window models of commit 060cec9,
-# which every baseline is compared with. Sourced by deploy/gpu/prepare.sh and deploy/cpu/fig3_scenarios.sh, so both
-# take the same two files out of git.
+# which every baseline is compared with. Sourced by deploy/cpu/fig3_scenarios.sh (or by hand), so every run
+# takes the same two files out of git.
 #
 #     . deploy/fig3_models.sh; fig3_lobby_models DIR      # -> DIR/sogmp_1500.pt, DIR/sogmp_pp_2000.pt
 fig3_lobby_models() {

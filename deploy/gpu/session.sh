@@ -15,9 +15,11 @@
 # Every phase is bounded by what is left of BUDGET seconds, and its output is packed into $OUT as it finishes, so a
 # run cut short still brings back what it did. Back under $OUT (at most 8 files): session.log, fig3_gpu.tar.gz (per
 # world: metrics.json/.csv/.png, calibration.csv, per_window.npz; the model cards and training logs), cuda_tests.log,
-# bench.json. Then here, for each world W (lobby, outdoor, indoor):
+# bench.json. Then here, with each world's newest committed table:
 #     tar xzf fig3_gpu.tar.gz -C /work/ckpt/gpu
-#     sogmp eval --merge docs/eval/fig3_${W}1000 /work/ckpt/gpu/eval_$W --out docs/eval/fig3_${W}1000_gpu
+#     sogmp eval --merge docs/eval/fig3_lobby1000_s25 /work/ckpt/gpu/eval_lobby --out docs/eval/fig3_lobby1000_gpu
+#     sogmp eval --merge docs/eval/fig3_indoor1000 docs/eval/fig3_indoor1000_convlstm /work/ckpt/gpu/eval_indoor \
+#         --out docs/eval/fig3_indoor1000_gpu                                              # and the same for outdoor
 # The merge refuses windows of another data set: the last-frame row of each GPU run must equal the committed one per
 # window. If it does not (the pipeline's float math on CUDA may move a point across a cell edge), the CPU-side
 # check eval_${W}_cpu_last (last frame only, evaluated on the CPU there) tells whether the data is the same.
