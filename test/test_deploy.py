@@ -154,7 +154,6 @@ def test_the_gpu_session_trains_the_uncommittable_baselines_and_evaluates_fig3s_
     assert (out / "session.log").exists() and (out / "fig3_gpu.tar.gz").exists()
     # by default PhyDNet alone: ConvLSTM's committed command retrains session 7's model on the CPU (session 27)
     work2 = tmp_path / "w2"
-    env = {**env, "WORK": str(work2), "OUT": str(tmp_path / "o2"), "MODELS": ""}
-    del env["MODELS"]
+    env = {k: v for k, v in env.items() if k != "MODELS"} | {"WORK": str(work2), "OUT": str(tmp_path / "o2")}
     subprocess.run(["bash", "deploy/gpu/session.sh"], cwd=REPO, env=env, capture_output=True, text=True, check=True)
     assert (work2 / "train_phydnet.log").exists() and not (work2 / "train_convlstm.log").exists()
