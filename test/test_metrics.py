@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from sogmp_ros.core.metrics import (class_stats, entropy, extract_targets, gap_cells, gaussian_window,
+from sogmp_ros.core.metrics import (class_stats, entropy, extract_targets, gap_cells, gaussian_window, off_map_cells,
                                     mean_ci95, median_frequency_weights, ospa, ospa_sets, ssim, wmse)
 
 # ---- WMSE ---------------------------------------------------------------------------------
@@ -125,6 +125,27 @@ def test_gap_cells_by_hand():
     batch = gap_cells(torch.tensor(np.stack([t, far]))[None])
     assert batch.shape == (1, 2, 64, 64) and not (batch[0, 0] & torch.tensor(t > 0.5)).any()
     assert torch.equal(batch[0, 0], gap_cells(torch.tensor(t)))
+
+
+def test_off_map_gap_cells_by_hand():
+    # two wall pieces that m holds (a gap between them) and two legs that m lacks (a gap between them), plus a
+    # leg next to the wall's end: m is off by one cell there, which the slack of one cell absorbs
+    t = _grid([(10, 10), (10, 12), (40, 40), (40, 42), (10, 14)])
+    m = _grid([(10, 10), (11, 12), (30, 30)])                        # (10, 12) is one cell off in m
+    off = set(map(tuple, np.argwhere(off_map_cells(torch.tensor(t), torch.tensor(m)).numpy())))
+    assert off == {(40, 40), (40, 42), (10, 14)}
+    assert not off_map_cells(torch.tensor(t), torch.tensor(m), slack=0)[10, 10]
+    assert off_map_cells(torch.tensor(t), torch.tensor(m), slack=0)[10, 12]      # no slack: a miss counts
+    gaps = set(map(tuple, np.argwhere(gap_cells(torch.tensor(t)).numpy())))
+    assert gaps == {(10, 11), (10, 13), (40, 41)}
+    near = gap_cells(torch.tensor(t), near=off_map_cells(torch.tensor(t), torch.tensor(m)))
+    # the wall gap (10, 11) is 3 cells from the off-map leg (10, 14): out of reach 2; the leg's gap and the
+    # gap between the wall's end and the leg stay
+    assert set(map(tuple, np.argwhere(near.numpy()))) == {(10, 13), (40, 41)}
+    batch = off_map_cells(torch.tensor(np.stack([t, t]))[None], torch.tensor(np.stack([m, t]))[None])
+    assert batch.shape == (1, 2, 64, 64) and batch[0, 0].sum() == 3 and not batch[0, 1].any()
+    nb = gap_cells(torch.tensor(np.stack([t, t])), near=batch[0])
+    assert torch.equal(nb[0], near) and not nb[1].any()
 
 
 def test_ospa_by_hand():

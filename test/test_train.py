@@ -207,6 +207,34 @@ def test_gap_term_is_added_and_clears_the_cells_between_objects(tiny_dataset, tm
         Trainer(cfg(tiny_dataset, tmp_path / "bad.ckpt", gap_weight=-1.0), progress=False)
 
 
+def test_off_map_gap_term_weighs_only_the_gaps_next_to_cells_the_map_lacks(tiny_dataset, tmp_path):
+    import math
+    from sogmp_ros.core.metrics import gap_cells, off_map_cells
+    from sogmp_ros.learn.train import gap_bce
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "o.ckpt", model_type="sogmp++"), progress=False)
+    idx = np.array([0, 7, 20, 33])
+    _, m, target = make_batch(tr.pred, tr.train, idx)
+    every, near = gap_cells(target), gap_cells(target, near=off_map_cells(target, m))
+    assert 0 < int(near.sum()) < int(every.sum())             # the lobby has both kinds of gap
+    zero = torch.zeros_like(target)                           # p = 0.5 everywhere: BCE(p, 0) = log 2 per cell
+    assert float(gap_bce(zero, target)) == pytest.approx(math.log(2) * int(every.sum()) / 4, rel=1e-6)
+    assert float(gap_bce(zero, target, m)) == pytest.approx(math.log(2) * int(near.sum()) / 4, rel=1e-6)
+
+    def run(near_kind):
+        parts, prob, tgt = train_repeated_batch(tiny_dataset, tmp_path / f"n{near_kind}.ckpt", model_type="sogmp++",
+                                                gap_weight=20.0, gap_near=near_kind)
+        return parts, float(prob[every & ~near].mean())
+
+    _, mapped_all = run("all")
+    parts, mapped_off = run("off-map")
+    assert parts["gap_bce"] > 0
+    assert mapped_off > mapped_all                            # the gaps between mapped cells are left alone
+    with pytest.raises(ValueError, match="--gap-near off-map reads the local static map m"):
+        Trainer(cfg(tiny_dataset, tmp_path / "bad.ckpt", gap_weight=1.0, gap_near="off-map"), progress=False)
+    with pytest.raises(ValueError, match="--gap-near must be"):
+        Trainer(cfg(tiny_dataset, tmp_path / "bad.ckpt", model_type="sogmp++", gap_near="people"), progress=False)
+
+
 def test_skip_last_warm_start_from_a_skip_model_predicts_the_same(tiny_dataset, tmp_path):
     from sogmp_ros.core.models import load_model
     from test_pipeline import sharp_model

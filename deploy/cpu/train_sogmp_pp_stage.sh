@@ -22,10 +22,13 @@
 #         bash deploy/cpu/train_sogmp_pp_stage.sh                                            (session 22)
 #     D=/work/data OUT=/work/ckpt/s23g STEPS=600 LIMIT=2400 LR=6e-5 SEED=231 FT_STEPS=0 SSIM=100 SKID=2 PREC=fp32 \
 #         bash deploy/cpu/train_sogmp_pp_stage.sh                                            (session 23)
+#     D=/work/data OUT=/work/ckpt/s28 STEPS=500 LIMIT=3000 LR=6e-5 SEED=281 FT_STEPS=0 SSIM=100 SKID=2 GAP=4 \
+#         GAP_NEAR=off-map PREC=fp32 bash deploy/cpu/train_sogmp_pp_stage.sh                    (session 28)
 # The fine-tune is session 20's recipe (mines_exp2 at twice the simulated set's weight, --ssim-weight 100); sessions
 # 12-13 ran it with equal weights and no SSIM term.
 # SSIM=W adds the SSIM term to the generic stage's loss (sogmp train --ssim-weight W; default 0: the paper's loss).
 # GAP=W counts the BCE of the targets' gap cells 1 + W times in the generic stage (sogmp train --gap-weight W; default 0).
+# GAP_NEAR=off-map counts only the gap cells next to a cell the local static map lacks (sogmp train --gap-near; default all).
 # ROLL=K trains K-step rollouts (sogmp train --rollout-steps K; default 1, the paper's one-step training).
 # SKID=1 adds the session-22 skid-rover sets (office_skid, lobby_skid: poor wheel odometry) to the mix; SKID=2 adds
 # them with their poses corrected by scan matching (office_skid_sm, lobby_skid_sm, made by
@@ -41,7 +44,7 @@ OUT=${OUT:-/work/ckpt/s12}
 STEPS=${STEPS:-5500}; LIMIT=${LIMIT:-6300}; FT_STEPS=${FT_STEPS:-500}; FT_LIMIT=${FT_LIMIT:-900}
 # Peak learning rate and seeds of the generic stage and the fine-tune (session 12: 3e-4, 23, 24).
 LR=${LR:-3e-4}; SEED=${SEED:-23}; FT_SEED=${FT_SEED:-24}; PREC=${PREC:-auto}; WIDE=${WIDE:-0}; ROLL=${ROLL:-1}
-SSIM=${SSIM:-0}; GAP=${GAP:-0}; SKID=${SKID:-0}
+SSIM=${SSIM:-0}; GAP=${GAP:-0}; GAP_NEAR=${GAP_NEAR:-all}; SKID=${SKID:-0}
 # pose sources of the mines_exp1 replays (session 23: both, for a model meant to run with pose_source scan-match)
 REPLAY_POSES=${REPLAY_POSES:-$([ "$SKID" = 2 ] && echo "odometry scan-match" || echo odometry)}
 mkdir -p "$OUT"
@@ -74,7 +77,7 @@ log "generic stage: $STEPS steps, limit $LIMIT s"
 $SOGMP train --model sogmp++ --skip --init models/sogmp_pp.pt --data $D/office_legs --weight 2 --data $D/lobby_dark --weight 1 \
     --data $D/outdoor_dark --weight 0.5 --data $D/sim_urg --weight 1 --data $D/lobby --weight 0.5 $MIX --val $D/office_legs \
     --steps $STEPS --batch-size 16 --lr $LR --lr-final 1e-5 --seed $SEED --val-every 1000 --val-windows 256 --ckpt-every 250 \
-    --rollout-steps $ROLL --ssim-weight $SSIM --gap-weight $GAP --time-limit $LIMIT --precision $PREC --threads 2 --no-progress --out $OUT/generic.ckpt --export $OUT/sogmp_pp.pt > $OUT/train.log 2>&1
+    --rollout-steps $ROLL --ssim-weight $SSIM --gap-weight $GAP --gap-near $GAP_NEAR --time-limit $LIMIT --precision $PREC --threads 2 --no-progress --out $OUT/generic.ckpt --export $OUT/sogmp_pp.pt > $OUT/train.log 2>&1
 log "generic stage rc $?: $(tail -n 2 $OUT/train.log | tr '\n' ' ')"
 
 MODELS=$OUT/sogmp_pp.pt

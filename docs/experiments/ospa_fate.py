@@ -9,7 +9,9 @@ script asks what the predictor made of it:
 A second table gives OSPA of the mean map as published, read as p' = p / (p + r (1 - p)) for r = 2 and 3 (the same
 as raising OSPA's threshold to 0.46 / 0.56), and two oracles that use the truth: p set to 0 on the free cells that
 lie between two occupied ones (offsets 1-2 on either side along a row, column or diagonal: "gap" cells, where blur
-merges objects), and p set to 0 on every free cell (only misses remain).
+merges objects), and p set to 0 on every free cell (only misses remain). Session 28 adds a third: p set to 0 only on
+the gap cells next to an occupied target cell that the local static map m does not explain (``metrics.off_map_cells``:
+people, and structure no input frame saw), the cells the ``--gap-near off-map`` training term weighs.
 
     python docs/experiments/ospa_fate.py DATASET MODEL [WINDOWS]      (test split, 16 samples, horizons 1 and 3)
 """
@@ -57,9 +59,11 @@ def fate(p, t):
     return np.array([n_true, lost, merged, n_true - lost - merged, n_pred, spurious])
 
 
-READS = ("as published", "read r = 2", "read r = 3", "oracle: gaps cleared", "oracle: free cells cleared", "last-frame")
+READS = ("as published", "read r = 2", "read r = 3", "oracle: gaps cleared", "oracle: off-map gaps cleared",
+         "oracle: free cells cleared", "last-frame")
 acc = {name: {h: np.zeros(6) for h in HS} for name in ("model", "last-frame")}
 ospa = {name: {h: [] for h in HS} for name in READS}
+share = {h: np.zeros(2) for h in HS}                         # gap cells, and those next to an off-map cell
 for s in range(0, len(idx), 8):
     b = {k: torch.from_numpy(v) for k, v in win.batch(idx[s:s + 8]).items()}
     # the local map m only for a model that reads it (SOGMP++), as the predictor decides
@@ -73,8 +77,10 @@ for s in range(0, len(idx), 8):
             acc["last-frame"][h] += fate(LF[i].numpy(), T[i, h - 1].numpy())
         p, t = P[:, h - 1], T[:, h - 1]
         zero = torch.zeros_like(p)
-        for name, q in zip(READS, (p, p / (p + 2 * (1 - p)), p / (p + 3 * (1 - p)), torch.where(M.gap_cells(t), zero, p),
-                                   torch.where(t < 0.5, zero, p), LF)):
+        gaps, near = M.gap_cells(t), M.gap_cells(t, near=M.off_map_cells(t, obs.local_map))   # session 28
+        share[h] += [float(gaps.sum()), float(near.sum())]
+        for name, q in zip(READS, (p, p / (p + 2 * (1 - p)), p / (p + 3 * (1 - p)), torch.where(gaps, zero, p),
+                                   torch.where(near, zero, p), torch.where(t < 0.5, zero, p), LF)):
             ospa[name][h].append(M.ospa(q, t))
 print(f"{sys.argv[1]}, {len(idx)} test windows; per map: true objects, and what the prediction made of them")
 print("predictor    h | true  lost  merged  found | predicted  spurious")
@@ -85,3 +91,5 @@ for name, by_h in acc.items():
 print("OSPA (mean over the windows) | " + " | ".join(f"h{h}" for h in HS))
 for name, by_h in ospa.items():
     print(f"{name:27s} | " + " | ".join(f"{np.concatenate(v).mean():.2f}" for v in by_h.values()))
+print("gap cells next to a cell that m does not explain (off-map gaps, session 28): " +
+      ", ".join(f"h{h} {c[1] / max(c[0], 1):.0%} of {c[0] / len(idx):.1f} per map" for h, c in share.items()))

@@ -176,13 +176,29 @@ def extract_targets(grid, threshold: float = 0.3, eps: float = 1.5, min_samples:
     return sums / np.bincount(labels, minlength=k)[:, None]
 
 
-def gap_cells(target, threshold: float = 0.5, reach: int = 2) -> torch.Tensor:
+def off_map_cells(target, local_map, threshold: float = 0.5, slack: int = 1) -> torch.Tensor:
+    """Occupied target cells that the local static map m does not explain: [..., H, W] -> bool [..., H, W].
+
+    A cell is off the map when it is occupied in ``target`` and no cell of ``local_map`` within ``slack`` cells
+    (Chebyshev distance; it absorbs a cell of registration error) is occupied: people, and structure that no
+    input frame saw. Used by ``gap_cells(..., near=...)``, the ``--gap-near off-map`` variant of the gap term."""
+    t, m = _as_tensor(target), _as_tensor(local_map)
+    lead, (h, w) = t.shape[:-2], t.shape[-2:]
+    k = 2 * int(slack) + 1
+    static = F.max_pool2d((m >= threshold).float().reshape(-1, 1, h, w), k, stride=1, padding=int(slack))
+    return ((t >= threshold).reshape(-1, 1, h, w) & (static < 0.5)).reshape(*lead, h, w)
+
+
+def gap_cells(target, threshold: float = 0.5, reach: int = 2, near=None) -> torch.Tensor:
     """Free cells that lie between two occupied ones: [..., H, W] -> bool [..., H, W].
 
     A free cell is a gap cell when an occupied cell lies on each side of it along a row, a column or a
     diagonal, each at most ``reach`` cells away. These are the cells where a blurred prediction above OSPA's
     0.3 joins two separate targets into one cluster (DBSCAN with eps 1.5 links 8-neighbours only).
-    Used by the optional gap term of training (``sogmp train --gap-weight``) and by
+    ``near`` (bool, the target's shape), when given, keeps only the gap cells within ``reach`` cells
+    (Chebyshev) of one of its cells, e.g. ``off_map_cells``: the gaps next to a person, not those between
+    two pieces of static wall.
+    Used by the optional gap term of training (``sogmp train --gap-weight``, ``--gap-near``) and by
     docs/experiments/ospa_fate.py."""
     t = _as_tensor(target)
     lead, (h, w) = t.shape[:-2], t.shape[-2:]
@@ -200,7 +216,12 @@ def gap_cells(target, threshold: float = 0.5, reach: int = 2) -> torch.Tensor:
             ahead |= at(di * a, dj * a)
             behind |= at(-di * a, -dj * a)
         gap |= ahead & behind
-    return (gap & ~at(0, 0)).reshape(*lead, h, w)
+    gap &= ~at(0, 0)
+    if near is not None:
+        k = 2 * r + 1
+        close = F.max_pool2d(_as_tensor(near).reshape(-1, 1, h, w).float(), k, stride=1, padding=r)[:, 0] > 0
+        gap &= close
+    return gap.reshape(*lead, h, w)
 
 
 def ospa_sets(X, Y, c: float = 10.0, p: float = 1.0) -> float:

@@ -12,6 +12,9 @@ Optional, ours (``gap_weight`` W > 0, off by default): the BCE of the target's g
 occupied ones, ``core.metrics.gap_cells``) counts 1 + W times, i.e. + W x their BCE summed over cells, mean over the
 batch. A blurred map above 0.3 there joins two objects into one, and OSPA charges the cut-off for the one it lost
 (docs/results.md, session 21); the weighting is that of U-Net's border weight map (Ronneberger et al. 2015).
+``gap_near="off-map"`` (SOGMP++ only) keeps only the gap cells next to an occupied target cell that the local
+static map m does not explain (``core.metrics.off_map_cells``: people, unseen structure), so that the term leaves
+the gaps between two pieces of mapped wall alone (session 28).
 
 Optional, ours (``rollout_steps`` K > 1, off by default; the paper trains one step): every training window
 becomes the K-step rollout that ``sogmp eval``, replay and the node run at horizon K. The observed frames,
@@ -46,7 +49,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..core.metrics import gap_cells, ssim
+from ..core.metrics import gap_cells, off_map_cells, ssim
 from ..core.models import (BASELINE_TYPES, SOGMP, ModelConfig, baseline_loss, build_model, loss_fn,
                            num_parameters, save_model)
 from ..core.pipeline import Predictor, autocast_context, resolve_precision
@@ -86,6 +89,7 @@ class TrainConfig:
     skip_last: bool = False                      # ... reading the newest frame too (ModelConfig.skip_last)
     ssim_weight: float = 0.0                     # + ssim_weight * (1 - SSIM) per window (module docstring)
     gap_weight: float = 0.0                      # gap cells' BCE counts 1 + gap_weight times (module docstring)
+    gap_near: str = "all"                        # which gap cells: "all", or "off-map" (next to cells m lacks)
     time_limit: float = 0.0                      # s of fit(); > 0: stop at the first step boundary past it
     rollout_steps: int = 1                       # SOGMP: > 1 trains K-step rollouts (module docstring)
 
@@ -195,6 +199,15 @@ def _dist_info():
     return world, rank, int(os.environ.get("LOCAL_RANK", "0"))
 
 
+def gap_bce(logits: torch.Tensor, target: torch.Tensor, local_map: torch.Tensor | None = None) -> torch.Tensor:
+    """The gap term's BCE(p, 0) summed over the target's gap cells, mean over the batch (module docstring).
+
+    logits, target [B, X, Y]; local_map [B, X, Y] or None. With the local map, only the gap cells next to an
+    occupied target cell that m does not explain count (``--gap-near off-map``)."""
+    near = None if local_map is None else off_map_cells(target, local_map)
+    return (F.softplus(logits.float()) * gap_cells(target, near=near)).sum((-2, -1)).mean()
+
+
 class Trainer:
     def __init__(self, cfg: TrainConfig, progress: bool = True):
         self.cfg = cfg
@@ -216,6 +229,11 @@ class Trainer:
         for name in ("ssim_weight", "gap_weight"):
             if not (math.isfinite(getattr(cfg, name)) and getattr(cfg, name) >= 0):
                 raise ValueError(f"--{name.replace('_', '-')} must be a finite number >= 0, got {getattr(cfg, name)}")
+        if cfg.gap_near not in ("all", "off-map"):
+            raise ValueError(f"--gap-near must be 'all' or 'off-map', got {cfg.gap_near!r}")
+        if cfg.gap_near == "off-map" and cfg.model_type != "sogmp++":
+            raise ValueError(f"--gap-near off-map reads the local static map m, which only sogmp++ has "
+                             f"(model {cfg.model_type!r})")
         torch.manual_seed(cfg.seed)                                  # same initial weights on every rank
         self.baseline = cfg.model_type in BASELINE_TYPES
         if self.baseline:
@@ -426,8 +444,8 @@ class Trainer:
             extra["dssim"] = float(dissim.detach())
         if cfg.gap_weight:
             with torch.autocast(device_type=self.device.type, enabled=False):
-                gap = torch.stack([(F.softplus(lg.float()) * gap_cells(tg)).sum((-2, -1)).mean()   # BCE(p, 0)
-                                   for lg, tg in zip(step_logits, step_targets)]).mean()
+                m_near = m if cfg.gap_near == "off-map" else None
+                gap = torch.stack([gap_bce(lg, tg, m_near) for lg, tg in zip(step_logits, step_targets)]).mean()
             loss = loss + cfg.gap_weight * gap
             extra["gap_bce"] = float(gap.detach())
         self.opt.zero_grad(set_to_none=True)
@@ -564,7 +582,8 @@ class Trainer:
                                         if self.cfg.model_type == "phydnet" else "")}
                             if self.baseline else {"beta": self.cfg.beta}),
                          **({"ssim_weight": self.cfg.ssim_weight} if self.cfg.ssim_weight else {}),
-                         **({"gap_weight": self.cfg.gap_weight} if self.cfg.gap_weight else {}),
+                         **({"gap_weight": self.cfg.gap_weight, "gap_near": self.cfg.gap_near}
+                            if self.cfg.gap_weight else {}),
                          **({"rollout_steps": self.cfg.rollout_steps} if self.cfg.rollout_steps > 1 else {}),
                          "precision": self.cfg.precision, "seed": self.cfg.seed,
                          **({"stopped_early": self.stopped_early} if self.stopped_early else {})},
