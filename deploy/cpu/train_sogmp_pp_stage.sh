@@ -24,6 +24,8 @@
 #         bash deploy/cpu/train_sogmp_pp_stage.sh                                            (session 23)
 #     D=/work/data OUT=/work/ckpt/s28 STEPS=500 LIMIT=3000 LR=6e-5 SEED=281 FT_STEPS=0 SSIM=100 SKID=2 GAP=4 \
 #         GAP_NEAR=off-map PREC=fp32 bash deploy/cpu/train_sogmp_pp_stage.sh                    (session 28)
+#     D=/work/data OUT=/work/ckpt/s28w2 STEPS=500 LIMIT=3000 LR=6e-5 SEED=282 FT_STEPS=0 SSIM=100 SKID=2 GAP=2 \
+#         GAP_NEAR=off-map PREC=fp32 bash deploy/cpu/train_sogmp_pp_stage.sh                    (session 28, W = 2)
 # The fine-tune is session 20's recipe (mines_exp2 at twice the simulated set's weight, --ssim-weight 100); sessions
 # 12-13 ran it with equal weights and no SSIM term.
 # SSIM=W adds the SSIM term to the generic stage's loss (sogmp train --ssim-weight W; default 0: the paper's loss).
