@@ -7,7 +7,9 @@ or minus another run's model over the same windows / predictions (``--against``)
 
 DIR is a ``sogmp eval`` output (its per_window.npz) or a ``sogmp replay`` output (its per_prediction.npz). Each
 horizon pairs the windows / predictions that have a value for both; ``--against`` needs the same protocol in both
-runs (same bag or split, windows, horizon), which it checks through the last frame's values. A difference whose
+runs (same bag or split, windows, horizon), which it checks through the last frame's values. Two ``sogmp eval``
+runs over different subsets of the same evenly spaced windows (a shard against the whole run, session 28) are
+paired on the window positions they share. A difference whose
 CI excludes 0 is what docs/results.md calls "holds"; one whose CI includes 0 is noise.
 """
 import argparse
@@ -19,15 +21,26 @@ from sogmp_ros.core.metrics import mean_ci95
 from sogmp_ros.core.pipeline import TRIVIAL_GRIDS
 
 
-def load(d: Path) -> tuple[dict, list[str]]:
-    """{"<predictor>|<metric>": [rows, horizon]} and the learned models' names, of one run."""
+def load(d: Path) -> tuple[dict, list[str], np.ndarray | None]:
+    """{"<predictor>|<metric>": [rows, horizon]}, the learned models' names and the rows' window positions
+    (sogmp eval only; None for a replay), of one run."""
+    positions = None
     if (d / "per_window.npz").exists():               # sogmp eval: "v|<model>|<metric>"
         z = np.load(d / "per_window.npz")
         values = {k[2:]: z[k] for k in z.files if k.startswith("v|")}
+        positions = z["positions"] if "positions" in z.files else None
     else:                                             # sogmp replay: "<predictor>|<metric>"
         z = np.load(d / "per_prediction.npz")
         values = {k: z[k] for k in z.files}
-    return values, sorted({k.split("|")[0] for k in values} - {*TRIVIAL_GRIDS, "last-frame-nemc"})
+    return values, sorted({k.split("|")[0] for k in values} - {*TRIVIAL_GRIDS, "last-frame-nemc"}), positions
+
+
+def common_rows(values: dict, pos: np.ndarray, other: dict, pos2: np.ndarray) -> tuple[dict, dict]:
+    """Both runs restricted to the window positions they share, in the same order."""
+    shared, i, j = np.intersect1d(pos, pos2, return_indices=True)
+    if len(shared) == 0:
+        raise SystemExit("the two runs share no window position")
+    return {k: v[i] for k, v in values.items()}, {k: v[j] for k, v in other.items()}
 
 
 p = argparse.ArgumentParser()
@@ -36,11 +49,14 @@ p.add_argument("rest", nargs="*", help="[MODEL_NAME] [METRIC ...]")
 p.add_argument("--against", type=Path, default=None, help="another run of the same protocol: its first model")
 p.add_argument("--wins", action="store_true", help="also the rows where the model is better, and the median difference")
 a = p.parse_args()
-values, names = load(a.dir)
+values, names, pos = load(a.dir)
 model = a.rest[0] if a.rest and a.rest[0] in names else names[0]
 metrics = [m for m in a.rest if m != model] or ["ospa", "wmse"]
 if a.against is not None:
-    other, other_names = load(a.against)
+    other, other_names, pos2 = load(a.against)
+    if pos is not None and pos2 is not None and (len(pos) != len(pos2) or (pos != pos2).any()):
+        values, other = common_rows(values, pos, other, pos2)
+        print(f"paired on the {len(values['last-frame|wmse'])} window positions both runs share")
     lf, lf2 = values["last-frame|wmse"], other["last-frame|wmse"]
     if lf.shape != lf2.shape or not np.allclose(lf, lf2, equal_nan=True):
         raise SystemExit(f"{a.dir} and {a.against} do not score the same windows (their last-frame values differ)")
