@@ -120,7 +120,7 @@ def test_std_calibration_by_hand():
     assert c["occupied"].tolist() == [1, 0, 1, 0]
 
 
-def test_shards_merge_to_the_unsharded_run_and_a_stopped_run_resumes(tmp_path, monkeypatch):
+def test_shards_merge_to_the_unsharded_run_and_a_stopped_run_resumes(tmp_path, monkeypatch, capsys):
     from sogmp_ros.learn import evaluate as E
     # the robot drives at 0.5 m/s towards the wall and starts to turn: every window is different
     ang = -math.pi / 2 + np.arange(N) * (math.pi / (N - 1))
@@ -137,8 +137,11 @@ def test_shards_merge_to_the_unsharded_run_and_a_stopped_run_resumes(tmp_path, m
     args = ["--data", str(data), "--model", model, "last-frame", "--horizons", "3", "--samples", "3",
             "--batch", "4", "--no-progress"]
     assert sogmp(["eval", *args, "--out", str(tmp_path / "full")]) == 0
+    capsys.readouterr()
     for k in (0, 1):
         assert sogmp(["eval", *args, "--shard", f"{k}/2", "--out", str(tmp_path / f"s{k}")]) == 0
+    printed = capsys.readouterr().out                                  # what each shard scored, not the protocol
+    assert "shard 0/2: 10 of 18 windows" in printed and "shard 1/2: 8 of 18 windows" in printed
     s0 = json.loads((tmp_path / "s0" / "metrics.json").read_text())
     assert s0["shard"] == [0, 2] and s0["windows"] == 18                 # 5 chunks of 4: shard 0 has 3 of them
     assert len(E.load_per_window(tmp_path / "s0")["_per_window"]["positions"]) == 10

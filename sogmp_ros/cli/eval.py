@@ -81,7 +81,10 @@ def run(args) -> int:
         return 2
     files = write_outputs(res, args.out)
     hs = [0, res["horizons"] // 2 - 1, res["horizons"] - 1]
-    print(f"{res['windows']} windows of {res['data']} ({res['split']}), {res['samples']} samples")
+    scored = f"{res['windows']} windows"
+    if n > 1:                                   # a shard scores its part of the protocol's windows
+        scored = f"shard {k}/{n}: {len(res['_per_window']['positions'])} of {res['windows']} windows"
+    print(f"{scored} of {res['data']} ({res['split']}), {res['samples']} samples")
     for name, ms in res["models"].items():
         cells = "  ".join(f"h{h + 1}: WMSE {ms['wmse']['mean'][h]:.4f} SSIM {ms['ssim']['mean'][h]:.3f} "
                           f"OSPA {ms['ospa']['mean'][h]:.2f}" for h in hs)
