@@ -157,3 +157,23 @@ def test_the_gpu_session_trains_the_uncommittable_baselines_and_evaluates_fig3s_
     env = {k: v for k, v in env.items() if k != "MODELS"} | {"WORK": str(work2), "OUT": str(tmp_path / "o2")}
     subprocess.run(["bash", "deploy/gpu/session.sh"], cwd=REPO, env=env, capture_output=True, text=True, check=True)
     assert (work2 / "train_phydnet.log").exists() and not (work2 / "train_convlstm.log").exists()
+
+
+def test_the_stage_with_no_generic_steps_fine_tunes_the_shipped_model(tmp_path):
+    """STEPS=0 (session 28): no generic stage and none of its evaluations; the mines_exp2 fine-tune starts from the
+    shipped models/sogmp_pp.pt, as README's adapt-to-your-robot path does, and is replayed on mines_exp1."""
+    env = {**os.environ, "SOGMP": "echo", "D": str(tmp_path / "d"), "OUT": str(tmp_path / "o"), "STEPS": "0",
+           "FT_SEED": "291", "REPLAY_POSES": "odometry"}
+    p = subprocess.run(["bash", "deploy/cpu/train_sogmp_pp_stage.sh"], cwd=REPO, env=env, capture_output=True,
+                       text=True, check=True)
+    out = tmp_path / "o"
+    assert not (out / "train.log").exists() and not (out / "eval_lobby.log").exists()
+    assert "sim --scenario office --profile hokuyo-urg-04lx" in p.stdout and "extract data/real/mines_exp2.bag" in p.stdout
+    assert "sim --scenario lobby" not in p.stdout                   # only the fine-tune's data is made
+    argv = shlex.split((out / "ft.log").read_text())
+    args = build_parser("train").parse_args(argv)
+    assert (args.init, args.seed, args.steps, args.data) == (
+        "models/sogmp_pp.pt", 291, 500, [str(tmp_path / "d" / "mines2"), str(tmp_path / "d" / "sim_urg")])
+    argv = shlex.split((out / "replay.log").read_text())
+    args = build_parser("replay").parse_args(argv)
+    assert args.model == str(out / "sogmp_pp_mines.pt") and args.bag == "data/real/mines_exp1.bag"

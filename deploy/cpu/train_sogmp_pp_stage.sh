@@ -26,6 +26,8 @@
 #         GAP_NEAR=off-map PREC=fp32 bash deploy/cpu/train_sogmp_pp_stage.sh                    (session 28)
 #     D=/work/data OUT=/work/ckpt/s28w2 STEPS=500 LIMIT=3000 LR=6e-5 SEED=282 FT_STEPS=0 SSIM=100 SKID=2 GAP=2 \
 #         GAP_NEAR=off-map PREC=fp32 bash deploy/cpu/train_sogmp_pp_stage.sh                    (session 28, W = 2)
+#     D=/work/data OUT=/work/ckpt/s28ft STEPS=0 FT_SEED=291 FT_LIMIT=2400 PREC=fp32 \
+#         bash deploy/cpu/train_sogmp_pp_stage.sh                 (session 28: the fine-tune of the shipped generic)
 # The fine-tune is session 20's recipe (mines_exp2 at twice the simulated set's weight, --ssim-weight 100); sessions
 # 12-13 ran it with equal weights and no SSIM term.
 # SSIM=W adds the SSIM term to the generic stage's loss (sogmp train --ssim-weight W; default 0: the paper's loss).
@@ -36,7 +38,8 @@
 # them with their poses corrected by scan matching (office_skid_sm, lobby_skid_sm, made by
 # docs/experiments/rematch_dataset.py: for a model run with pose_source scan-match, session 23).
 # WIDE=1 adds the session-17 sensors (sick-tim571, ydlidar-x4) in the office and lobby worlds to the mix.
-# FT_STEPS=0 skips the fine-tune and its replay. PREC (default auto) is --precision of both stages: auto trains in
+# FT_STEPS=0 skips the fine-tune and its replay. STEPS=0 skips the generic stage and its lobby / held-out evaluations:
+# the fine-tune then starts from the shipped models/sogmp_pp.pt (README's "Adapt the predictor to your robot"). PREC (default auto) is --precision of both stages: auto trains in
 # bf16 only on a CPU that runs it natively (AMX / AVX-512 BF16), else fp32 (session 14: bf16 on an AVX2-only CPU is
 # many times slower than fp32).
 # D holds the datasets; a missing one is generated with its recipe in deploy/datasets.sh (docs/results.md, sessions 3-17).
@@ -50,20 +53,21 @@ SSIM=${SSIM:-0}; GAP=${GAP:-0}; GAP_NEAR=${GAP_NEAR:-all}; SKID=${SKID:-0}
 # pose sources of the mines_exp1 replays (session 23: both, for a model meant to run with pose_source scan-match)
 REPLAY_POSES=${REPLAY_POSES:-$([ "$SKID" = 2 ] && echo "odometry scan-match" || echo odometry)}
 mkdir -p "$OUT"
-SOGMP="python -m sogmp_ros.cli.main"
+SOGMP=${SOGMP:-python -m sogmp_ros.cli.main}      # SOGMP=echo: print the commands (test/test_deploy.py)
 export PYTHONUNBUFFERED=1
 log() { echo "[$(date +%T)] $*" | tee -a "$OUT/stage.log"; }
 . deploy/datasets.sh          # the recipes shared with deploy/gpu/train_sogmp_pp.sh
-for name in office_legs lobby_dark outdoor_dark sim_urg lobby heldout_indoor_rplidar; do
+NEEDED=$([ "$STEPS" -gt 0 ] && echo "office_legs lobby_dark outdoor_dark sim_urg lobby heldout_indoor_rplidar" || echo sim_urg)
+for name in $NEEDED; do
     [ -d $D/$name ] || sim_dataset $name $D/$name 2
 done
-[ -d $D/mines2 ] || $SOGMP extract data/real/mines_exp2.bag --out $D/mines2
+[ "$FT_STEPS" -gt 0 ] && { [ -d $D/mines2 ] || $SOGMP extract data/real/mines_exp2.bag --out $D/mines2; }
 MIX=""
-if [ "$WIDE" = 1 ]; then
+if [ "$STEPS" -gt 0 ] && [ "$WIDE" = 1 ]; then
     for name in office_wide lobby_wide; do [ -d $D/$name ] || sim_dataset $name $D/$name 2; done
     MIX="--data $D/office_wide --weight 1.5 --data $D/lobby_wide --weight 0.75"
 fi
-if [ "$SKID" = 1 ] || [ "$SKID" = 2 ]; then
+if [ "$STEPS" -gt 0 ] && { [ "$SKID" = 1 ] || [ "$SKID" = 2 ]; }; then
     for name in office_skid lobby_skid; do [ -d $D/$name ] || sim_dataset $name $D/$name 2; done
     SFX=""
     if [ "$SKID" = 2 ]; then
@@ -75,16 +79,21 @@ if [ "$SKID" = 1 ] || [ "$SKID" = 2 ]; then
     MIX="$MIX --data $D/office_skid$SFX --weight 1.5 --data $D/lobby_skid$SFX --weight 0.5"
 fi
 
+GENERIC=models/sogmp_pp.pt    # STEPS=0: the fine-tune starts from the shipped generic model
+MODELS=""
+if [ "$STEPS" -gt 0 ]; then
 log "generic stage: $STEPS steps, limit $LIMIT s"
 $SOGMP train --model sogmp++ --skip --init models/sogmp_pp.pt --data $D/office_legs --weight 2 --data $D/lobby_dark --weight 1 \
     --data $D/outdoor_dark --weight 0.5 --data $D/sim_urg --weight 1 --data $D/lobby --weight 0.5 $MIX --val $D/office_legs \
     --steps $STEPS --batch-size 16 --lr $LR --lr-final 1e-5 --seed $SEED --val-every 1000 --val-windows 256 --ckpt-every 250 \
     --rollout-steps $ROLL --ssim-weight $SSIM --gap-weight $GAP --gap-near $GAP_NEAR --time-limit $LIMIT --precision $PREC --threads 2 --no-progress --out $OUT/generic.ckpt --export $OUT/sogmp_pp.pt > $OUT/train.log 2>&1
 log "generic stage rc $?: $(tail -n 2 $OUT/train.log | tr '\n' ' ')"
+GENERIC=$OUT/sogmp_pp.pt
+MODELS=$GENERIC
+fi
 
-MODELS=$OUT/sogmp_pp.pt
 if [ "$FT_STEPS" -gt 0 ]; then
-$SOGMP train --model sogmp++ --skip --init $OUT/sogmp_pp.pt --data $D/mines2 --weight 2 --data $D/sim_urg --weight 1 --ssim-weight 100 \
+$SOGMP train --model sogmp++ --skip --init $GENERIC --data $D/mines2 --weight 2 --data $D/sim_urg --weight 1 --ssim-weight 100 \
     --val $D/sim_urg --steps $FT_STEPS --batch-size 16 --lr 2e-4 --lr-final 1e-5 --seed $FT_SEED --val-every 250 --val-windows 256 \
     --time-limit $FT_LIMIT --precision $PREC --threads 2 --no-progress --out $OUT/mines.ckpt --export $OUT/sogmp_pp_mines.pt > $OUT/ft.log 2>&1
 log "fine-tune rc $?: $(tail -n 2 $OUT/ft.log | tr '\n' ' ')"
@@ -99,6 +108,7 @@ for m in $MODELS; do
         log "replay $m ($ps) rc $?"
     done
 done
+[ "$STEPS" -gt 0 ] || exit 0
 $SOGMP eval --data $D/lobby --split test --model $OUT/sogmp_pp.pt last-frame --horizons 10 --samples 32 --max-windows 48 \
     --out $OUT/lobby48 > $OUT/eval_lobby.log 2>&1
 log "lobby48 rc $?"
