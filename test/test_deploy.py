@@ -177,3 +177,10 @@ def test_the_stage_with_no_generic_steps_fine_tunes_the_shipped_model(tmp_path):
     argv = shlex.split((out / "replay.log").read_text())
     args = build_parser("replay").parse_args(argv)
     assert args.model == str(out / "sogmp_pp_mines.pt") and args.bag == "data/real/mines_exp1.bag"
+
+
+def test_the_stage_with_nothing_to_train_says_so(tmp_path):
+    env = {**os.environ, "SOGMP": "echo", "D": str(tmp_path / "d"), "OUT": str(tmp_path / "o"), "STEPS": "0",
+           "FT_STEPS": "0"}
+    p = subprocess.run(["bash", "deploy/cpu/train_sogmp_pp_stage.sh"], cwd=REPO, env=env, capture_output=True, text=True)
+    assert p.returncode == 2 and "nothing to train" in p.stderr and "sim --scenario" not in p.stdout

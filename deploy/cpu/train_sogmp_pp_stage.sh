@@ -39,9 +39,9 @@
 # docs/experiments/rematch_dataset.py: for a model run with pose_source scan-match, session 23).
 # WIDE=1 adds the session-17 sensors (sick-tim571, ydlidar-x4) in the office and lobby worlds to the mix.
 # FT_STEPS=0 skips the fine-tune and its replay. STEPS=0 skips the generic stage and its lobby / held-out evaluations:
-# the fine-tune then starts from the shipped models/sogmp_pp.pt (README's "Adapt the predictor to your robot"). PREC (default auto) is --precision of both stages: auto trains in
-# bf16 only on a CPU that runs it natively (AMX / AVX-512 BF16), else fp32 (session 14: bf16 on an AVX2-only CPU is
-# many times slower than fp32).
+# the fine-tune then starts from the shipped models/sogmp_pp.pt (README's "Adapt the predictor to your robot").
+# PREC (default auto) is --precision of both stages: auto trains in bf16 only on a CPU that runs it natively
+# (AMX / AVX-512 BF16), else fp32 (session 14: bf16 on an AVX2-only CPU is many times slower than fp32).
 # D holds the datasets; a missing one is generated with its recipe in deploy/datasets.sh (docs/results.md, sessions 3-17).
 set -u
 D=${D:-/work/data}
@@ -52,6 +52,7 @@ LR=${LR:-3e-4}; SEED=${SEED:-23}; FT_SEED=${FT_SEED:-24}; PREC=${PREC:-auto}; WI
 SSIM=${SSIM:-0}; GAP=${GAP:-0}; GAP_NEAR=${GAP_NEAR:-all}; SKID=${SKID:-0}
 # pose sources of the mines_exp1 replays (session 23: both, for a model meant to run with pose_source scan-match)
 REPLAY_POSES=${REPLAY_POSES:-$([ "$SKID" = 2 ] && echo "odometry scan-match" || echo odometry)}
+if [ "$STEPS" -le 0 ] && [ "$FT_STEPS" -le 0 ]; then echo "STEPS=0 and FT_STEPS=0: nothing to train" >&2; exit 2; fi
 mkdir -p "$OUT"
 SOGMP=${SOGMP:-python -m sogmp_ros.cli.main}      # SOGMP=echo: print the commands (test/test_deploy.py)
 export PYTHONUNBUFFERED=1
@@ -79,11 +80,11 @@ if [ "$STEPS" -gt 0 ] && { [ "$SKID" = 1 ] || [ "$SKID" = 2 ]; }; then
     MIX="$MIX --data $D/office_skid$SFX --weight 1.5 --data $D/lobby_skid$SFX --weight 0.5"
 fi
 
-GENERIC=models/sogmp_pp.pt    # STEPS=0: the fine-tune starts from the shipped generic model
+GENERIC=models/sogmp_pp.pt    # the shipped model: the generic stage's warm start, or with STEPS=0 the fine-tune's
 MODELS=""
 if [ "$STEPS" -gt 0 ]; then
 log "generic stage: $STEPS steps, limit $LIMIT s"
-$SOGMP train --model sogmp++ --skip --init models/sogmp_pp.pt --data $D/office_legs --weight 2 --data $D/lobby_dark --weight 1 \
+$SOGMP train --model sogmp++ --skip --init $GENERIC --data $D/office_legs --weight 2 --data $D/lobby_dark --weight 1 \
     --data $D/outdoor_dark --weight 0.5 --data $D/sim_urg --weight 1 --data $D/lobby --weight 0.5 $MIX --val $D/office_legs \
     --steps $STEPS --batch-size 16 --lr $LR --lr-final 1e-5 --seed $SEED --val-every 1000 --val-windows 256 --ckpt-every 250 \
     --rollout-steps $ROLL --ssim-weight $SSIM --gap-weight $GAP --gap-near $GAP_NEAR --time-limit $LIMIT --precision $PREC --threads 2 --no-progress --out $OUT/generic.ckpt --export $OUT/sogmp_pp.pt > $OUT/train.log 2>&1
