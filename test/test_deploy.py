@@ -184,3 +184,26 @@ def test_the_stage_with_nothing_to_train_says_so(tmp_path):
            "FT_STEPS": "0"}
     p = subprocess.run(["bash", "deploy/cpu/train_sogmp_pp_stage.sh"], cwd=REPO, env=env, capture_output=True, text=True)
     assert p.returncode == 2 and "nothing to train" in p.stderr and "sim --scenario" not in p.stdout
+
+
+def test_the_sensor_matrix_scores_every_lidar_profile_in_the_unseen_world(tmp_path):
+    """deploy/cpu/sensor_matrix.sh with SOGMP=echo: one test-only `indoor` set per named sensor profile (robots
+    drawn per episode, a seed each) and one `sogmp eval` of the shipped model with the trivial predictors, on the
+    set's only dataset where `sogmp sim` wrote a collection."""
+    from sogmp_ros.sim.profiles import SENSORS
+    done = tmp_path / "d" / "matrix_indoor_rplidar-a2"
+    done.mkdir(parents=True)
+    (done / "collection.json").write_text("{}")         # a set already made: reused, its dataset evaluated
+    env = {**os.environ, "SOGMP": "echo", "D": str(tmp_path / "d"), "OUT": str(tmp_path / "o")}
+    lines = subprocess.run(["bash", "deploy/cpu/sensor_matrix.sh"], cwd=REPO, env=env, capture_output=True,
+                           text=True, check=True).stdout.splitlines()
+    sims = [build_parser("sim").parse_args(shlex.split(x)) for x in lines if x.startswith("sim ")]
+    evals = [build_parser("eval").parse_args(shlex.split(x)) for x in lines if x.startswith("eval ")]
+    assert sorted(a.profile for a in sims) == sorted(set(SENSORS) - {"rplidar-a2"})
+    assert {a.scenario for a in sims} == {"indoor"} and {a.robot for a in sims} == {"random"}
+    assert len({a.seed for a in sims}) == len(sims) == 5
+    assert len(evals) == len(SENSORS) == 6
+    for e in evals:
+        assert e.model == ["models/sogmp_pp.pt", "last-frame", "local-map", "last-or-map"]
+        assert (e.max_windows, e.samples, e.horizons, e.split) == (48, 16, 10, "test")
+    assert f"{done}/rplidar-a2" in [e.data for e in evals]

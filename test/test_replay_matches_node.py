@@ -25,9 +25,21 @@ pytestmark = pytest.mark.timeout(180)
 # the same run as seen by the lidar at the robot's origin, by one mounted off-centre, turned and upside down
 # (its scans mirrored, the mount given to both), and by a lidar in another frame with no mount given (both warn);
 # "poses": odometry with a zero twist, both told to take the velocity from the poses (velocity_source);
-# "scan-match": both correct the odometry by scan matching (pose_source)
+# "scan-match": both correct the odometry by scan matching (pose_source); "auto": a longer run whose odometry
+# over-turns 1.5-fold plus 1.1 degrees per frame, both judging it (pose_source auto), switching and restarting alike
 CASES = {"origin": ("base_link", None), "mounted": ("laser", (0.15, -0.05, 0.3)), "unmounted": ("laser", None),
-         "poses": ("base_link", None), "scan-match": ("base_link", None)}
+         "poses": ("base_link", None), "scan-match": ("base_link", None), "auto": ("base_link", None)}
+FRAMES = {"auto": 45}
+
+
+def over_turning(poses):
+    """Odometry poses whose increments turn 1.5 times the truth's plus 0.02 rad (float32 like the run's)."""
+    from sogmp_ros.core.se2 import compose, relative
+    truth, odo = poses.astype(np.float64), [poses[0].astype(np.float64)]
+    for p, q in zip(truth[:-1], truth[1:]):
+        d = relative(p, q)
+        odo.append(compose(odo[-1], np.array([d[0], d[1], 1.5 * d[2] + 0.02])))
+    return np.array(odo, dtype=poses.dtype)
 
 
 @pytest.mark.parametrize("case", list(CASES))
@@ -40,8 +52,11 @@ def test_replay_and_node_agree(tmp_path, case):
             p.mul_(2.0)                      # outputs that depend on inputs and noise
     mpath = save_model(tmp_path / "m.pt", model, {})
     sim = Simulation("lobby", seed=4)
-    sim.reset(episode=0, length=13)
-    a = stack_frames(list(sim.frames(13)))
+    n = FRAMES.get(case, 13)
+    sim.reset(episode=0, length=n)
+    a = stack_frames(list(sim.frames(n)))
+    if case == "auto":
+        a = {**a, "poses": over_turning(a["poses"])}
     bag = tmp_path / "b"
     if case == "poses":
         a = {**a, "velocities": np.zeros_like(a["velocities"])}
@@ -54,8 +69,8 @@ def test_replay_and_node_agree(tmp_path, case):
     mount_args = [] if mount is None else ["--sensor-mount", *map(str, mount), "--upside-down"]
     if case == "poses":   # not a mount: the odometry parameter, on both sides
         mount_params, mount_args = [Parameter("velocity_source", value="poses")], ["--velocity-source", "poses"]
-    if case == "scan-match":
-        mount_params, mount_args = [Parameter("pose_source", value="scan-match")], ["--pose-source", "scan-match"]
+    if case in ("scan-match", "auto"):
+        mount_params, mount_args = [Parameter("pose_source", value=case)], ["--pose-source", case]
 
     ctx = Context()
     rclpy.init(context=ctx)
@@ -95,6 +110,7 @@ def test_replay_and_node_agree(tmp_path, case):
                 time.sleep(0.02)
         warned = node.counts["scan_frame"]
         matched = node.buffer.scan_match_counts
+        used = node.buffer.pose_source_used
         twist_warned = node.counts["twist_mismatch"]
     finally:
         node.close()
@@ -103,10 +119,13 @@ def test_replay_and_node_agree(tmp_path, case):
         node.destroy_node()
         io.destroy_node()
         rclpy.shutdown(context=ctx)
-    assert len(got) == 4, sorted(got)
+    # 13 frames: 4 full windows. auto: frame 0 starts the chain, frames 1-30 are judged, and frame 30 decides and
+    # restarts the buffer with itself: windows end at frames 9-29 and 39-44
+    assert len(got) == (4 if case != "auto" else (30 - 9) + (45 - 30 - 9)), sorted(got)
+    assert used == {"auto": "scan-match", "scan-match": "scan-match"}.get(case, "odometry")
     assert (warned > 0) == (case == "unmounted")         # a scan frame the mount does not account for
     assert twist_warned == 0
-    assert (matched.get("matched", 0) >= 12) == (case == "scan-match")
+    assert (matched.get("matched", 0) >= 12) == (case in ("scan-match", "auto"))
 
     out = tmp_path / "replay"
     assert sogmp(["replay", str(bag), "--out", str(out), "--model", str(mpath), "--samples", "3", "--horizon", "2",

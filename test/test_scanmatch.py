@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from sogmp_ros.core.scan import ScanLayout, SensorMount
-from sogmp_ros.core.scanmatch import MatchConfig, ScanOdometry
+from sogmp_ros.core.scanmatch import AutoChoice, Match, MatchConfig, ScanOdometry
 from sogmp_ros.core.se2 import compose, relative
 from sogmp_ros.core.stream import FrameBuffer
 from sogmp_ros.sim.lidar import LidarConfig, scan
@@ -166,9 +166,75 @@ def test_frame_buffer_windows_carry_the_matched_poses_and_restart_their_chain():
     np.testing.assert_array_equal(matched.window().poses, wm.poses)
 
 
+def feed_each(buf, odo, rs, t0=100.0):
+    """feed_buffer, one frame at a time -> the Update of each scan's odometry sample (which releases it)."""
+    ups = []
+    for k, (p, r) in enumerate(zip(odo, rs)):
+        buf.add_scan(t0 + 0.1 * k, r, LAYOUT)
+        ups.append(buf.add_odom(t0 + 0.1 * k, p, [0.5, 0.8]))
+    return ups
+
+
+def test_auto_pose_source_matches_slipping_odometry_and_keeps_clean_odometry():
+    truth = arc(20)
+    rs = scans(truth, ROOM)
+    cfg = MatchConfig(auto_frames=5)
+    # slipping odometry: frame 0 starts the chain, frames 1-5 are judged, frame 5 decides and restarts the buffer
+    slip = slipping_odometry(truth)
+    auto = FrameBuffer(history=10, pose_source="auto", match_config=cfg)
+    ups = feed_each(auto, slip, rs)
+    assert [k for k, u in enumerate(ups) if u.reset] == [5] and "auto_scan_match" in ups[5].codes()
+    assert [u.accepted for u in ups] == [1] * 20 and auto.pose_source_used == "scan-match"
+    assert "leaves" in auto.pose_source_note and "scan matching from here on" in auto.pose_source_note
+    assert FrameBuffer(pose_source="auto").pose_source_used is None
+    # from the restart on it is a scan-matching buffer fed from frame 5: the same poses, bit for bit
+    ref = FrameBuffer(history=10, pose_source="scan-match", match_config=cfg)
+    feed_each(ref, slip[5:], rs[5:], t0=100.5)
+    np.testing.assert_array_equal(auto.window().poses, ref.window().poses)
+    np.testing.assert_allclose(auto.window().odom_poses, slip[-10:], atol=1e-9)
+    # before it decided, the frames carried the odometry's poses (what replay and extract recorded of them)
+    early = FrameBuffer(history=5, pose_source="auto", match_config=cfg)
+    feed_each(early, slip[:5], rs[:5])
+    np.testing.assert_allclose(early.window().poses, slip[:5], atol=1e-9)
+    assert early.pose_source_used is None and early.pose_source_note is None
+    # clean odometry: the correction leaves most of the residual, so the odometry is kept and matching stops
+    clean = FrameBuffer(history=10, pose_source="auto", match_config=cfg)
+    ups = feed_each(clean, truth, rs)
+    assert "auto_odometry" in ups[5].codes() and not any(u.reset for u in ups)
+    assert clean.pose_source_used == "odometry" and "poses kept" in clean.pose_source_note
+    np.testing.assert_allclose(clean.window().poses, truth[-10:], atol=1e-9)
+    assert sum(clean.scan_match_counts.values()) == 6               # frames 0-5 only: matching stopped
+
+
+def test_auto_choice_counts_only_matched_frames_of_a_moving_robot():
+    cfg = MatchConfig(auto_frames=3, auto_ratio=0.8)
+    z = np.zeros(3)
+
+    def match(before, after, status="matched"):
+        return Match(z, z, status, before, after)
+    a = AutoChoice(cfg)
+    still, moved, turned = np.zeros(3), np.array([0.01, 0.0, 0.0]), np.array([0.0, 0.0, math.radians(0.5)])
+    assert a.observe(match(0.02, 0.01), None, moved) is None              # a chain's first frame: no step
+    assert a.observe(match(0.02, 0.01), z, still) is None                 # standing: not counted
+    assert a.observe(match(0.02, 0.01, "at_edge"), z, moved) is None      # not matched: not counted
+    assert a.shares == []
+    assert a.observe(match(0.02, 0.01), z, moved) is None                 # share 0.5
+    assert a.observe(match(0.02, 0.019), z, turned) is None               # 0.95
+    assert a.observe(match(0.04, 0.024), z, moved) == "scan-match"        # 0.6: median 0.6 < 0.8
+    assert a.share == pytest.approx(0.6) and a.observe(match(0.02, 0.01), z, moved) is None   # decided once
+    b = AutoChoice(cfg)
+    for after in (0.019, 0.018, 0.01):
+        got = b.observe(match(0.02, after), z, moved)
+    assert got == "odometry" and b.share == pytest.approx(0.9)            # median 0.9 >= 0.8
+
+
 def test_bad_pose_source_and_config_are_refused():
-    with pytest.raises(ValueError, match="pose_source must be one of odometry, scan-match"):
+    with pytest.raises(ValueError, match="pose_source must be one of odometry, scan-match, auto"):
         FrameBuffer(pose_source="icp")
+    with pytest.raises(ValueError, match="auto_ratio must be in"):
+        MatchConfig(auto_ratio=0.0)
+    with pytest.raises(ValueError, match="auto_motion_m and auto_motion_deg"):
+        MatchConfig(auto_motion_deg=-1.0)
     with pytest.raises(ValueError, match="max_range must be a positive number"):
         MatchConfig(max_range=0.0)
     with pytest.raises(ValueError, match="score_margin must be in"):
@@ -199,6 +265,11 @@ def test_extract_and_replay_take_the_pose_source(tmp_path, capsys):
         assert sogmp(["extract", str(bag), "--out", str(tmp_path / src), "--pose-source", src, "--no-progress"]) == 0
     printed = capsys.readouterr().out
     assert "scan matching: 23 of 24 frames corrected, 1 started a chain" in printed
+    # auto: judged on frames 1-30 by default; this bag is too short, so it keeps the odometry and says so
+    assert sogmp(["extract", str(bag), "--out", str(tmp_path / "auto"), "--pose-source", "auto", "--no-progress"]) == 0
+    assert "too few frames of motion to judge" in capsys.readouterr().out
+    undecided = load_dataset(tmp_path / "auto")
+    assert undecided.meta["pose_source"] == "odometry" and undecided.meta["source"]["pose_source"] == "auto"
     plain, matched = load_dataset(tmp_path / "odometry"), load_dataset(tmp_path / "scan-match")
     assert len(plain) == len(matched) == 24
     assert matched.meta["source"]["pose_source"] == "scan-match" and matched.meta["source"]["scan_match"] == {

@@ -121,7 +121,7 @@ def test_replay_of_a_bag_whose_twist_is_zero(tmp_path, run16, capsys):
     assert ms["zero"]["warnings"] == {"twist_mismatch": 1}
     assert "twist_mismatch x1" in capsys.readouterr().err
     assert ms["poses"]["odometry"] == {"twist_in_odom_frame": False, "velocity_source": "poses",
-                                       "pose_source": "odometry", "scan_match": {}}
+                                       "pose_source": "odometry", "pose_source_used": "odometry", "scan_match": {}}
     differ = {name: (grids[name] != grids["true"]).mean() for name in ("zero", "poses")}
     assert grids["true"].shape[0] == 7 and grids["zero"].shape == grids["poses"].shape == grids["true"].shape
     # measured: 3.9 % of the input cells differ with the zero twist, 0.3 % with the poses' velocity (the

@@ -45,6 +45,8 @@ def run(args) -> int:
         if code in res["warnings"]:
             print(f"sogmp extract: warning: {code} x{res['warnings'][code]}: {EXPLAIN[code]}", file=sys.stderr)
     print(f"lidar: {res['mount']}")
+    for note in res["notes"]:
+        print(note)
     if res["scan_match"]:
         from .replay import scan_match_line
         print("scan matching: " + scan_match_line(res["scan_match"]))

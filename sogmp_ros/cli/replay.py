@@ -16,6 +16,7 @@ EXPLAIN = {
     "bad_scan": "malformed scans skipped",
     "intensities_mismatch": "scans whose intensities and ranges differ in length: skipped",
     "bad_layout": "scans with an invalid beam layout: skipped",
+    "auto_scan_match": "pose_source auto chose scan matching: buffer restarted once",
     "twist_mismatch": "the odometry twist disagrees with the motion of its own poses, so the future frame (eq. 10) is "
                       "wrong: see the message's fix (--velocity-source poses, or --twist-in-odom-frame)",
     "mount_unknown": "the scans' frame is not the odometry's child frame and the bag has no transform between them: "
@@ -29,9 +30,10 @@ def add_odometry_arguments(p):
     p.add_argument("--velocity-source", choices=["twist", "poses"], default=None,
                    help="velocity of eq. 10: the odometry twist (default) or the motion of its poses (for odometry "
                         "whose twist is zero or wrong; see the twist_mismatch warning)")
-    p.add_argument("--pose-source", choices=["odometry", "scan-match"], default="odometry",
-                   help="the frames' poses: the odometry's as they are (default), or corrected by matching each scan "
-                        "on the last frames' (core/scanmatch.py; for wheel odometry that slips while turning)")
+    p.add_argument("--pose-source", choices=["odometry", "scan-match", "auto"], default="odometry",
+                   help="the frames' poses: the odometry's as they are (default), corrected by matching each scan "
+                        "on the last frames' (core/scanmatch.py; for wheel odometry that slips while turning), or "
+                        "auto: scan-match if the first 30 frames of motion show the odometry misregisters the scans")
 
 
 def odometry_from_args(args, preset, odom_topic) -> dict:
@@ -138,8 +140,11 @@ def run(args) -> int:
               f"warnings {res.warnings})", file=sys.stderr)
         return 1
     print(f"lidar: {res.metrics['sensor_mount']['note']} ({res.metrics['sensor_mount']['source']})")
-    if res.metrics["odometry"]["pose_source"] == "scan-match":
-        print("scan matching: " + scan_match_line(res.metrics["odometry"]["scan_match"]))
+    odo = res.metrics["odometry"]
+    if odo.get("pose_source_auto"):
+        print(odo["pose_source_auto"])
+    if odo["pose_source_used"] == "scan-match":
+        print("scan matching: " + scan_match_line(odo["scan_match"]))
     print(summary_line(res))
     print("wrote " + ", ".join(str(f) for f in res.files))
     return 0

@@ -188,7 +188,7 @@ def pose_source_mismatch(card: dict, pose_source: str, path) -> str | None:
     """A warning when the model card says the model was trained on poses from another ``pose_source``
     (a fine-tune on scan-matched bags, run on raw odometry: its history would be smeared as it never saw)."""
     trained = (card or {}).get("pose_source")
-    if trained is None or trained == pose_source:
+    if trained is None or trained == pose_source or pose_source == "auto":   # auto logs what it chose
         return None
     return (f"{path} was trained on frames with pose_source={trained}, but this run uses pose_source={pose_source}: "
             f"set pose_source {trained} (replay / extract: --pose-source {trained}) to give it the poses it learned on")

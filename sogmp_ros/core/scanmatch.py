@@ -44,7 +44,7 @@ from scipy.ndimage import distance_transform_edt
 from .scan import ScanLayout
 from .se2 import compose, from_frame, relative, to_frame
 
-POSE_SOURCES = ("odometry", "scan-match")
+POSE_SOURCES = ("odometry", "scan-match", "auto")
 
 
 @dataclass(frozen=True)
@@ -66,15 +66,24 @@ class MatchConfig:
     fine_xy_step: float = 0.005
     cost_per_m: float = 0.05          # tie-breaking cost of a correction (score units are metres)
     cost_per_rad: float = 0.01
+    # pose_source "auto" (:class:`AutoChoice`): judged on this many matched frames of a moving robot ...
+    auto_frames: int = 30
+    auto_ratio: float = 0.8           # ... scan matching taken if it leaves less than this share of the residual
+    auto_motion_m: float = 0.005      # a frame counts as moving if the odometry moved this far since the last one
+    auto_motion_deg: float = 0.3      # ... or turned this much
 
     def __post_init__(self):
-        if min(self.submap_frames, self.points, self.min_points, self.coarse_rounds) < 1:
+        if min(self.submap_frames, self.points, self.min_points, self.coarse_rounds, self.auto_frames) < 1:
             raise ValueError("submap_frames, points, min_points and coarse_rounds must be >= 1")
         for name in ("max_range", "resolution", "truncate", "coarse_theta_deg", "coarse_theta_step_deg",
                      "coarse_xy", "coarse_xy_step", "fine_theta_step_deg", "fine_xy_step", "join_gap"):
             v = getattr(self, name)
             if not (v > 0 and math.isfinite(v)):
                 raise ValueError(f"scan matching {name} must be a positive number, got {v}")
+        if not 0 < self.auto_ratio <= 1:
+            raise ValueError(f"scan matching auto_ratio must be in (0, 1], got {self.auto_ratio}")
+        if not (self.auto_motion_m >= 0 and self.auto_motion_deg >= 0):
+            raise ValueError("scan matching auto_motion_m and auto_motion_deg must be >= 0")
         if not 0 <= self.score_margin < self.max_range:
             raise ValueError(f"scan matching score_margin must be in [0, max_range), got {self.score_margin}")
 
@@ -205,6 +214,59 @@ class ScanOdometry:
         fine = search(field, q, th2, x2, y2, cfg)
         a, i, j = np.unravel_index(int(fine.argmin()), fine.shape)
         return "matched", np.array([x2[i], y2[j], th2[a]]), before, float(fine.min())
+
+
+class AutoChoice:
+    """``pose_source="auto"``: does this stream's odometry need scan matching? Judged once per stream.
+
+    While undecided, the frames keep their odometry poses and :class:`ScanOdometry` runs beside them. Each matched
+    frame of a moving robot (the odometry moved ``auto_motion_m`` or turned ``auto_motion_deg`` since the previous
+    frame: a standing robot's odometry is trivially right) gives the share of the guess's residual that the
+    correction leaves, ``score_after / score_before`` (mean truncated distance of the new scan's points to the last
+    frames', after and before the correction). After ``auto_frames`` such frames the median share decides: below
+    ``auto_ratio``, the odometry misregisters the scans and ``"scan-match"`` is taken; else ``"odometry"``.
+    Measured (docs/results.md, session 29): 0.54 / 0.60 on the shipped rover's bags (wheel odometry that slips),
+    0.985 on the simulated Jackal demo bag, 0.95 on the simulator's clean odometry.
+    """
+
+    def __init__(self, config: MatchConfig = MatchConfig()):
+        self.cfg = config
+        self.shares: list[float] = []
+        self.before: list[float] = []
+        self.after: list[float] = []
+        self.choice: str | None = None          # None while undecided
+
+    def observe(self, match: Match, previous_odom, odom_pose) -> str | None:
+        """One frame's match and the odometry poses of the previous frame (None: the chain just started) and this
+        one -> the choice, returned once when it is made; else None."""
+        if self.choice is not None or previous_odom is None or match.status != "matched":
+            return None
+        c = self.cfg
+        step = relative(np.asarray(previous_odom, dtype=np.float64), np.asarray(odom_pose, dtype=np.float64))
+        moving = math.hypot(step[0], step[1]) >= c.auto_motion_m or abs(step[2]) >= math.radians(c.auto_motion_deg)
+        if not (moving and match.score_before > 0):
+            return None
+        self.shares.append(match.score_after / match.score_before)
+        self.before.append(match.score_before)
+        self.after.append(match.score_after)
+        if len(self.shares) < c.auto_frames:
+            return None
+        self.choice = "scan-match" if self.share < c.auto_ratio else "odometry"
+        return self.choice
+
+    @property
+    def share(self) -> float:
+        """Median share of the residual that scan matching leaves (nan before any frame)."""
+        return float(np.median(self.shares)) if self.shares else math.nan
+
+    def message(self) -> str:
+        """One line: what was measured and chosen."""
+        c = self.cfg
+        how = ("the odometry misregisters the scans: poses corrected by scan matching from here on (buffer restarted)"
+               if self.choice == "scan-match" else "the odometry registers the scans: poses kept, scan matching stopped")
+        return (f"pose_source auto: over {len(self.shares)} frames of motion scan matching leaves "
+                f"{100 * self.share:.0f} % of the odometry's residual (median {100 * np.median(self.before):.2f} -> "
+                f"{100 * np.median(self.after):.2f} cm; threshold {100 * c.auto_ratio:.0f} %): {how}")
 
 
 def _join(pts: np.ndarray, gap: float, step: float) -> np.ndarray:

@@ -40,7 +40,11 @@ A frame is one scan paired with the robot's odometry pose [x, y, theta] and velo
   scan on the last frames' (``core/scanmatch.py``: for wheel odometry that slips, which smears the window by
   degrees per frame); the correction restarts with the buffer. ``"odometry"`` (default) keeps the poses as
   paired. The twist is the odometry's either way. ``FrameBuffer.scan_match_counts`` says how many frames were
-  matched and why others kept their odometry increment.
+  matched and why others kept their odometry increment. ``"auto"`` decides once per stream
+  (``core/scanmatch.AutoChoice``): the frames keep their odometry poses while scan matching runs beside them;
+  after 30 matched frames of motion, if the correction leaves less than 80 % of the odometry's residual, the
+  buffer restarts with matched poses (notice ``auto_scan_match``, a restart like ``frame_gap``), else matching
+  stops (``auto_odometry``). ``FrameBuffer.pose_source_used`` says which (None while undecided).
 
 Twist convention: nav_msgs/Odometry's twist is in the child (robot) frame, so ``v = twist.linear.x``.
 Some drivers (Spot) publish it in the odometry frame; ``twist_in_odom_frame=True`` rotates
@@ -73,11 +77,11 @@ from typing import NamedTuple
 import numpy as np
 
 from .scan import ScanLayout
-from .scanmatch import POSE_SOURCES, MatchConfig, ScanOdometry
+from .scanmatch import POSE_SOURCES, AutoChoice, MatchConfig, ScanOdometry
 from .se2 import compose, extrapolate, relative, wrap
 
 # Notice codes. Informational: the normal flow of a stream.
-INFO_CODES = ("accepted", "waiting", "decimated")
+INFO_CODES = ("accepted", "waiting", "decimated", "auto_odometry", "auto_scan_match")
 # Warnings: something was skipped or the buffer restarted.
 WARNING_CODES = ("bad_scan", "scan_out_of_order", "time_backwards", "layout_changed", "frame_gap",
                  "odom_missing", "odom_stale", "odom_nan", "odom_out_of_order", "twist_mismatch")
@@ -113,7 +117,7 @@ class Update:
 
     @property
     def reset(self) -> bool:
-        return any(n.code in ("time_backwards", "layout_changed", "frame_gap") for n in self.notices)
+        return any(n.code in ("time_backwards", "layout_changed", "frame_gap", "auto_scan_match") for n in self.notices)
 
     def codes(self) -> list[str]:
         return [n.code for n in self.notices]
@@ -238,7 +242,9 @@ class FrameBuffer:
         if pose_source not in POSE_SOURCES:
             raise ValueError(f"pose_source must be one of {', '.join(POSE_SOURCES)}, got {pose_source!r}")
         self.pose_source = pose_source
-        self._scan_odometry = (ScanOdometry(match_config or MatchConfig()) if pose_source == "scan-match" else None)
+        mc = match_config or MatchConfig()
+        self._scan_odometry = ScanOdometry(mc) if pose_source in ("scan-match", "auto") else None
+        self._auto = AutoChoice(mc) if pose_source == "auto" else None
         self.twist_check_window = float(twist_check_window)
         # twist check per sample: its stamp, and (|v - v_p|, |w - w_p|, |v_p|, |w_p|, |v_other - v_p|, |v|, |w|)
         self._twist_t: deque[float] = deque()
@@ -290,6 +296,16 @@ class FrameBuffer:
             return self.fixed_tolerance
         period = self.scan_period
         return 0.5 * self.dt if period is None or period > 0.75 * self.dt else 0.5 * period
+
+    @property
+    def pose_source_used(self) -> str | None:
+        """The frames' pose source: ``pose_source``, or with "auto" its choice (None while undecided)."""
+        return self.pose_source if self._auto is None else self._auto.choice
+
+    @property
+    def pose_source_note(self) -> str | None:
+        """With "auto": the line that says what was measured and chosen (None while undecided or without auto)."""
+        return None if self._auto is None or self._auto.choice is None else self._auto.message()
 
     @property
     def scan_match_counts(self) -> dict:
@@ -497,10 +513,22 @@ class FrameBuffer:
                        f"previous frame (> max_frame_gap {self.max_frame_gap:.3f} s): buffer restarted")
             self._frames.clear()
         odom_pose = None
-        if self._scan_odometry is not None:
+        auto = self._auto
+        if self._scan_odometry is not None and (auto is None or auto.choice != "odometry"):
             if not self._frames:                                 # a (re)started buffer: a new chain of corrections
                 self._scan_odometry.reset()
-            odom_pose, pose = pose, self._scan_odometry.update(scan.ranges, self._layout, pose).pose
+            match = self._scan_odometry.update(scan.ranges, self._layout, pose)
+            if auto is not None and auto.choice is None:         # undecided: odometry poses, matching beside them
+                choice = auto.observe(match, self._frames[-1].pose if self._frames else None, pose)
+                if choice == "scan-match":                       # restart as scan-match does, from this frame
+                    self._note(up, "auto_scan_match", "scan", scan.stamp, auto.message())
+                    self._frames.clear()
+                    self._scan_odometry.reset()
+                    match = self._scan_odometry.update(scan.ranges, self._layout, pose)
+                elif choice == "odometry":
+                    self._note(up, "auto_odometry", "scan", scan.stamp, auto.message())
+            if auto is None or auto.choice == "scan-match":
+                odom_pose, pose = pose, match.pose
         self._frames.append(_Frame(scan.stamp, scan.stamp_ns, scan.ranges, pose, twist, odom_pose))
         self.frames_accepted += 1
         self._note(up, "accepted", "scan", scan.stamp,

@@ -153,6 +153,8 @@ class PredictorNode(_Node):
         for n in up.notices:
             if n.warning:
                 self._warn(n.code, f"{self.resolve_topic_name(n.source)}: {n.message}")
+            elif n.code in ("auto_odometry", "auto_scan_match"):     # pose_source auto's one decision
+                self.get_logger().info(n.message)
         if up.accepted and self.buffer.ready:
             self.counts["windows"] += 1
             self.slot.put(Job(self.buffer.window(), self._odom_frame, time.perf_counter()))

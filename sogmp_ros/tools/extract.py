@@ -29,7 +29,7 @@ def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_fra
     from ..core.scan import ScanLayout
     from .replay import bag_mount
     scans, poses, vels, stamps, episodes = [], [], [], [], []
-    layout0, episode, warnings, notes, matched = None, -1, {}, [], {}
+    layout0, episode, warnings, notes, matched, used, auto_notes = None, -1, {}, [], {}, [], []
     for bag in bags:
         bag_lidar, info, code = bag_mount(bag, scan_topic, odom_topic, mount)
         notes.append(info)
@@ -71,8 +71,13 @@ def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_fra
                     vels.append(w.velocities[j])
                     stamps.append(w.stamps[j])
                     episodes.append(episode)
-        for code, n in buf.scan_match_counts.items():
-            matched[code] = matched.get(code, 0) + n
+        if buf.pose_source_used == "scan-match":
+            for code, n in buf.scan_match_counts.items():
+                matched[code] = matched.get(code, 0) + n
+        used.append(buf.pose_source_used or "odometry")     # auto, undecided at the end: the odometry's poses
+        if pose_source == "auto":
+            auto_notes.append(f"{Path(bag).name}: " + (buf.pose_source_note or "pose_source auto: too few frames of "
+                                                         "motion to judge, odometry kept"))
     if not scans:
         raise ExtractError(f"no frames could be extracted from {', '.join(map(str, bags))} ({warnings or 'no warnings'})")
     if not any(np.isfinite(r).any() for r in scans):
@@ -83,11 +88,14 @@ def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_fra
     meta = {"angle_min": layout0.angle_min, "angle_increment": layout0.angle_increment,
             "num_beams": layout0.num_beams, "range_min": layout0.range_min, "range_max": layout0.range_max,
             "dt": dt, "scenario": "extracted", "robot": "unknown", "mount": layout0.mount.to_meta(),
+            # the poses the frames carry (with --pose-source auto: each bag's choice; "mixed" if they differ)
+            "pose_source": used[0] if len(set(used)) == 1 else "mixed",
             "source": {"bags": [str(b) for b in bags], "scan_topic": scan_topic, "odom_topic": odom_topic,
                        "twist_in_odom_frame": twist_in_odom_frame, "velocity_source": velocity_source,
                        "pose_source": pose_source, "scan_match": matched, "tool": "sogmp extract", "warnings": warnings,
-                       "sensor_mount": notes}}
+                       "sensor_mount": notes, **({"pose_source_auto": auto_notes} if auto_notes else {})}}
     write_dataset(out, np.stack(scans), np.stack(poses).astype(np.float32), np.stack(vels).astype(np.float32),
                   np.asarray(stamps, dtype=np.float64), ep.astype(np.int32), meta, overwrite=overwrite)
     return {"frames": len(scans), "episodes": int(ep.max()) + 1, "warnings": warnings, "out": str(out),
-            "mount": str(layout0.mount), "scan_match": matched}
+            "mount": str(layout0.mount), "scan_match": matched, "pose_source": meta["pose_source"],
+            "notes": auto_notes}

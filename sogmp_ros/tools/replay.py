@@ -253,7 +253,9 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
                            "full_buffers": full, "predictions": len(records), "warnings": warnings,
                            "sensor_mount": mount_info,
                            "odometry": {"twist_in_odom_frame": twist_in_odom_frame, "velocity_source": velocity_source,
-                                        "pose_source": pose_source, "scan_match": buf.scan_match_counts},
+                                        "pose_source": pose_source, "pose_source_used": buf.pose_source_used,
+                                        **({"pose_source_auto": buf.pose_source_note} if pose_source == "auto" else {}),
+                                        "scan_match": buf.scan_match_counts},
                            "written": writer.count})
     np.savez_compressed(out / "per_prediction.npz", **result.metrics.pop("_per_prediction"))
     (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2) + "\n")
