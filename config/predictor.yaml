@@ -30,9 +30,9 @@ sogmp_predictor:
     twist_in_odom_frame: false  # true when the driver publishes the twist in the odom frame (Spot)
     velocity_source: twist    # eq. 10's velocity: twist, or poses (the odometry poses' motion) when the twist is
                               # zero or wrong (the node warns twist_mismatch when twist and poses disagree)
-    pose_source: odometry     # or scan-match: each frame's pose corrected by matching its scan on the last frames'
-                              # (core/scanmatch.py), for wheel odometry that slips while the robot turns; or auto:
-                              # scan-match only if the first 30 frames of motion show the odometry misregisters scans
+    pose_source: auto         # scan-match if the first 30 frames of motion show that the odometry misregisters the
+                              # scans (logged once), else odometry; or force one: odometry, or scan-match (each
+                              # frame's pose corrected by matching its scan on the last frames', core/scanmatch.py)
     # where the lidar sits: x, y (m), yaw (rad) of the scan's frame in the odometry's child frame (its static
     # transform; there is no tf2 lookup). A scan frame other than that child frame with the default is warned about.
     sensor_mount: [0.0, 0.0, 0.0]

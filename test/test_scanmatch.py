@@ -322,14 +322,23 @@ def test_a_model_trained_on_scan_matched_poses_warns_when_run_on_raw_odometry(tm
     path = save_model(tmp_path / "m.pt", SOGMP(ModelConfig(model_type="sogmp")), {"pose_source": "scan-match"})
     warned = []
     c = {name: default for name, default, *_ in predictor_parameters()}
-    c.update(model_type="sogmp", model_path=str(path), engine="torch", device="cpu")
+    c.update(model_type="sogmp", model_path=str(path), engine="torch", device="cpu", pose_source="odometry")
     prepare_predictor(c, warned.append)
     assert len(warned) == 1 and "pose_source=scan-match" in warned[0] and "pose_source=odometry" in warned[0]
     warned.clear()
-    prepare_predictor({**c, "pose_source": "scan-match"}, warned.append)
+    for ps in ("scan-match", "auto"):               # auto: judged once it has chosen (node: at its notice)
+        prepare_predictor({**c, "pose_source": ps}, warned.append)
     assert warned == []
+    # replay with the default (auto): a bag too short to judge keeps the odometry, which this model did not learn on
     bag, _, _ = room_bag(tmp_path / "room.bag", n=12)
     assert sogmp(["replay", str(bag), "--model", str(path), "--samples", "1", "--horizon", "1", "--no-progress",
                   "--out", str(tmp_path / "r")]) == 0
-    err = capsys.readouterr().err
-    assert "warning:" in err and "--pose-source scan-match" in err
+    out, err = capsys.readouterr()
+    assert "too few frames of motion to judge" in out
+    assert "warning:" in err and "pose_source=odometry" in err and "--pose-source scan-match" in err
+    # a bag long enough for auto to see the slipping odometry: it matches, as the model learned, and nothing is warned
+    bag, _, _ = room_bag(tmp_path / "long.bag", n=40)
+    assert sogmp(["replay", str(bag), "--model", str(path), "--samples", "1", "--horizon", "1", "--no-progress",
+                  "--out", str(tmp_path / "r2")]) == 0
+    out, err = capsys.readouterr()
+    assert "scan matching from here on" in out and "warning:" not in err

@@ -120,8 +120,11 @@ def test_replay_of_a_bag_whose_twist_is_zero(tmp_path, run16, capsys):
     assert not ms["true"]["warnings"] and not ms["poses"]["warnings"]
     assert ms["zero"]["warnings"] == {"twist_mismatch": 1}
     assert "twist_mismatch x1" in capsys.readouterr().err
-    assert ms["poses"]["odometry"] == {"twist_in_odom_frame": False, "velocity_source": "poses",
-                                       "pose_source": "odometry", "pose_source_used": "odometry", "scan_match": {}}
+    odometry = ms["poses"]["odometry"]                 # replay's default pose source is auto (session 29)
+    assert odometry.pop("scan_match")["matched"] > 0   # matching ran while auto judged the odometry
+    assert odometry == {"twist_in_odom_frame": False, "velocity_source": "poses", "pose_source": "auto",
+                        "pose_source_used": odometry["pose_source_used"], "pose_source_auto": odometry["pose_source_auto"]}
+    assert odometry["pose_source_used"] in (None, "odometry")      # clean simulated odometry is never matched
     differ = {name: (grids[name] != grids["true"]).mean() for name in ("zero", "poses")}
     assert grids["true"].shape[0] == 7 and grids["zero"].shape == grids["poses"].shape == grids["true"].shape
     # measured: 3.9 % of the input cells differ with the zero twist, 0.3 % with the poses' velocity (the

@@ -30,10 +30,11 @@ def add_odometry_arguments(p):
     p.add_argument("--velocity-source", choices=["twist", "poses"], default=None,
                    help="velocity of eq. 10: the odometry twist (default) or the motion of its poses (for odometry "
                         "whose twist is zero or wrong; see the twist_mismatch warning)")
-    p.add_argument("--pose-source", choices=["odometry", "scan-match", "auto"], default="odometry",
-                   help="the frames' poses: the odometry's as they are (default), corrected by matching each scan "
-                        "on the last frames' (core/scanmatch.py; for wheel odometry that slips while turning), or "
-                        "auto: scan-match if the first 30 frames of motion show the odometry misregisters the scans")
+    p.add_argument("--pose-source", choices=["auto", "odometry", "scan-match"], default="auto",
+                   help="the frames' poses: auto (default, as the node: scan-match if the first 30 frames of motion "
+                        "show the odometry misregisters the scans, else odometry), the odometry's as they are, or "
+                        "corrected by matching each scan on the last frames' (core/scanmatch.py; for wheel odometry "
+                        "that slips while turning). Before session 29 the default was odometry")
 
 
 def odometry_from_args(args, preset, odom_topic) -> dict:
@@ -141,8 +142,11 @@ def run(args) -> int:
         return 1
     print(f"lidar: {res.metrics['sensor_mount']['note']} ({res.metrics['sensor_mount']['source']})")
     odo = res.metrics["odometry"]
-    if odo.get("pose_source_auto"):
-        print(odo["pose_source_auto"])
+    if args.pose_source == "auto":              # what it chose, and whether the model learned on such poses
+        print(odo["pose_source_auto"] or "pose_source auto: too few frames of motion to judge: odometry kept")
+        note = pose_source_mismatch(card, odo["pose_source_used"] or "odometry", args.model)
+        if note:
+            print(f"sogmp replay: warning: {note}", file=sys.stderr)
     if odo["pose_source_used"] == "scan-match":
         print("scan matching: " + scan_match_line(odo["scan_match"]))
     print(summary_line(res))

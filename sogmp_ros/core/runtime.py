@@ -218,7 +218,7 @@ def prepare_predictor(c: dict, warn, cuda_available: bool | None = None) -> Prep
     if c.get("velocity_source", "twist") not in VELOCITY_SOURCES:
         raise StartupError(f"parameter velocity_source={c['velocity_source']!r}: expected one of "
                            f"{', '.join(VELOCITY_SOURCES)}")
-    if c.get("pose_source", "odometry") not in POSE_SOURCES:
+    if c.get("pose_source", "auto") not in POSE_SOURCES:
         raise StartupError(f"parameter pose_source={c['pose_source']!r}: expected one of {', '.join(POSE_SOURCES)}")
     cuda = torch.cuda.is_available() if cuda_available is None else cuda_available
     dev, prec, note = choose_device(c["device"], c["precision"], cuda, c["engine"])
@@ -230,7 +230,7 @@ def prepare_predictor(c: dict, warn, cuda_available: bool | None = None) -> Prep
     with warnings.catch_warnings():   # torch's unpickler warns about some corrupt files: the error says it
         warnings.simplefilter("ignore")
         model, card = load_model(path, expected_type=c["model_type"])
-    note_ps = pose_source_mismatch(card, c.get("pose_source", "odometry"), path)
+    note_ps = pose_source_mismatch(card, c.get("pose_source", "auto"), path)
     if note_ps:
         warn(note_ps)
     trained = getattr(model.cfg, "history", c["history"])

@@ -29,7 +29,8 @@ from collections import Counter
 import numpy as np
 
 from ..core.runtime import (Job, LatencyLog, LatestSlot, StartupError, choose_device,  # noqa: F401 (re-exported)
-                            diagnostic_summary, prepare_predictor, scan_frame_warning, stats_line)
+                            diagnostic_summary, pose_source_mismatch, prepare_predictor, scan_frame_warning,
+                            stats_line)
 from .common import Throttle, declare_read_only, occupancy_grid_msg, run_node, stamp_to_ns, step_topic
 from .predictor_params import predictor_parameters
 
@@ -81,10 +82,8 @@ class PredictorNode(_Node):
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.pub_mean = self.create_publisher(OccupancyGrid, "prediction/mean", grid_qos)
         self.pub_std = self.create_publisher(OccupancyGrid, "prediction/std", grid_qos)
-        self.pub_input = self.pub_map = None
-        if c["publish_debug"]:
-            self.pub_input = self.create_publisher(OccupancyGrid, "prediction/input", grid_qos)
-            self.pub_map = self.create_publisher(OccupancyGrid, "prediction/local_map", grid_qos)
+        self.pub_input, self.pub_map = ([self.create_publisher(OccupancyGrid, t, grid_qos) for t in (
+            "prediction/input", "prediction/local_map")] if c["publish_debug"] else (None, None))
         self.pub_costmap = (self.create_publisher(OccupancyGrid, "prediction/costmap", grid_qos)
                             if self.costmap_cfg is not None else None)
         self.pub_steps = [[self.create_publisher(OccupancyGrid, step_topic(k, kind), grid_qos) for kind in ("mean", "std")]
@@ -94,8 +93,7 @@ class PredictorNode(_Node):
         self.create_subscription(Odometry, "odom", self._on_odom, qos_profile_sensor_data)
         self.create_timer(1.0, self._publish_diagnostics)
 
-        self._stop = threading.Event()
-        self._worker = threading.Thread(target=self._work, name="sogmp_inference", daemon=True)
+        self._stop, self._worker = threading.Event(), threading.Thread(target=self._work, name="sogmp_inference", daemon=True)
         self._worker.start()
         scan, odom, mean, std = (self.resolve_topic_name(t) for t in ("scan", "odom", "prediction/mean", "prediction/std"))
         topics = f"{scan}, {odom} -> {mean}, {std}"
@@ -155,6 +153,8 @@ class PredictorNode(_Node):
                 self._warn(n.code, f"{self.resolve_topic_name(n.source)}: {n.message}")
             elif n.code in ("auto_odometry", "auto_scan_match"):     # pose_source auto's one decision
                 self.get_logger().info(n.message)
+                if note := pose_source_mismatch(self.card, self.buffer.pose_source_used, self.model_path):
+                    self._warn("pose_source", note)
         if up.accepted and self.buffer.ready:
             self.counts["windows"] += 1
             self.slot.put(Job(self.buffer.window(), self._odom_frame, time.perf_counter()))

@@ -19,7 +19,7 @@ config/nav2_local_costmap.yaml) with ``costmap_mode`` (dwa_p | dwa_pu), ``costma
 the planner's Gaussian-cost parameters (``prediction_threshold``, ``uncertainty_threshold``,
 ``gaussian_amplitude``, ``gaussian_covariance``, ``gaussian_cutoff``; same meaning and defaults as
 config/planner.yaml); and for odd odometry sources ``max_odom_gap`` 0.5 s and
-``twist_in_odom_frame`` false and ``velocity_source`` twist | poses and ``pose_source`` odometry | scan-match | auto
+``twist_in_odom_frame`` false and ``velocity_source`` twist | poses and ``pose_source`` auto | odometry | scan-match
 (see core/stream.py); where the lidar sits, ``sensor_mount`` [x, y, yaw]
 (default [0, 0, 0]: at the odometry's child frame) and ``sensor_upside_down`` false (core/scan.py
 ``SensorMount``; a scan frame other than the odometry's child frame with no mount set is warned about,
@@ -62,10 +62,10 @@ def predictor_parameters() -> list:
         ("velocity_source", "twist", "velocity of the future-frame prediction (eq. 10): the odometry twist, or poses (the "
                                      "motion of the odometry poses, for a source whose twist is zero or wrong; warned about "
                                      "as twist_mismatch)", {"additional_constraints": "twist, poses"}),
-        ("pose_source", "odometry", "the frames' poses: odometry (as received), scan-match (each corrected by "
-                                    "matching its scan on the last frames', core/scanmatch.py: for wheel odometry "
-                                    "that slips) or auto (scan-match if the first 30 frames of motion show the "
-                                    "odometry misregisters the scans, else odometry; logged once)",
+        ("pose_source", "auto", "the frames' poses: auto (scan-match if the first 30 frames of motion show the "
+                                "odometry misregisters the scans, else odometry; logged once), odometry (as received) "
+                                "or scan-match (each corrected by matching its scan on the last frames', "
+                                "core/scanmatch.py: for wheel odometry that slips)",
          {"additional_constraints": "odometry, scan-match, auto"}),
         *SENSOR_MOUNT_PARAMETERS,
     ]

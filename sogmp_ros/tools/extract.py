@@ -21,7 +21,7 @@ class ExtractError(RuntimeError):
 
 def extract(bags, out, scan_topic="/scan", odom_topic="/odom", twist_in_odom_frame=False, dt=0.1,
             overwrite=False, progress=True, tolerance=None, mount=None, velocity_source="twist",
-            pose_source="odometry") -> dict:
+            pose_source="auto") -> dict:
     """``mount``: the lidar's SensorMount; None: each bag's static transforms (``tools.replay.bag_mount``).
     It is stored in the dataset's meta.json, so training and evaluation move the scans as replay does."""
     from tqdm import tqdm

@@ -133,7 +133,7 @@ def bag_mount(bag, scan_topic: str, odom_topic: str, mount=None):
 
 
 def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/odom", twist_in_odom_frame=False,
-           velocity_source="twist", pose_source="odometry", samples=8, horizon=6, seed=0, debug_topics=False, start=0.0, duration=0.0, every=1,
+           velocity_source="twist", pose_source="auto", samples=8, horizon=6, seed=0, debug_topics=False, start=0.0, duration=0.0, every=1,
            preview_frames=80, progress=True, mount=None) -> ReplayResult:
     """``mount``: the lidar's SensorMount on the robot; None: from the bag's static transforms (``bag_mount``)."""
     from tqdm import tqdm
