@@ -37,3 +37,14 @@ def test_a_shard_is_paired_with_the_whole_run_on_its_windows(tmp_path):
     far = run_dir(tmp_path / "far", [48, 56], [0.3, 0.6], [0.3, 0.5])
     p = paired(far, "m", "wmse", "--against", whole)
     assert p.returncode != 0 and "share no window position" in p.stderr
+
+
+def test_block_means_pair_overlapping_windows_by_runs_of_consecutive_rows(tmp_path):
+    # differences model - last: 0.1, 0.3 | 0.2, nan | -0.1 -> blocks of 2: 0.2, 0.2, -0.1 (mean 0.1, n 3)
+    d = run_dir(tmp_path / "r", [0, 1, 2, 3, 4], [0.6, 0.8, 0.7, np.nan, 0.4], [0.5, 0.5, 0.5, 0.5, 0.5])
+    p = paired(d, "m", "wmse", "--block", "2")
+    assert p.returncode == 0, p.stderr
+    assert "h1 +0.1000 ± " in p.stdout and "(n 3)" in p.stdout
+    p = paired(d, "m", "wmse")                            # rows: 0.1, 0.3, 0.2, -0.1 (the NaN left out)
+    assert "h1 +0.1250 ± " in p.stdout and "(n 4)" in p.stdout
+    assert paired(d, "m", "wmse", "--block", "0").returncode != 0

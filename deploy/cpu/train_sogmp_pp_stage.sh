@@ -62,6 +62,8 @@ NEEDED=$([ "$STEPS" -gt 0 ] && echo "office_legs lobby_dark outdoor_dark sim_urg
 for name in $NEEDED; do
     [ -d $D/$name ] || sim_dataset $name $D/$name 2
 done
+# mines2 with extract's default pose source: auto since session 29 (it chooses scan matching on this bag), odometry
+# in sessions 12-28 (those runs: --pose-source odometry)
 [ "$FT_STEPS" -gt 0 ] && { [ -d $D/mines2 ] || $SOGMP extract data/real/mines_exp2.bag --out $D/mines2; }
 MIX=""
 if [ "$STEPS" -gt 0 ] && [ "$WIDE" = 1 ]; then

@@ -4,13 +4,16 @@ or minus another run's model over the same windows / predictions (``--against``)
     python docs/experiments/paired_ci.py DIR [MODEL_NAME] [METRIC ...]      (defaults: the first model; ospa wmse)
     python docs/experiments/paired_ci.py DIR [MODEL_NAME] [METRIC ...] --against DIR2    (DIR2's first model)
     python docs/experiments/paired_ci.py DIR ... --wins      (also: in how many rows the model is better, median)
+    python docs/experiments/paired_ci.py DIR ... --block 10  (CIs over means of 10 consecutive rows, session 29)
 
 DIR is a ``sogmp eval`` output (its per_window.npz) or a ``sogmp replay`` output (its per_prediction.npz). Each
 horizon pairs the windows / predictions that have a value for both; ``--against`` needs the same protocol in both
 runs (same bag or split, windows, horizon), which it checks through the last frame's values. Two ``sogmp eval``
 runs over different subsets of the same evenly spaced windows (a shard against the whole run, session 28) are
 paired on the window positions they share. A difference whose
-CI excludes 0 is what docs/results.md calls "holds"; one whose CI includes 0 is noise.
+CI excludes 0 is what docs/results.md calls "holds"; one whose CI includes 0 is noise. ``--block K`` first averages
+the differences of K consecutive rows (the last block may be shorter) and takes the CI over those block means: for a
+replay with ``--every 1``, whose neighbouring windows share 9 of their 10 frames and are not independent.
 """
 import argparse
 from pathlib import Path
@@ -48,6 +51,7 @@ p.add_argument("dir", type=Path)
 p.add_argument("rest", nargs="*", help="[MODEL_NAME] [METRIC ...]")
 p.add_argument("--against", type=Path, default=None, help="another run of the same protocol: its first model")
 p.add_argument("--wins", action="store_true", help="also the rows where the model is better, and the median difference")
+p.add_argument("--block", type=int, default=1, help="CIs over the means of this many consecutive rows (default 1)")
 a = p.parse_args()
 values, names, pos = load(a.dir)
 model = a.rest[0] if a.rest and a.rest[0] in names else names[0]
@@ -63,11 +67,23 @@ if a.against is not None:
     base, label = {m: other[f"{other_names[0]}|{m}"] for m in metrics}, f"{other_names[0]} of {a.against}"
 else:
     base, label = {m: values[f"last-frame|{m}"] for m in metrics}, "last-frame"
+def block_means(v: np.ndarray, k: int) -> np.ndarray:
+    """Means of k consecutive rows of v [rows] (NaN rows left out; blocks with no value dropped)."""
+    if k <= 1:
+        return v[np.isfinite(v)]
+    pad = np.full(-len(v) % k, np.nan)
+    b = np.concatenate([v, pad]).reshape(-1, k)
+    ok = np.isfinite(b).any(1)
+    return np.nanmean(b[ok], 1)
+
+
+if a.block < 1:
+    raise SystemExit("--block must be >= 1")
 for met in metrics:
     diff = values[f"{model}|{met}"] - base[met]
     cols = []
     for h in range(diff.shape[1]):
-        v = diff[:, h][np.isfinite(diff[:, h])]
+        v = block_means(diff[:, h], a.block)
         m, w = mean_ci95(v)
         better = int((v > 0).sum() if met == "ssim" else (v < 0).sum())
         extra = f", better in {better}, median {float(np.median(v)):+.4f}" if a.wins else ""
