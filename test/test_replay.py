@@ -199,7 +199,12 @@ def test_real_bag_replays_and_extracts(tmp_path, model):
     assert np.isinf(d.scans).any() and (d.scans[np.isfinite(d.scans)] >= 0.02).all()   # invalid -> inf
     gaps = np.diff(d.stamps)
     assert abs(np.median(gaps) - 0.1) < 0.01 and (gaps >= 0.05).all() and (gaps < 0.35).all()
-    assert len(WindowIndex(d)) == len(d) - 19
+    # pose_source auto (the default) chose scan matching once it had judged the rover's slipping odometry, which
+    # restarted the stream: two episodes, the first on the odometry's poses
+    assert d.meta["pose_source"] == "scan-match" and d.meta["source"]["pose_source"] == "auto"
+    sizes = np.bincount(d.episodes)
+    assert len(sizes) == 2 and 30 <= sizes[0] <= 120          # 30 frames of motion, after it stood still (69)
+    assert len(WindowIndex(d)) == sum(n - 19 for n in sizes)
 
 
 def test_extract_refuses_a_bag_without_usable_scans(tmp_path, capsys):
