@@ -127,6 +127,11 @@ def test_180_degree_181_beam_scans(tmp_path, model):
     bag = write(tmp_path / "b", "mcap", a, lidar)
     assert sogmp(["replay", str(bag), "--out", str(tmp_path / "o"), "--model", model, *FAST]) == 0
     assert metrics(tmp_path / "o")["predictions"] == 2
+    assert (tmp_path / "o" / "preview.gif").exists()
+    # --preview-frames 0: the same replay without the preview (it used to fail after writing the metrics)
+    assert sogmp(["replay", str(bag), "--out", str(tmp_path / "p"), "--model", model, "--preview-frames", "0", *FAST]) == 0
+    assert metrics(tmp_path / "p")["predictions"] == 2 and not (tmp_path / "p" / "preview.gif").exists()
+    assert sogmp(["replay", str(bag), "--out", str(tmp_path / "q"), "--model", model, "--preview-frames", "-1", *FAST]) == 2
 
 
 @pytest.mark.parametrize("rate,frames", [(80.0, 13), (5.0, 13)])

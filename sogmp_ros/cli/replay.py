@@ -99,7 +99,7 @@ def add_arguments(p):
     p.add_argument("--compile", action="store_true", help="torch.compile the ConvLSTM gate arithmetic (as the node's compile)")
     p.add_argument("--engine", default="auto", choices=["auto", "torch", "onnxruntime", "openvino"],
                    help="what runs the network: auto (default, as the node: openvino on the CPU for the sampling models when installed, else torch), torch, onnxruntime (fp32) or openvino (CPU, fp32 / bf16; the whole rollout as one graph)")
-    p.add_argument("--preview-frames", type=int, default=80, help="at most this many frames in preview.gif")
+    p.add_argument("--preview-frames", type=int, default=80, help="at most this many frames in preview.gif (0: no preview)")
     p.add_argument("--no-progress", action="store_true")
 
 

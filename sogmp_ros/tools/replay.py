@@ -141,6 +141,8 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
     out.mkdir(parents=True, exist_ok=True)
     if horizon < 1 or samples < 1 or every < 1:
         raise ValueError("horizon, samples and every must be >= 1")
+    if preview_frames < 0:
+        raise ValueError(f"preview frames must be >= 0 (0: no preview), got {preview_frames}")
     try:
         mount, mount_info, mount_warning = bag_mount(bag, scan_topic, odom_topic, mount)
     except BagError as e:
@@ -260,7 +262,7 @@ def replay(bag, out, predictor: Predictor, *, scan_topic="/scan", odom_topic="/o
     np.savez_compressed(out / "per_prediction.npz", **result.metrics.pop("_per_prediction"))
     (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2) + "\n")
     result.files = [out / "predictions", out / "metrics.json", out / "per_prediction.npz"]
-    if records:
+    if records and preview_frames > 0:                         # --preview-frames 0: no preview
         result.files.append(preview(out / "preview.gif", predictor, frames, records, horizon, preview_frames))
     return result
 
