@@ -122,10 +122,11 @@ def test_replay_and_node_agree(tmp_path, case):
     # 13 frames: 4 full windows. auto: frame 0 starts the chain, frames 1-30 are judged, and frame 30 decides and
     # restarts the buffer with itself: windows end at frames 9-29 and 39-44
     assert len(got) == (4 if case != "auto" else (30 - 9) + (45 - 30 - 9)), sorted(got)
-    assert used == {"auto": "scan-match", "scan-match": "scan-match"}.get(case, "odometry")
+    # every other case runs the default, auto, which 13 frames do not let decide: the odometry's poses, matched beside
+    assert used == {"auto": "scan-match", "scan-match": "scan-match"}.get(case)
     assert (warned > 0) == (case == "unmounted")         # a scan frame the mount does not account for
     assert twist_warned == 0
-    assert (matched.get("matched", 0) >= 12) == (case in ("scan-match", "auto"))
+    assert matched.get("matched", 0) >= 12
 
     out = tmp_path / "replay"
     assert sogmp(["replay", str(bag), "--out", str(out), "--model", str(mpath), "--samples", "3", "--horizon", "2",
