@@ -74,7 +74,7 @@ class MatchConfig:
 
     def __post_init__(self):
         if min(self.submap_frames, self.points, self.min_points, self.coarse_rounds, self.auto_frames) < 1:
-            raise ValueError("submap_frames, points, min_points and coarse_rounds must be >= 1")
+            raise ValueError("submap_frames, points, min_points, coarse_rounds and auto_frames must be >= 1")
         for name in ("max_range", "resolution", "truncate", "coarse_theta_deg", "coarse_theta_step_deg",
                      "coarse_xy", "coarse_xy_step", "fine_theta_step_deg", "fine_xy_step", "join_gap"):
             v = getattr(self, name)
@@ -225,8 +225,10 @@ class AutoChoice:
     correction leaves, ``score_after / score_before`` (mean truncated distance of the new scan's points to the last
     frames', after and before the correction). After ``auto_frames`` such frames the median share decides: below
     ``auto_ratio``, the odometry misregisters the scans and ``"scan-match"`` is taken; else ``"odometry"``.
-    Measured (docs/results.md, session 29): 0.54 / 0.60 on the shipped rover's bags (wheel odometry that slips),
-    0.985 on the simulated Jackal demo bag, 0.95 on the simulator's clean odometry.
+    Measured (docs/results.md, session 29; docs/experiments/auto_pose_share.py): 0.51 / 0.42 on the shipped rover's
+    bags (wheel odometry that slips), 0.22-0.63 on the simulated skid-rover fitted to it, 0.97 on the simulated
+    Jackal demo bag, 0.72-0.98 on the simulator's other robots (25 of their 27 episodes in the sensor matrix and all
+    36 of ``sim_urg`` kept the odometry).
     """
 
     def __init__(self, config: MatchConfig = MatchConfig()):

@@ -38,8 +38,8 @@ A frame is one scan paired with the robot's odometry pose [x, y, theta] and velo
 * **Bad odometry.** A sample with a non-finite stamp, pose or twist is skipped (``odom_nan``).
 * **Pose source.** ``pose_source="scan-match"`` corrects each accepted frame's odometry pose by laying its
   scan on the last frames' (``core/scanmatch.py``: for wheel odometry that slips, which smears the window by
-  degrees per frame); the correction restarts with the buffer. ``"odometry"`` (default) keeps the poses as
-  paired. The twist is the odometry's either way. ``FrameBuffer.scan_match_counts`` says how many frames were
+  degrees per frame); the correction restarts with the buffer. ``"odometry"`` (this class's default; the node,
+  replay and extract default to ``"auto"``) keeps the poses as paired. The twist is the odometry's either way. ``FrameBuffer.scan_match_counts`` says how many frames were
   matched and why others kept their odometry increment. ``"auto"`` decides once per stream
   (``core/scanmatch.AutoChoice``): the frames keep their odometry poses while scan matching runs beside them;
   after 30 matched frames of motion, if the correction leaves less than 80 % of the odometry's residual, the
