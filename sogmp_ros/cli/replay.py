@@ -16,7 +16,6 @@ EXPLAIN = {
     "bad_scan": "malformed scans skipped",
     "intensities_mismatch": "scans whose intensities and ranges differ in length: skipped",
     "bad_layout": "scans with an invalid beam layout: skipped",
-    "auto_scan_match": "pose_source auto chose scan matching: buffer restarted once",
     "twist_mismatch": "the odometry twist disagrees with the motion of its own poses, so the future frame (eq. 10) is "
                       "wrong: see the message's fix (--velocity-source poses, or --twist-in-odom-frame)",
     "mount_unknown": "the scans' frame is not the odometry's child frame and the bag has no transform between them: "
