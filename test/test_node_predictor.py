@@ -408,6 +408,22 @@ def test_bad_input_warns_skips_and_recovers(harness, capfd):
         assert phrase in err, phrase
 
 
+def test_auto_that_never_judged_warns_at_shutdown_for_a_scan_matched_model(harness, model_files, tmp_path, capfd):
+    # a model whose card says it learned on scan-matched poses, run with the default pose_source (auto) on a stream
+    # too short to judge (12 frames < auto_frames): the frames kept the odometry's poses, said once at shutdown
+    torch.manual_seed(0)
+    sm = save_model(tmp_path / "sm.pt", SOGMP(ModelConfig(model_type="sogmp++")), {"pose_source": "scan-match"})
+    for path, warned in ((sm, True), (model_files["sogmp++"], False)):
+        h = harness(model_path=str(path), num_samples=1, horizon=1)
+        assert h.node.cfg["pose_source"] == "auto"
+        for tk in T0 + 0.1 * np.arange(12):
+            h.frame(tk)
+        assert wait_for(lambda: h.n("mean") >= 1, 20) and h.node.buffer.pose_source_used is None
+        h.node.close()
+        err = capfd.readouterr().err
+        assert ("pose_source auto never judged" in err and "pose_source=scan-match" in err) == warned, err
+
+
 def test_scan_flood_is_decimated_and_memory_stays_bounded(harness):
     h = harness(num_samples=2, horizon=1)
     t, k, sizes = T0, 0, []

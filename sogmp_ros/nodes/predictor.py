@@ -75,8 +75,7 @@ class PredictorNode(_Node):
                                   pose_source=c["pose_source"])
         self.counts: Counter = Counter()       # warnings and events by code (buffer codes + node codes)
         self.slot, self.latency = LatestSlot(), LatencyLog(maxlen=50)
-        self._throttle, self._stats_throttle = Throttle(5.0), Throttle(10.0)   # warnings per code; the stats line
-        self._last_warning, self._odom_frame = "", "odom"
+        self._throttle, self._stats_throttle, self._last_warning, self._odom_frame = Throttle(5.0), Throttle(10.0), "", "odom"
 
         grid_qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -95,8 +94,7 @@ class PredictorNode(_Node):
 
         self._stop, self._worker = threading.Event(), threading.Thread(target=self._work, name="sogmp_inference", daemon=True)
         self._worker.start()
-        scan, odom, mean, std = (self.resolve_topic_name(t) for t in ("scan", "odom", "prediction/mean", "prediction/std"))
-        topics = f"{scan}, {odom} -> {mean}, {std}"
+        topics = "{}, {} -> {}, {}".format(*map(self.resolve_topic_name, ("scan", "odom", "prediction/mean", "prediction/std")))
         self.get_logger().info(f"{c['model_type']} from {self.model_path} on {self.device_note}; {c['num_samples']} samples "
                                f"at horizon {c['horizon']} x {c['dt']} s from {c['history']} frames; topics {topics}"
                                + (" (+ debug grids)" if c["publish_debug"] else ""))
@@ -209,13 +207,11 @@ class PredictorNode(_Node):
             send(pub_s, pred.std_steps[0, k], "std", at_ns)
 
     # ------------------------------------------------------------------ reporting
-    def stats(self) -> dict:
-        """Latency (window complete -> grids published) and compute time medians, effective rate."""
+    def stats(self) -> dict:   # latency (window complete -> grids published), compute time medians, rate
         return {"published": self.counts["published"], "windows": self.counts["windows"],
                 "dropped": self.slot.dropped, **self.latency.stats()}
 
-    def queue_sizes(self) -> dict:
-        """Everything the node buffers, for tests and diagnostics (all bounded)."""
+    def queue_sizes(self) -> dict:   # everything the node buffers, for tests and diagnostics (all bounded)
         return {"slot": len(self.slot), "pending_scans": self.buffer.pending, "odom_samples": self.buffer.odom_samples,
                 "frames": len(self.buffer), "latency_samples": len(self.latency)}
 
@@ -235,7 +231,9 @@ class PredictorNode(_Node):
         self.pub_diag.publish(msg)
 
     def close(self) -> None:
-        """Stop the worker (waits for a running prediction to finish)."""
+        """Stop the worker (waits for a running prediction); warn as replay does if auto kept unlearned poses."""
+        if self.buffer.pose_source_used is None and (note := pose_source_mismatch(self.card, "odometry", self.model_path)):
+            self.get_logger().warning(f"pose_source auto never judged (too few frames of motion), so {note}")
         self._stop.set()
         self.slot.close()
         if self._worker.is_alive():
