@@ -105,7 +105,7 @@ fi
 
 for m in $MODELS; do
     for ps in $REPLAY_POSES; do
-        SUF=$([ "$ps" = odometry ] || echo _sm)
+        SUF=$(case $ps in odometry) ;; scan-match) echo _sm ;; *) echo "_$ps" ;; esac)
         $SOGMP replay data/real/mines_exp1.bag --scan-topic /scan --odom-topic /odom --model $m --samples 8 --horizon 6 \
             --every 10 --seed 0 --pose-source $ps --no-progress --out $OUT/replay_mines1_$(basename $m .pt)$SUF > $OUT/replay.log 2>&1
         log "replay $m ($ps) rc $?"

@@ -143,7 +143,7 @@ def run(args) -> int:
     odo = res.metrics["odometry"]
     if args.pose_source == "auto":              # what it chose, and whether the model learned on such poses
         print(odo["pose_source_auto"] or "pose_source auto: too few frames of motion to judge: odometry kept")
-        note = pose_source_mismatch(card, odo["pose_source_used"] or "odometry", args.model)
+        note = pose_source_mismatch(card, odo["pose_source_used"], args.model)
         if note:
             print(f"sogmp replay: warning: {note}", file=sys.stderr)
     if odo["pose_source_used"] == "scan-match":

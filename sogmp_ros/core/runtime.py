@@ -184,13 +184,15 @@ def scan_frame_warning(scan_frame: str, base_frame: str, mount) -> str | None:
             f"[x, y, yaw] (and sensor_upside_down) from its static transform")
 
 
-def pose_source_mismatch(card: dict, pose_source: str, path) -> str | None:
+def pose_source_mismatch(card: dict, pose_source: str | None, path) -> str | None:
     """A warning when the model card says the model was trained on poses from another ``pose_source``
-    (a fine-tune on scan-matched bags, run on raw odometry: its history would be smeared as it never saw)."""
+    (a fine-tune on scan-matched bags, run on raw odometry: its history would be smeared as it never saw).
+    ``pose_source`` None: auto never decided (too few frames of motion), so the frames kept the odometry's poses."""
     trained = (card or {}).get("pose_source")
+    undecided, pose_source = pose_source is None, pose_source or "odometry"
     if trained is None or trained == pose_source or pose_source == "auto":   # auto logs what it chose
         return None
-    return (f"{path} was trained on frames with pose_source={trained}, but this run uses pose_source={pose_source}: "
+    return ("pose_source auto never judged (too few frames of motion), so " if undecided else "") + (f"{path} was trained on frames with pose_source={trained}, but this run uses pose_source={pose_source}: "
             f"set pose_source {trained} (replay / extract: --pose-source {trained}) to give it the poses it learned on")
 
 

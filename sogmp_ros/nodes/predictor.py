@@ -75,7 +75,8 @@ class PredictorNode(_Node):
                                   pose_source=c["pose_source"])
         self.counts: Counter = Counter()       # warnings and events by code (buffer codes + node codes)
         self.slot, self.latency = LatestSlot(), LatencyLog(maxlen=50)
-        self._throttle, self._stats_throttle, self._last_warning, self._odom_frame = Throttle(5.0), Throttle(10.0), "", "odom"
+        self._throttle, self._stats_throttle = Throttle(5.0), Throttle(10.0)   # warnings per code; the stats line
+        self._last_warning, self._odom_frame = "", "odom"
 
         grid_qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -94,7 +95,8 @@ class PredictorNode(_Node):
 
         self._stop, self._worker = threading.Event(), threading.Thread(target=self._work, name="sogmp_inference", daemon=True)
         self._worker.start()
-        topics = "{}, {} -> {}, {}".format(*map(self.resolve_topic_name, ("scan", "odom", "prediction/mean", "prediction/std")))
+        scan, odom, mean, std = (self.resolve_topic_name(t) for t in ("scan", "odom", "prediction/mean", "prediction/std"))
+        topics = f"{scan}, {odom} -> {mean}, {std}"
         self.get_logger().info(f"{c['model_type']} from {self.model_path} on {self.device_note}; {c['num_samples']} samples "
                                f"at horizon {c['horizon']} x {c['dt']} s from {c['history']} frames; topics {topics}"
                                + (" (+ debug grids)" if c["publish_debug"] else ""))
@@ -232,8 +234,8 @@ class PredictorNode(_Node):
 
     def close(self) -> None:
         """Stop the worker (waits for a running prediction); warn as replay does if auto kept unlearned poses."""
-        if self.buffer.pose_source_used is None and (note := pose_source_mismatch(self.card, "odometry", self.model_path)):
-            self.get_logger().warning(f"pose_source auto never judged (too few frames of motion), so {note}")
+        if self.buffer.pose_source_used is None and (note := pose_source_mismatch(self.card, None, self.model_path)):
+            self.get_logger().warning(note)
         self._stop.set()
         self.slot.close()
         if self._worker.is_alive():
