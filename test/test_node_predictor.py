@@ -422,6 +422,8 @@ def test_auto_that_never_judged_warns_at_shutdown_for_a_scan_matched_model(harne
         h.node.close()
         err = capfd.readouterr().err
         assert ("pose_source auto never judged" in err and "pose_source=scan-match" in err) == warned, err
+        h.node.close()   # a second call (as the fixture's teardown makes) does nothing: no second warning
+        assert "never judged" not in capfd.readouterr().err
 
 
 def test_scan_flood_is_decimated_and_memory_stays_bounded(harness):

@@ -151,6 +151,17 @@ def occupancy_grid_msg(g, frame_id: str, stamp, load_time_ns: int | None = None)
     return msg
 
 
+def diagnostic_msg(name: str, hardware_id: str, ok: bool, message: str, values: dict, stamp):
+    """One diagnostic_msgs/DiagnosticArray holding one status: OK or WARN, its key/values as strings."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    st = DiagnosticStatus(name=name, hardware_id=hardware_id, message=message,
+                          level=DiagnosticStatus.OK if ok else DiagnosticStatus.WARN)
+    st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+    msg = DiagnosticArray(status=[st])
+    msg.header.stamp = stamp
+    return msg
+
+
 def step_topic(k: int, kind: str) -> str:
     """The predictor's per-step grid topic (``publish_steps``): step k = 1..horizon, kind mean | std."""
     return f"prediction/step_{int(k)}/{kind}"

@@ -31,7 +31,7 @@ import numpy as np
 from ..core.runtime import (Job, LatencyLog, LatestSlot, StartupError, choose_device,  # noqa: F401 (re-exported)
                             diagnostic_summary, pose_source_mismatch, prepare_predictor, scan_frame_warning,
                             stats_line)
-from .common import Throttle, declare_read_only, occupancy_grid_msg, run_node, stamp_to_ns, step_topic
+from .common import Throttle, declare_read_only, diagnostic_msg, occupancy_grid_msg, run_node, stamp_to_ns, step_topic
 from .predictor_params import predictor_parameters
 
 NODE_NAME = "sogmp_predictor"
@@ -222,18 +222,16 @@ class PredictorNode(_Node):
             self.get_logger().info(stats_line(self.stats(), len(self.latency)))
 
     def _publish_diagnostics(self) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
         ok, message, values = diagnostic_summary(self.stats(), self.queue_sizes(), self.counts, self.cfg,
                                                  self._last_warning, self.model_path)
-        st = DiagnosticStatus(name=f"{self.get_name()}: prediction", hardware_id=self.device_note, message=message,
-                              level=DiagnosticStatus.OK if ok else DiagnosticStatus.WARN)
-        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        msg = DiagnosticArray(status=[st])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(msg)
+        self.pub_diag.publish(diagnostic_msg(f"{self.get_name()}: prediction", self.device_note, ok, message, values,
+                                             self.get_clock().now().to_msg()))
 
     def close(self) -> None:
-        """Stop the worker (waits for a running prediction); warn as replay does if auto kept unlearned poses."""
+        """Stop the worker (waits for a running prediction); warn as replay does if auto kept unlearned poses.
+        A second call does nothing."""
+        if self._stop.is_set():
+            return
         if self.buffer.pose_source_used is None and (note := pose_source_mismatch(self.card, None, self.model_path)):
             self.get_logger().warning(note)
         self._stop.set()
