@@ -26,15 +26,9 @@ def run(args) -> int:
     from ..data.bags import BagError
     from ..data.dataset import DatasetError
     from ..tools.extract import ExtractError, extract
-    from ..tools.replay import PRESETS
-    from .replay import EXPLAIN, mount_from_args, odometry_from_args
-    from ..data.bags import resolve_topics
-    preset = PRESETS.get(args.preset, {})
+    from .replay import EXPLAIN, mount_from_args, odometry_from_args, topics_from_args
     try:
-        scan_topic, odom_topic, notes = resolve_topics(args.bags[0], args.scan_topic or preset.get("scan_topic"),
-                                                       args.odom_topic or preset.get("odom_topic"))
-        for note in notes:
-            print(f"sogmp extract: {note}")
+        preset, scan_topic, odom_topic = topics_from_args(args, args.bags[0], "extract")
         res = extract(args.bags, args.out, scan_topic, odom_topic, **odometry_from_args(args, preset, odom_topic),
                       overwrite=args.overwrite, progress=not args.no_progress, tolerance=args.tolerance,
                       mount=mount_from_args(args))

@@ -19,15 +19,11 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from ..data.bags import BagError, resolve_topics, tf_odometry
+    from ..data.bags import BagError, tf_odometry
     from ..tools.play import play
-    from ..tools.replay import PRESETS
-    preset = PRESETS.get(args.preset, {})
+    from .replay import topics_from_args
     try:
-        scan_topic, odom_topic, notes = resolve_topics(args.bag, args.scan_topic or preset.get("scan_topic"),
-                                                       args.odom_topic or preset.get("odom_topic"))
-        for note in notes:
-            print(f"sogmp play: {note}")
+        _, scan_topic, odom_topic = topics_from_args(args, args.bag, "play")
         # odometry read from /tf goes out as nav_msgs/Odometry (zero twist: the node's velocity_source poses)
         remap_odom = args.remap_odom or ("/odom" if tf_odometry(odom_topic) else None)
         n = play(args.bag, scan_topic, odom_topic, args.rate, args.loop, args.remap_scan, remap_odom,

@@ -65,6 +65,19 @@ def add_mount_arguments(p):
     p.add_argument("--upside-down", action="store_true", help="the lidar is mounted upside down (rolled by pi)")
 
 
+def topics_from_args(args, bag, verb: str) -> tuple[dict, str, str]:
+    """-> (preset, scan topic, odometry topic): the flags, else the ``--preset``'s topics, else the bag's defaults
+    (``data.bags.resolve_topics``, whose notes are printed as ``sogmp VERB: ...``). Raises its BagError."""
+    from ..data.bags import resolve_topics
+    from ..tools.replay import PRESETS
+    preset = PRESETS.get(args.preset, {})
+    scan_topic, odom_topic, notes = resolve_topics(bag, args.scan_topic or preset.get("scan_topic"),
+                                                   args.odom_topic or preset.get("odom_topic"))
+    for note in notes:
+        print(f"sogmp {verb}: {note}")
+    return preset, scan_topic, odom_topic
+
+
 def mount_from_args(args):
     """SensorMount from --sensor-mount / --upside-down, or None (look it up in the bag)."""
     from ..core.scan import SensorMount
@@ -107,14 +120,9 @@ def run(args) -> int:
     from ..core.models import ModelLoadError, load_model
     from ..core.pipeline import Predictor
     from ..paths import resolve_model_path
-    from ..tools.replay import PRESETS, ReplayError, replay, summary_line
-    from ..data.bags import resolve_topics
-    preset = PRESETS.get(args.preset, {})
+    from ..tools.replay import ReplayError, replay, summary_line
     try:
-        scan_topic, odom_topic, notes = resolve_topics(args.bag, args.scan_topic or preset.get("scan_topic"),
-                                                       args.odom_topic or preset.get("odom_topic"))
-        for note in notes:
-            print(f"sogmp replay: {note}")
+        preset, scan_topic, odom_topic = topics_from_args(args, args.bag, "replay")
         mount = mount_from_args(args)
         model, card = load_model(resolve_model_path(args.model), device=args.device)
         from ..core.runtime import pose_source_mismatch
