@@ -9,6 +9,18 @@ SOGMP=${SOGMP:-python -m sogmp_ros.cli.main}
 MIX_PROFILES=hokuyo-urg-04lx,hokuyo-utm-30lx,velodyne-vlp16-2d     # session 5's mix
 WIDE_PROFILES=sick-tim571,ydlidar-x4                               # session 17's wider lidars
 MIX_ROBOTS=turtlebot2,jackal,spot           # what `--robot random` drew before skid-rover (session 22) existed
+# The generic stage's training mix as NAME:WEIGHT (docs/results.md: session 5's sets with the lobby train split;
+# session 17's wider lidars; session 22's skid-rover sets, scan-matched by docs/experiments/rematch_dataset.py into
+# NAME_sm since session 23), shared by both training scripts; mix_args turns one into `sogmp train` arguments:
+#     mix_args DIR SUFFIX NAME:WEIGHT...     ->  --data DIR/NAME$SUFFIX --weight WEIGHT ...
+BASE_MIX="office_legs:2 lobby_dark:1 outdoor_dark:0.5 sim_urg:1 lobby:0.5"
+WIDE_MIX="office_wide:1.5 lobby_wide:0.75"
+SKID_MIX="office_skid:1.5 lobby_skid:0.5"
+mix_args() {
+    local dir=$1 sfx=$2 nw
+    shift 2
+    for nw in "$@"; do echo -n "--data $dir/${nw%%:*}$sfx --weight ${nw#*:} "; done
+}
 SIM_DATASETS="office_legs lobby_dark outdoor_dark sim_urg lobby office_wide lobby_wide office_skid lobby_skid heldout_indoor_rplidar outdoor indoor"
 
 # dataset_recipe NAME -> "FRAMES SIM-ARGS..." (the full-size frame count first)

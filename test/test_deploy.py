@@ -159,6 +159,58 @@ def test_the_gpu_session_trains_the_uncommittable_baselines_and_evaluates_fig3s_
     assert (work2 / "train_phydnet.log").exists() and not (work2 / "train_convlstm.log").exists()
 
 
+def _data_mix(args) -> list[tuple[str, float]]:
+    return [(Path(d).name, w) for d, w in zip(args.data, args.weight)]
+
+
+def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_checks(tmp_path):
+    """deploy/gpu/train_sogmp_pp.sh with SOGMP=echo: each command parses with the CLI; the generic stage warm-starts
+    from the shipped model with the mix and terms of the CPU stage that made it (session 30: SKID=2 SSIM=300 GAP=2
+    off-map, the same --data / --weight list from deploy/datasets.sh), after a 40-step probe; the fine-tune starts
+    from the new model; the checks are session 31's rule: every window of mines_exp1 with auto poses, the lobby's
+    1,000 windows in four shards, the held-out sensor's 48."""
+    work, out = tmp_path / "w", tmp_path / "o"
+    out.mkdir()
+    for m in ("sogmp_pp_gpu.pt", "sogmp_pp_mines_gpu.pt"):
+        (out / m).write_bytes(b"")                    # what training would export (echo exports nothing)
+    env = {**os.environ, "SOGMP": "echo", "WORK": str(work), "OUT": str(out), "DEVICE": "cuda-dry"}
+    subprocess.run(["bash", "deploy/gpu/train_sogmp_pp.sh"], cwd=REPO, env=env, capture_output=True, text=True,
+                   check=True)
+    parse = lambda verb, log: build_parser(verb).parse_args(shlex.split((work / log).read_text()))
+    probe, gen, ft = parse("train", "probe.log"), parse("train", "generic.log"), parse("train", "ft.log")
+    # the CPU stage's generic command with the same recipe
+    d = tmp_path / "d"
+    for name in ("office_skid_sm", "lobby_skid_sm"):
+        (d / name).mkdir(parents=True)
+    cpu_env = {**os.environ, "SOGMP": "echo", "D": str(d), "OUT": str(tmp_path / "c"), "STEPS": "500", "FT_STEPS": "0",
+               "SSIM": "300", "SKID": "2", "GAP": "2", "GAP_NEAR": "off-map", "REPLAY_POSES": "auto"}
+    subprocess.run(["bash", "deploy/cpu/train_sogmp_pp_stage.sh"], cwd=REPO, env=cpu_env, capture_output=True,
+                   text=True, check=True)
+    cpu = build_parser("train").parse_args(shlex.split((tmp_path / "c" / "train.log").read_text()))
+    assert _data_mix(gen) == _data_mix(cpu) and len(gen.data) == 7
+    assert {Path(x).parent for x in gen.data} == {work}
+    for a in (probe, gen):
+        assert (a.init, a.model, a.skip, a.ssim_weight, a.gap_weight, a.gap_near, a.lr) == (
+            "models/sogmp_pp.pt", "sogmp++", True, 300, 2, "off-map", 1e-4)
+        assert _data_mix(a) == _data_mix(gen) and a.device == "cuda-dry" and a.precision == "bf16"
+    assert probe.steps == 40 and gen.steps == 20 and gen.lr_final == 1e-5 and 0 < gen.time_limit < 570
+    assert gen.export == str(out / "sogmp_pp_gpu.pt") and gen.out == str(out / "sogmp_pp_gpu.ckpt")
+    assert (ft.init, _data_mix(ft), ft.ssim_weight, ft.lr) == (str(out / "sogmp_pp_gpu.pt"),
+                                                              [("mines2", 2), ("sim_urg", 1)], 100, 2e-4)
+    assert ft.export == str(out / "sogmp_pp_mines_gpu.pt") and 0 < ft.time_limit < 570
+    for m in ("sogmp_pp_gpu", "sogmp_pp_mines_gpu"):
+        r = parse("replay", f"replay_{m}.log")
+        assert (r.bag, r.model, r.every, r.samples, r.horizon, r.pose_source) == (
+            "data/real/mines_exp1.bag", str(out / f"{m}.pt"), 1, 8, 6, "auto")
+    for k in range(4):
+        e = parse("eval", f"eval_lobby_{k}.log")
+        assert (e.model, e.shard, e.max_windows, e.samples, e.horizons, e.split) == (
+            [str(out / "sogmp_pp_gpu.pt"), "last-frame"], f"{k}/4", 1000, 32, 10, "test")
+    e = parse("eval", "eval_heldout.log")
+    assert (Path(e.data).name, e.max_windows, e.samples) == ("heldout_indoor_rplidar", 48, 16)
+    assert (out / "session.log").exists() and (out / "results.tar.gz").exists()
+
+
 def test_the_stage_with_no_generic_steps_fine_tunes_the_shipped_model(tmp_path):
     """STEPS=0 (session 28): no generic stage and none of its evaluations; the mines_exp2 fine-tune starts from the
     shipped models/sogmp_pp.pt, as README's adapt-to-your-robot path does, and is replayed on mines_exp1."""

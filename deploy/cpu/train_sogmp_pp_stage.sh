@@ -68,7 +68,7 @@ done
 MIX=""
 if [ "$STEPS" -gt 0 ] && [ "$WIDE" = 1 ]; then
     for name in office_wide lobby_wide; do [ -d $D/$name ] || sim_dataset $name $D/$name 2; done
-    MIX="--data $D/office_wide --weight 1.5 --data $D/lobby_wide --weight 0.75"
+    MIX=$(mix_args $D "" $WIDE_MIX)
 fi
 if [ "$STEPS" -gt 0 ] && { [ "$SKID" = 1 ] || [ "$SKID" = 2 ]; }; then
     for name in office_skid lobby_skid; do [ -d $D/$name ] || sim_dataset $name $D/$name 2; done
@@ -76,18 +76,17 @@ if [ "$STEPS" -gt 0 ] && { [ "$SKID" = 1 ] || [ "$SKID" = 2 ]; }; then
     if [ "$SKID" = 2 ]; then
         SFX=_sm
         for name in office_skid lobby_skid; do
-            [ -d $D/${name}_sm ] || python docs/experiments/rematch_dataset.py $D/$name $D/${name}_sm
+            [ -d $D/${name}_sm ] || python docs/experiments/rematch_dataset.py $D/$name $D/${name}_sm --workers 2
         done
     fi
-    MIX="$MIX --data $D/office_skid$SFX --weight 1.5 --data $D/lobby_skid$SFX --weight 0.5"
+    MIX="$MIX $(mix_args $D "$SFX" $SKID_MIX)"
 fi
 
 GENERIC=models/sogmp_pp.pt    # the shipped model: the generic stage's warm start, or with STEPS=0 the fine-tune's
 MODELS=""
 if [ "$STEPS" -gt 0 ]; then
 log "generic stage: $STEPS steps, limit $LIMIT s"
-$SOGMP train --model sogmp++ --skip --init $GENERIC --data $D/office_legs --weight 2 --data $D/lobby_dark --weight 1 \
-    --data $D/outdoor_dark --weight 0.5 --data $D/sim_urg --weight 1 --data $D/lobby --weight 0.5 $MIX --val $D/office_legs \
+$SOGMP train --model sogmp++ --skip --init $GENERIC $(mix_args $D "" $BASE_MIX)$MIX --val $D/office_legs \
     --steps $STEPS --batch-size 16 --lr $LR --lr-final 1e-5 --seed $SEED --val-every 1000 --val-windows 256 --ckpt-every 250 \
     --rollout-steps $ROLL --ssim-weight $SSIM --gap-weight $GAP --gap-near $GAP_NEAR --time-limit $LIMIT --precision $PREC --threads 2 --no-progress --out $OUT/generic.ckpt --export $OUT/sogmp_pp.pt > $OUT/train.log 2>&1
 log "generic stage rc $?: $(tail -n 2 $OUT/train.log | tr '\n' ' ')"

@@ -6,12 +6,17 @@ that will run with ``pose_source: scan-match`` should train on the poses it will
 ``poses.npy`` are corrected frame by frame in each episode (``core/scanmatch.py``), every other array hard-linked
 from the source, and ``meta.json`` saying so (``pose_source``, ``scan_match``, ``rematched_from``).
 
-    python docs/experiments/rematch_dataset.py /work/data/office_skid /work/data_sm/office_skid
+    python docs/experiments/rematch_dataset.py /work/data/office_skid /work/data_sm/office_skid [--workers N]
+
+Episodes are matched independently (the matcher restarts at each one), so ``--workers N`` processes share them out
+and write the same poses as one process (session 32: the GPU run's 16 cores).
 """
+import argparse
 import json
 import os
 import shutil
-import sys
+from collections import Counter
+from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -22,37 +27,66 @@ from sogmp_ros.core.scanmatch import ScanOdometry
 from sogmp_ros.data.dataset import load_dataset
 
 
-def rematch(src: Path, out: Path) -> dict:
+def _match_episode(job) -> tuple[int, np.ndarray, Counter]:
+    """(dataset dir, first frame, end frame) of one episode -> (first frame, corrected poses [n, 3], match counts)."""
+    src, lo, hi = job
     d = load_dataset(src)
     L, so = ScanLayout.from_meta(d.meta), ScanOdometry()
-    P = np.array(d.poses, dtype=np.float64)
-    for k in tqdm(range(len(P)), desc=src.name, unit="frame", mininterval=10):
-        if k == 0 or d.episodes[k] != d.episodes[k - 1]:
-            so.reset()
-        P[k] = so.update(d.scans[k], L, P[k]).pose
+    P = np.array(d.poses[lo:hi], dtype=np.float64)
+    for k in range(hi - lo):
+        P[k] = so.update(d.scans[lo + k], L, P[k]).pose
+    return lo, P, so.counts
+
+
+def rematch(src: Path, out: Path, workers: int = 1) -> dict:
+    d = load_dataset(src)
+    ep = np.asarray(d.episodes)
+    cut = np.flatnonzero(np.r_[True, ep[1:] != ep[:-1], True])            # episode starts, then len(ep)
+    jobs = [(src, int(a), int(b)) for a, b in zip(cut[:-1], cut[1:])]
+    P, counts = np.array(d.poses, dtype=np.float64), Counter()
+    with get_context("fork").Pool(workers) if workers > 1 else _Serial() as pool:
+        for lo, p, c in tqdm(pool.imap_unordered(_match_episode, jobs), total=len(jobs), desc=src.name,
+                             unit="episode", mininterval=10):
+            P[lo:lo + len(p)] = p
+            counts.update(c)
     out.mkdir(parents=True, exist_ok=False)
     for f in src.iterdir():
         if f.name not in ("poses.npy", "meta.json"):
             os.link(f, out / f.name)
     np.save(out / "poses.npy", P.astype(np.load(src / "poses.npy", mmap_mode="r").dtype))
     meta = json.loads((src / "meta.json").read_text())
-    meta.update({"pose_source": "scan-match", "scan_match": dict(so.counts), "rematched_from": str(src)})
+    meta.update({"pose_source": "scan-match", "scan_match": dict(sorted(counts.items())), "rematched_from": str(src)})
     (out / "meta.json").write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n")
-    return dict(so.counts)
+    return dict(counts)
 
 
-def main(src, out):
-    src, out = Path(src), Path(out)
-    if (src / "meta.json").exists():
-        print(src, rematch(src, out))
+class _Serial:
+    """The Pool interface in this process (workers = 1)."""
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    imap_unordered = staticmethod(map)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("src", type=Path)
+    ap.add_argument("out", type=Path)
+    ap.add_argument("--workers", type=int, default=1, help="processes sharing the episodes (same output for any N)")
+    a = ap.parse_args(argv)
+    if (a.src / "meta.json").exists():
+        print(a.src, rematch(a.src, a.out, a.workers))
         return
-    out.mkdir(parents=True, exist_ok=False)
-    for f in sorted(src.iterdir()):
+    a.out.mkdir(parents=True, exist_ok=False)
+    for f in sorted(a.src.iterdir()):
         if f.is_dir() and (f / "meta.json").exists():
-            print(f, rematch(f, out / f.name))
+            print(f, rematch(f, a.out / f.name, a.workers))
         elif f.is_file():
-            shutil.copy2(f, out / f.name)
+            shutil.copy2(f, a.out / f.name)
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:3])
+    main()
