@@ -10,7 +10,10 @@
 # the terms the shipped model was made with) and bounded like deploy/gpu/session.sh: every phase takes its share of
 # what is left of BUDGET seconds, and what is done is packed into $OUT as it finishes. The generic stage's step count
 # comes from a 40-step probe (windows/s on this machine), so that its cosine schedule ends where the time does.
-# Checked end to end on the CPU with tiny sizes (DEVICE=cpu SCALE=0.004 BS=4 WINDOWS=8 EVERY=100 BUDGET=900).
+# Checked end to end on the 2-core CPU with tiny sizes (8 min; data, probe, both trainings and both replays ran, the
+# seven checks side by side on 2 cores ran into their timeout as they should):
+#     DEVICE=cpu PREC=fp32 SCALE=0.004 BS=4 WINDOWS=8 EVERY=100 WORKERS=2 BUDGET=480 EVAL_S=150 FT_S=40 \
+#         WORK=/tmp/dry_w OUT=/tmp/dry_o bash deploy/gpu/train_sogmp_pp.sh
 # NOT YET RUN on a GPU. It competes with deploy/gpu/session.sh (issue 14) for a session's 15 device minutes.
 #
 # rosbags is not in the GPU image: fetch its wheels here first (bash deploy/gpu/wheels.sh -> .whl/, git-ignored),
@@ -21,7 +24,7 @@
 # Then here:
 #     mkdir -p /work/ckpt/gpu && tar xzf results.tar.gz -C /work/ckpt/gpu
 #     sogmp eval --merge /work/ckpt/gpu/lobby1000_shard{0,1,2,3}of4 --out docs/eval/lobby1000_gpu
-#     python docs/experiments/paired_ci.py /work/ckpt/gpu/replay_mines1_every1 model wmse ssim ospa --block 10
+#     python docs/experiments/paired_ci.py /work/ckpt/gpu/replay_mines1_sogmp_pp_gpu model wmse ssim ospa --block 10
 #     python docs/experiments/paired_ci.py docs/eval/lobby1000_gpu sogmp++:sogmp_pp_gpu ospa wmse ssim
 # and ship sogmp_pp_gpu.pt as models/sogmp_pp.pt only if session 31's rule holds.
 set -u
@@ -36,7 +39,9 @@ SOGMP=${SOGMP:-python -m sogmp_ros.cli.main}       # SOGMP=echo: print the comma
 T0=$(date +%s)
 left() { echo $(( BUDGET - ($(date +%s) - T0) )); }
 log() { echo "[$(date +%T) +$(( $(date +%s) - T0 ))s] $*" | tee -a "$OUT/session.log"; }
-pack() { (cd "$W" && tar czf "$OUT/results.tar.gz" --ignore-failed-read --exclude eval_state.npz replay_* lobby1000_* \
+# (the replays' predictions bags are left out: 6 MB each; a lobby shard cut short keeps its eval_state.npz, so that
+#  `sogmp eval ... --resume` finishes it elsewhere on the same regenerated windows)
+pack() { (cd "$W" && tar czf "$OUT/results.tar.gz" --ignore-failed-read --exclude predictions replay_* lobby1000_* \
           heldout48 *.log *.json *_logs 2>/dev/null); }
 per() { local n=$(( WORKERS / $1 )); echo $(( n > 0 ? n : 1 )); }
 log "$(python -c 'import torch; print(torch.__version__, torch.cuda.get_device_name() if torch.cuda.is_available() else "no cuda")')"
@@ -96,7 +101,7 @@ for m in $GENERIC $OUT/sogmp_pp_mines_gpu.pt; do
 done
 for k in 0 1 2 3; do
     OMP_NUM_THREADS=2 timeout $T $SOGMP eval --data $W/lobby --split test --model $GENERIC last-frame --horizons 10 --samples 32 \
-        --max-windows $WINDOWS --shard $k/4 --device $DEVICE --precision fp32 --no-progress \
+        --max-windows $WINDOWS --shard $k/4 --device $DEVICE --precision fp32 --resume --no-progress \
         --out $W/lobby1000_shard${k}of4 > $W/eval_lobby_$k.log 2>&1 &
 done
 OMP_NUM_THREADS=2 timeout $T $SOGMP eval --data $W/heldout_indoor_rplidar --split test --model $GENERIC last-frame --horizons 10 \

@@ -84,6 +84,11 @@ def run(args) -> int:
     scored = f"{res['windows']} windows"
     if n > 1:                                   # a shard scores its part of the protocol's windows
         scored = f"shard {k}/{n}: {len(res['_per_window']['positions'])} of {res['windows']} windows"
+        if not len(res['_per_window']['positions']):     # fewer chunks than shards: nothing here, NaN tables
+            print(f"{scored} of {res['data']} ({res['split']}): its {-(-res['windows'] // args.batch)} chunks of "
+                  f"--batch {args.batch} all fall in other shards; wrote an empty shard (NaN tables) for --merge: "
+                  + ", ".join(map(str, files)))
+            return 0
     print(f"{scored} of {res['data']} ({res['split']}), {res['samples']} samples")
     for name, ms in res["models"].items():
         cells = "  ".join(f"h{h + 1}: WMSE {ms['wmse']['mean'][h]:.4f} SSIM {ms['ssim']['mean'][h]:.3f} "
