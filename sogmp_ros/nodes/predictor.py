@@ -93,7 +93,8 @@ class PredictorNode(_Node):
         self.create_subscription(Odometry, "odom", self._on_odom, qos_profile_sensor_data)
         self.create_timer(1.0, self._publish_diagnostics)
 
-        self._stop, self._worker = threading.Event(), threading.Thread(target=self._work, name="sogmp_inference", daemon=True)
+        self._stop, self._closing = threading.Event(), threading.Lock()
+        self._worker = threading.Thread(target=self._work, name="sogmp_inference", daemon=True)
         self._worker.start()
         scan, odom, mean, std = (self.resolve_topic_name(t) for t in ("scan", "odom", "prediction/mean", "prediction/std"))
         topics = f"{scan}, {odom} -> {mean}, {std}"
@@ -228,9 +229,8 @@ class PredictorNode(_Node):
                                              self.get_clock().now().to_msg()))
 
     def close(self) -> None:
-        """Stop the worker (waits for a running prediction); warn as replay does if auto kept unlearned poses.
-        A second call does nothing."""
-        if self._stop.is_set():
+        """Stop the worker (waits for a running prediction); warn as replay does if auto kept unlearned poses. Once."""
+        if not self._closing.acquire(blocking=False):       # a second or concurrent call does nothing
             return
         if self.buffer.pose_source_used is None and (note := pose_source_mismatch(self.card, None, self.model_path)):
             self.get_logger().warning(note)
