@@ -194,7 +194,7 @@ def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_
             "models/sogmp_pp.pt", "sogmp++", True, 300, 2, "off-map", 1e-4)
         assert _data_mix(a) == _data_mix(gen) and a.device == "cuda-dry" and a.precision == "bf16"
     assert probe.steps == 40 and gen.steps == 20 and gen.lr_final == 1e-5 and 0 < gen.time_limit < 570
-    assert gen.export == str(out / "sogmp_pp_gpu.pt") and gen.out == str(out / "sogmp_pp_gpu.ckpt")
+    assert gen.export == str(out / "sogmp_pp_gpu.pt") and gen.out == str(work / "sogmp_pp_gpu.ckpt")   # _best stays
     assert (ft.init, _data_mix(ft), ft.ssim_weight, ft.lr) == (str(out / "sogmp_pp_gpu.pt"),
                                                               [("mines2", 2), ("sim_urg", 1)], 100, 2e-4)
     assert ft.export == str(out / "sogmp_pp_mines_gpu.pt") and 0 < ft.time_limit < 570
@@ -204,11 +204,13 @@ def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_
             "data/real/mines_exp1.bag", str(out / f"{m}.pt"), 1, 8, 6, "auto")
     for k in range(4):
         e = parse("eval", f"eval_lobby_{k}.log")
-        assert (e.model, e.shard, e.max_windows, e.samples, e.horizons, e.split) == (
-            [str(out / "sogmp_pp_gpu.pt"), "last-frame"], f"{k}/4", 1000, 32, 10, "test")
+        assert (e.model, e.shard, e.max_windows, e.samples, e.horizons, e.split, e.resume, e.engine) == (
+            [str(out / "sogmp_pp_gpu.pt"), "last-frame"], f"{k}/4", 1000, 32, 10, "test", True, "torch")
     e = parse("eval", "eval_heldout.log")
     assert (Path(e.data).name, e.max_windows, e.samples) == ("heldout_indoor_rplidar", 48, 16)
-    assert (out / "session.log").exists() and (out / "results.tar.gz").exists()
+    log = (out / "session.log").read_text()
+    assert (out / "results.tar.gz").exists() and "probe: 0 windows/s -> 20 steps" in log   # no probe log: fallback
+    assert "heldout48 rc 0;" in log and "lobby1000_shard3of4 rc 0;" in log     # each check's exit status
 
 
 def test_the_stage_with_no_generic_steps_fine_tunes_the_shipped_model(tmp_path):

@@ -155,7 +155,7 @@ def test_shards_merge_to_the_unsharded_run_and_a_stopped_run_resumes(tmp_path, m
             assert np.array_equal(a[name][k], b[name][k], equal_nan=True)
     assert np.unique(a["last-frame"]["wmse"][:, 0]).size > 5             # the windows differ
     assert "shard" not in merged and merged["windows"] == 18
-    # a shard with none of the chunks says so and writes an empty shard; merged, it adds nothing
+    # a shard with none of the chunks says so and still writes its (empty) shard for --merge
     assert sogmp(["eval", *args, "--shard", "5/6", "--out", str(tmp_path / "s5")]) == 0
     assert "shard 5/6: 0 of 18 windows" in capsys.readouterr().out
     assert len(E.load_per_window(tmp_path / "s5")["_per_window"]["positions"]) == 0
