@@ -16,6 +16,7 @@ import json
 import os
 import shutil
 from collections import Counter
+from contextlib import nullcontext
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -44,9 +45,9 @@ def rematch(src: Path, out: Path, workers: int = 1) -> dict:
     cut = np.flatnonzero(np.r_[True, ep[1:] != ep[:-1], True])            # episode starts, then len(ep)
     jobs = [(src, int(a), int(b)) for a, b in zip(cut[:-1], cut[1:])]
     P, counts = np.array(d.poses, dtype=np.float64), Counter()
-    with get_context("fork").Pool(workers) if workers > 1 else _Serial() as pool:
-        for lo, p, c in tqdm(pool.imap_unordered(_match_episode, jobs), total=len(jobs), desc=src.name,
-                             unit="episode", mininterval=10):
+    with get_context("fork").Pool(workers) if workers > 1 else nullcontext() as pool:
+        done = pool.imap_unordered(_match_episode, jobs) if pool else map(_match_episode, jobs)
+        for lo, p, c in tqdm(done, total=len(jobs), desc=src.name, unit="episode", mininterval=10):
             P[lo:lo + len(p)] = p
             counts.update(c)
     out.mkdir(parents=True, exist_ok=False)
@@ -58,17 +59,6 @@ def rematch(src: Path, out: Path, workers: int = 1) -> dict:
     meta.update({"pose_source": "scan-match", "scan_match": dict(sorted(counts.items())), "rematched_from": str(src)})
     (out / "meta.json").write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n")
     return dict(counts)
-
-
-class _Serial:
-    """The Pool interface in this process (workers = 1)."""
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
-
-    imap_unordered = staticmethod(map)
 
 
 def main(argv=None):
