@@ -28,6 +28,10 @@
 #         GAP_NEAR=off-map PREC=fp32 bash deploy/cpu/train_sogmp_pp_stage.sh                    (session 28, W = 2)
 #     D=/work/data OUT=/work/ckpt/s28ft STEPS=0 FT_SEED=291 FT_LIMIT=2400 PREC=fp32 \
 #         bash deploy/cpu/train_sogmp_pp_stage.sh                 (session 28: the fine-tune of the shipped generic)
+#     D=/work/data OUT=/work/ckpt/s33g INIT=/work/ckpt/s31g/sogmp_pp.pt STEPS=500 LIMIT=2700 LR=6e-5 SEED=331 FT_STEPS=0 \
+#         SSIM=300 SKID=2 GAP=4 GAP_NEAR=off-map PREC=fp32 REPLAY_POSES=auto bash deploy/cpu/train_sogmp_pp_stage.sh
+#                                         (session 33: session 31's W = 4 stage continued; its export, regenerable by
+#                                          session 31's command, docs/results.md)
 # The fine-tune is session 20's recipe (mines_exp2 at twice the simulated set's weight, --ssim-weight 100); sessions
 # 12-13 ran it with equal weights and no SSIM term.
 # SSIM=W adds the SSIM term to the generic stage's loss (sogmp train --ssim-weight W; default 0: the paper's loss).
@@ -38,6 +42,8 @@
 # them with their poses corrected by scan matching (office_skid_sm, lobby_skid_sm, made by
 # docs/experiments/rematch_dataset.py: for a model run with pose_source scan-match, session 23).
 # WIDE=1 adds the session-17 sensors (sick-tim571, ydlidar-x4) in the office and lobby worlds to the mix.
+# INIT (default models/sogmp_pp.pt, the shipped model) is the warm start of the generic stage, or with STEPS=0 of the
+# fine-tune.
 # FT_STEPS=0 skips the fine-tune and its replay. STEPS=0 skips the generic stage and its lobby / held-out evaluations:
 # the fine-tune then starts from the shipped models/sogmp_pp.pt (README's "Adapt the predictor to your robot").
 # PREC (default auto) is --precision of both stages: auto trains in bf16 only on a CPU that runs it natively
@@ -82,7 +88,7 @@ if [ "$STEPS" -gt 0 ] && { [ "$SKID" = 1 ] || [ "$SKID" = 2 ]; }; then
     MIX="$MIX $(mix_args $D "$SFX" $SKID_MIX)"
 fi
 
-GENERIC=models/sogmp_pp.pt    # the shipped model: the generic stage's warm start, or with STEPS=0 the fine-tune's
+GENERIC=${INIT:-models/sogmp_pp.pt}   # the generic stage's warm start, or with STEPS=0 the fine-tune's
 MODELS=""
 if [ "$STEPS" -gt 0 ]; then
 log "generic stage: $STEPS steps, limit $LIMIT s"
