@@ -1,6 +1,7 @@
 """sogmp eval: the trivial predictors on a static scene are exact; outputs and their shapes."""
 import json
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -156,7 +157,9 @@ def test_shards_merge_to_the_unsharded_run_and_a_stopped_run_resumes(tmp_path, m
     assert np.unique(a["last-frame"]["wmse"][:, 0]).size > 5             # the windows differ
     assert "shard" not in merged and merged["windows"] == 18
     # a shard with none of the chunks says so and still writes its (empty) shard for --merge
-    assert sogmp(["eval", *args, "--shard", "5/6", "--out", str(tmp_path / "s5")]) == 0
+    with warnings.catch_warnings():                                   # ... without numpy's empty-slice warnings
+        warnings.simplefilter("error", RuntimeWarning)
+        assert sogmp(["eval", *args, "--shard", "5/6", "--out", str(tmp_path / "s5")]) == 0
     assert "shard 5/6: 0 of 18 windows" in capsys.readouterr().out
     assert len(E.load_per_window(tmp_path / "s5")["_per_window"]["positions"]) == 0
     # one shard twice is refused

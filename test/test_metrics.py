@@ -1,5 +1,6 @@
 """Metrics on cases computed by hand (WMSE, SSIM, OSPA, entropy, 95% CI)."""
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -194,6 +195,10 @@ def test_mean_ci95_by_hand():
     assert np.allclose(m2, [3.0, 2.0]) and np.allclose(h2, [half, 0.0])
     m1, h1 = mean_ci95([4.0])
     assert m1 == 4.0 and np.isnan(h1)
+    with warnings.catch_warnings():                      # an empty shard: NaN, and no numpy warning
+        warnings.simplefilter("error")
+        m0, h0 = mean_ci95(np.zeros((0, 3)), axis=0)
+    assert m0.shape == h0.shape == (3,) and np.isnan(m0).all() and np.isnan(h0).all()
 
 
 def test_ospa_counts_the_objects_it_matches():

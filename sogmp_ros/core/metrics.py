@@ -296,12 +296,16 @@ def mean_ci95(values, axis: int = 0):
     """Mean and 95% confidence half-width along ``axis``: t_{0.975, n-1} * s / sqrt(n).
 
     Student-t quantile (scipy.stats.t) with the sample std (ddof = 1); for large n this is
-    ~1.96 * SEM. n < 2 gives a NaN half-width. NaNs in ``values`` propagate. Returns numpy arrays.
+    ~1.96 * SEM. n < 2 gives a NaN half-width, n = 0 a NaN mean too (an empty shard of an evaluation),
+    without numpy's empty-slice warnings. NaNs in ``values`` propagate. Returns numpy arrays.
     """
     from scipy.stats import t as student_t
 
     v = np.asarray(values.detach().cpu() if torch.is_tensor(values) else values, dtype=np.float64)
     n = v.shape[axis]
+    if n == 0:
+        nan = np.full(np.delete(v.shape, axis), np.nan)
+        return nan, nan.copy()
     mean = v.mean(axis=axis)
     if n < 2:
         return mean, np.full_like(mean, np.nan)
