@@ -17,6 +17,7 @@ import os
 import shutil
 from collections import Counter
 from contextlib import nullcontext
+from functools import lru_cache
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -28,10 +29,16 @@ from sogmp_ros.core.scanmatch import ScanOdometry
 from sogmp_ros.data.dataset import load_dataset
 
 
+@lru_cache(maxsize=1)
+def _dataset(src: Path):
+    """The dataset (memory-mapped arrays, meta) opened once per process, not once per episode."""
+    return load_dataset(src)
+
+
 def _match_episode(job) -> tuple[int, np.ndarray, Counter]:
     """(dataset dir, first frame, end frame) of one episode -> (first frame, corrected poses [n, 3], match counts)."""
     src, lo, hi = job
-    d = load_dataset(src)
+    d = _dataset(src)
     L, so = ScanLayout.from_meta(d.meta), ScanOdometry()
     P = np.array(d.poses[lo:hi], dtype=np.float64)
     for k in range(hi - lo):
@@ -40,7 +47,7 @@ def _match_episode(job) -> tuple[int, np.ndarray, Counter]:
 
 
 def rematch(src: Path, out: Path, workers: int = 1) -> dict:
-    d = load_dataset(src)
+    d = _dataset(src)
     ep = np.asarray(d.episodes)
     cut = np.flatnonzero(np.r_[True, ep[1:] != ep[:-1], True])            # episode starts, then len(ep)
     jobs = [(src, int(a), int(b)) for a, b in zip(cut[:-1], cut[1:])]
