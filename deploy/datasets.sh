@@ -53,5 +53,7 @@ sim_dataset() {
     set -- $recipe "$@"
     frames=$(python -c "print(max(300, int($1 * $scale)))")
     shift
-    $SOGMP sim "$@" --frames "$frames" --out "$out" --workers "$workers"
+    # SIM_TIMEOUT=S (optional): stop the simulator, all its workers with it, after S seconds (rc 124; a cut dataset
+    # has no meta.json, so nothing reads it as complete)
+    ${SIM_TIMEOUT:+timeout $SIM_TIMEOUT} $SOGMP sim "$@" --frames "$frames" --out "$out" --workers "$workers"
 }

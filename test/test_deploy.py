@@ -173,7 +173,7 @@ def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_
     out.mkdir()
     for m in ("sogmp_pp_gpu.pt", "sogmp_pp_mines_gpu.pt"):
         (out / m).write_bytes(b"")                    # what training would export (echo exports nothing)
-    env = {**os.environ, "SOGMP": "echo", "WORK": str(work), "OUT": str(out), "DEVICE": "cuda-dry"}
+    env = {**os.environ, "SOGMP": "echo", "REMATCH": "echo", "WORK": str(work), "OUT": str(out), "DEVICE": "cuda-dry"}
     subprocess.run(["bash", "deploy/gpu/train_sogmp_pp.sh"], cwd=REPO, env=env, capture_output=True, text=True,
                    check=True)
     parse = lambda verb, log: build_parser(verb).parse_args(shlex.split((work / log).read_text()))
@@ -211,6 +211,30 @@ def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_
     log = (out / "session.log").read_text()
     assert (out / "results.tar.gz").exists() and "probe: 0 windows/s -> 20 steps" in log   # no probe log: fallback
     assert "heldout48 rc 0;" in log and "lobby1000_shard3of4 rc 0;" in log     # each check's exit status
+
+
+def test_the_gpu_stages_data_phase_is_bounded_and_trains_on_what_was_made(tmp_path):
+    """DATA_S: a dataset job still running at the deadline is stopped (rc 124), left out of the mix and of its
+    check, and the run goes on to train and check on the rest."""
+    work, out = tmp_path / "w", tmp_path / "o"
+    out.mkdir()
+    (out / "sogmp_pp_gpu.pt").write_bytes(b"")
+    fake = tmp_path / "sogmp"                         # echoes, but the lobby and the skid-rover lobby hang
+    fake.write_text('#!/bin/bash\ncase " $* " in *" sim --scenario lobby --seed 0 "*|*" --seed 222 "*) sleep 60 ;; esac\n'
+                    'echo "$@"\n')
+    fake.chmod(0o755)
+    env = {**os.environ, "SOGMP": str(fake), "REMATCH": "echo", "WORK": str(work), "OUT": str(out), "DATA_S": "3",
+           "DEVICE": "cuda-dry"}
+    subprocess.run(["bash", "deploy/gpu/train_sogmp_pp.sh"], cwd=REPO, env=env, capture_output=True, text=True,
+                   check=True, timeout=50)                                      # not the 60 s of the hung jobs
+    log = (out / "session.log").read_text()
+    assert "lobby rc 124;" in log and "lobby_skid_sm rc 124;" in log and "office_skid_sm rc 0;" in log
+    assert "left out (not made in time or failed): lobby lobby_skid_sm" in log
+    gen = build_parser("train").parse_args(shlex.split((work / "generic.log").read_text()))
+    names = [n for n, _ in _data_mix(gen)]
+    assert names == ["office_legs", "lobby_dark", "outdoor_dark", "sim_urg", "office_skid_sm"]
+    assert Path(gen.val).name == "office_legs"
+    assert "heldout48 rc 0;" in log and "lobby1000" not in log.split("checked:")[1]    # no shards without a lobby
 
 
 def test_the_stage_with_no_generic_steps_fine_tunes_the_shipped_model(tmp_path):

@@ -10,6 +10,8 @@
 # the terms the shipped model was made with) and bounded like deploy/gpu/session.sh: every phase takes its share of
 # what is left of BUDGET seconds, and what is done is packed into $OUT as it finishes. The generic stage's step count
 # comes from a 40-step probe (windows/s on this machine), so that its cosine schedule ends where the time does.
+# Session 33: the data phase is bounded too (DATA_S, default 240 s): a dataset not made by then is stopped and left
+# out of the mix and of its check (session.log: "data (240 s): NAME rc ...;" and "left out ...").
 # Checked end to end on the 2-core CPU with tiny sizes (7.8 min with another job on the cores: data, probe, both
 # trainings exported, the seven checks' exit statuses logged; on 2 shared cores four of them hit their timeout):
 #     DEVICE=cpu PREC=fp32 SCALE=0.004 BS=4 WINDOWS=8 EVERY=100 WORKERS=2 BUDGET=480 EVAL_S=150 FT_S=40 \
@@ -40,9 +42,11 @@ DEVICE=${DEVICE:-cuda}; SCALE=${SCALE:-1}; WORKERS=${WORKERS:-16}; BUDGET=${BUDG
 BS=${BS:-64}; LR=${LR:-1e-4}; SEED=${SEED:-321}; FT_SEED=${FT_SEED:-322}; PREC=${PREC:-bf16}
 SSIM=${SSIM:-300}; GAP=${GAP:-2}; WINDOWS=${WINDOWS:-1000}; EVERY=${EVERY:-1}
 EVAL_S=${EVAL_S:-120}; FT_S=${FT_S:-45}     # seconds kept back for the checks and for the fine-tune
+DATA_S=${DATA_S:-240}                       # seconds the data phase may take (its full-scale time is unmeasured)
 mkdir -p "$OUT" "$W"
 export PYTHONPATH=$PWD${PYTHONPATH:+:$PYTHONPATH} PYTHONUNBUFFERED=1
 SOGMP=${SOGMP:-python -m sogmp_ros.cli.main}       # SOGMP=echo: print the commands (test/test_deploy.py)
+REMATCH=${REMATCH:-python docs/experiments/rematch_dataset.py}     # (REMATCH=echo too in that test)
 T0=$(date +%s)
 left() { echo $(( BUDGET - ($(date +%s) - T0) )); }
 log() { echo "[$(date +%T) +$(( $(date +%s) - T0 ))s] $*" | tee -a "$OUT/session.log"; }
@@ -54,23 +58,38 @@ per() { local n=$(( WORKERS / $1 )); echo $(( n > 0 ? n : 1 )); }
 log "$(python -c 'import torch; print(torch.__version__, torch.cuda.get_device_name() if torch.cuda.is_available() else "no cuda")')"
 
 # 1. the data of the CPU stages (deploy/datasets.sh: byte-identical for any worker count), the skid-rover sets
-#    scan-matched as soon as each is made, and mines_exp2 as a dataset (extract's default auto poses)
+#    scan-matched as soon as each is made, and mines_exp2 as a dataset (extract's default auto poses). The phase has
+#    DATA_S seconds: a job still running then is stopped (timeout kills its whole process group: rc 124), and what it
+#    was making is left out of the mix and its check, so that a slow machine still trains and checks on the rest.
 . deploy/datasets.sh
+DEADLINE=$(( $(date +%s) + DATA_S ))
+until_deadline() { local s=$(( DEADLINE - $(date +%s) )); echo $(( s > 1 ? s : 1 )); }
+JOBS=""                                        # "name:pid" of each data job
 for name in office_legs lobby_dark outdoor_dark sim_urg lobby heldout_indoor_rplidar; do
-    sim_dataset $name $W/$name $([ $name = lobby ] && per 3 || per 8) $SCALE > $W/sim_$name.log 2>&1 &   # lobby: 95k frames
+    SIM_TIMEOUT=$(until_deadline) sim_dataset $name $W/$name $([ $name = lobby ] && per 3 || per 8) $SCALE \
+        > $W/sim_$name.log 2>&1 &                                                             # lobby: 95k frames
+    JOBS="$JOBS $name:$!"
 done
 for name in office_skid lobby_skid; do
-    { sim_dataset $name $W/$name $(per 8) $SCALE > $W/sim_$name.log 2>&1 &&
-      python docs/experiments/rematch_dataset.py $W/$name $W/${name}_sm --workers $(per 2) > $W/rematch_$name.log 2>&1; } &
+    { SIM_TIMEOUT=$(until_deadline) sim_dataset $name $W/$name $(per 8) $SCALE > $W/sim_$name.log 2>&1 &&
+      timeout $(until_deadline) $REMATCH $W/$name $W/${name}_sm --workers $(per 2) \
+        > $W/rematch_$name.log 2>&1; } &
+    JOBS="$JOBS ${name}_sm:$!"
 done
-$SOGMP extract data/real/mines_exp2.bag --out $W/mines2 --no-progress > $W/extract.log 2>&1 &
-wait; log "data: $(ls -d $W/*/ 2>/dev/null | xargs -n1 basename | tr '\n' ' ')"
+timeout $(until_deadline) $SOGMP extract data/real/mines_exp2.bag --out $W/mines2 --no-progress > $W/extract.log 2>&1 &
+JOBS="$JOBS mines2:$!"
+MISSING=" "; DRC=""
+for np in $JOBS; do wait ${np#*:}; rc=$?; DRC="$DRC ${np%%:*} rc $rc;"; [ $rc = 0 ] || MISSING="$MISSING${np%%:*} "; done
+log "data (${DATA_S} s):$DRC"; [ "$MISSING" = " " ] || log "left out (not made in time or failed):$MISSING"
+made() { [[ "$MISSING" != *" $1 "* ]]; }
+keep() { local sfx=$1 nw; shift; for nw in "$@"; do made ${nw%%:*}$sfx && echo -n "$nw "; done; }   # NAME:W made
 
 # 2. the generic stage: a 40-step probe gives windows/s, the stage's --steps fill what is left before the checks
 #    and the fine-tune, and --time-limit stops it at a step boundary (checkpoint, export) if the estimate was high
-MIX="$(mix_args $W "" $BASE_MIX)$(mix_args $W _sm $SKID_MIX)"
+MIX="$(mix_args $W "" $(keep "" $BASE_MIX))$(mix_args $W _sm $(keep _sm $SKID_MIX))"
+VAL=$W/office_legs; made office_legs || VAL=$(echo $MIX | cut -d' ' -f2)             # the first set made
 COMMON="--model sogmp++ --skip --batch-size $BS --device $DEVICE --precision $PREC --no-progress"
-$SOGMP train $COMMON --init models/sogmp_pp.pt $MIX --val $W/office_legs --steps 40 --lr $LR --seed $SEED \
+$SOGMP train $COMMON --init models/sogmp_pp.pt $MIX --val $VAL --steps 40 --lr $LR --seed $SEED \
     --ssim-weight $SSIM --gap-weight $GAP --gap-near off-map --val-every 0 --ckpt-every 0 \
     --out $W/probe.ckpt --log-dir $W/probe_logs > $W/probe.log 2>&1
 WPS=$(tail -n 1 $W/probe_logs/log.csv 2>/dev/null | cut -d, -f7)
@@ -78,7 +97,7 @@ WPS=$(tail -n 1 $W/probe_logs/log.csv 2>/dev/null | cut -d, -f7)
 SECS=$(( $(left) - EVAL_S - FT_S - 40 )); SECS=$(( SECS > 30 ? SECS : 30 ))     # a blown budget still trains a little
 STEPS=$(python -c "print(max(20, int(0.9 * $SECS * $WPS / $BS)))")
 log "probe: ${WPS:-?} windows/s -> $STEPS steps in $SECS s"
-$SOGMP train $COMMON --init models/sogmp_pp.pt $MIX --val $W/office_legs --steps $STEPS --lr $LR --lr-final 1e-5 \
+$SOGMP train $COMMON --init models/sogmp_pp.pt $MIX --val $VAL --steps $STEPS --lr $LR --lr-final 1e-5 \
     --seed $SEED --ssim-weight $SSIM --gap-weight $GAP --gap-near off-map --val-every 1000000 --val-windows 512 \
     --ckpt-every 500 --time-limit $SECS --out $W/sogmp_pp_gpu.ckpt --log-dir $W/generic_logs \
     --export $OUT/sogmp_pp_gpu.pt > $W/generic.log 2>&1
@@ -89,6 +108,7 @@ GENERIC=$OUT/sogmp_pp_gpu.pt; [ -f $GENERIC ] || GENERIC=models/sogmp_pp.pt
 # 3. the README's adapt-to-your-robot fine-tune from it (mines_exp2 x2 + the simulated URG-04LX, the SSIM term at 100:
 #    the CPU stage's recipe), bounded by its share
 FT_LIMIT=$(( $(left) - EVAL_S - 15 ))
+made mines2 && made sim_urg || { FT_LIMIT=0; log "fine-tune skipped: mines2 or sim_urg was not made"; }
 if [ $FT_LIMIT -gt 10 ]; then
     FT_STEPS=$(python -c "print(max(10, int(0.8 * $FT_LIMIT * $WPS / $BS)))")
     $SOGMP train $COMMON --init $GENERIC --data $W/mines2 --weight 2 --data $W/sim_urg --weight 1 --val $W/sim_urg \
@@ -110,15 +130,18 @@ for m in $GENERIC $OUT/sogmp_pp_mines_gpu.pt; do
         --no-progress --out $W/replay_mines1_$n > $W/replay_$n.log 2>&1 &
     PIDS="$PIDS replay_mines1_$n:$!"
 done
-for k in 0 1 2 3; do
+for k in $(made lobby && echo 0 1 2 3); do                    # (a lobby not made in time: no shards)
     OMP_NUM_THREADS=2 timeout $T $SOGMP eval --data $W/lobby --split test --model $GENERIC last-frame --horizons 10 --samples 32 \
         --max-windows $WINDOWS --shard $k/4 --device $DEVICE --precision fp32 --engine torch --resume --no-progress \
         --out $W/lobby1000_shard${k}of4 > $W/eval_lobby_$k.log 2>&1 &
     PIDS="$PIDS lobby1000_shard${k}of4:$!"
 done
-OMP_NUM_THREADS=2 timeout $T $SOGMP eval --data $W/heldout_indoor_rplidar --split test --model $GENERIC last-frame --horizons 10 \
-    --samples 16 --max-windows 48 --device $DEVICE --precision fp32 --no-progress --out $W/heldout48 > $W/eval_heldout.log 2>&1 &
-PIDS="$PIDS heldout48:$!"
+if made heldout_indoor_rplidar; then
+    OMP_NUM_THREADS=2 timeout $T $SOGMP eval --data $W/heldout_indoor_rplidar --split test --model $GENERIC last-frame \
+        --horizons 10 --samples 16 --max-windows 48 --device $DEVICE --precision fp32 --no-progress --out $W/heldout48 \
+        > $W/eval_heldout.log 2>&1 &
+    PIDS="$PIDS heldout48:$!"
+fi
 RCS=""; for np in $PIDS; do wait ${np#*:}; RCS="$RCS ${np%%:*} rc $?;"; done
 log "checked:$RCS"; pack
 log "done; $(ls "$OUT" | tr '\n' ' ')"
