@@ -157,6 +157,18 @@ def test_the_gpu_session_trains_the_uncommittable_baselines_and_evaluates_fig3s_
     env = {k: v for k, v in env.items() if k != "MODELS"} | {"WORK": str(work2), "OUT": str(tmp_path / "o2")}
     subprocess.run(["bash", "deploy/gpu/session.sh"], cwd=REPO, env=env, capture_output=True, text=True, check=True)
     assert (work2 / "train_phydnet.log").exists() and not (work2 / "train_convlstm.log").exists()
+    # a world not simulated within DATA_S is stopped and left out; without the lobby nothing trains
+    fake = tmp_path / "sogmp"
+    fake.write_text('#!/bin/bash\ncase " $* " in *" sim --scenario lobby "*) sleep 60 ;; esac\necho "$@"\n')
+    fake.chmod(0o755)
+    work3, out3 = tmp_path / "w3", tmp_path / "o3"
+    env = env | {"SOGMP": str(fake), "WORK": str(work3), "OUT": str(out3), "DATA_S": "3"}
+    subprocess.run(["bash", "deploy/gpu/session.sh"], cwd=REPO, env=env, capture_output=True, text=True, check=True,
+                   timeout=50)
+    log = (out3 / "session.log").read_text()
+    assert "lobby rc 124; outdoor rc 0; indoor rc 0;" in log and "no lobby data: nothing to train" in log
+    assert not (work3 / "train_phydnet.log").exists() and not (work3 / "eval_lobby_cpu_last.log").exists()
+    assert (work3 / "eval_outdoor_cpu_last.log").exists() and (work3 / "eval_indoor_cpu_last.log").exists()
 
 
 def _data_mix(args) -> list[tuple[str, float]]:

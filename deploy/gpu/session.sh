@@ -26,7 +26,7 @@
 set -u
 OUT=${OUT:-/tmp/gpu_out}; W=${WORK:-/tmp/gpu_work}
 DEVICE=${DEVICE:-cuda}; STEPS=${STEPS:-1500}; WINDOWS=${WINDOWS:-1000}; SCALE=${SCALE:-1}; WORKERS=${WORKERS:-16}
-BUDGET=${BUDGET:-560}; MODELS=${MODELS:-phydnet}; WORLDS=${WORLDS:-lobby outdoor indoor}
+BUDGET=${BUDGET:-560}; MODELS=${MODELS:-phydnet}; WORLDS=${WORLDS:-lobby outdoor indoor}; DATA_S=${DATA_S:-200}
 mkdir -p "$OUT" "$W"
 export PYTHONPATH=$PWD PYTHONUNBUFFERED=1
 SOGMP=${SOGMP:-python -m sogmp_ros.cli.main}
@@ -36,10 +36,16 @@ log() { echo "[$(date +%T) +$(( $(date +%s) - T0 ))s] $*" | tee -a "$OUT/session
 pack() { (cd "$W" && tar czf "$OUT/fig3_gpu.tar.gz" --ignore-failed-read eval_* *.json logs_* 2>/dev/null); }
 log "$(python -c 'import torch; print(torch.__version__, torch.cuda.get_device_name() if torch.cuda.is_available() else "no cuda")')"
 
-# 1. Fig. 3's data, by the recipes of the CPU tables (`sogmp sim` is byte-identical for any worker count)
+# 1. Fig. 3's data, by the recipes of the CPU tables (`sogmp sim` is byte-identical for any worker count), in at
+#    most DATA_S seconds (session 33): a world not made by then is stopped (rc 124) and left out of what follows;
+#    without the lobby nothing is trained
 . deploy/datasets.sh
-for w in $WORLDS; do sim_dataset $w $W/$w $WORKERS $SCALE > $W/sim_$w.log 2>&1 & done
-wait; log "data: $(ls -d $W/*/ 2>/dev/null | tr '\n' ' ')"
+JOBS=""
+for w in $WORLDS; do SIM_TIMEOUT=$DATA_S sim_dataset $w $W/$w $WORKERS $SCALE > $W/sim_$w.log 2>&1 & JOBS="$JOBS $w:$!"; done
+MADE=""; DRC=""
+for np in $JOBS; do wait ${np#*:}; rc=$?; DRC="$DRC ${np%%:*} rc $rc;"; [ $rc = 0 ] && MADE="$MADE ${np%%:*}"; done
+log "data (${DATA_S} s):$DRC"; WORLDS=$MADE
+[[ " $MADE " == *" lobby "* ]] || { MODELS=""; log "no lobby data: nothing to train"; }
 
 # 2. the baseline(s) on SOGMP's budget (1,500 steps x 16 lobby windows, lr 1e-3, seed 0), side by side on the GPU,
 #    each stopped at a step boundary (checkpoint and export) if the budget runs short
