@@ -424,6 +424,19 @@ def test_auto_that_never_judged_warns_at_shutdown_for_a_scan_matched_model(harne
         assert ("pose_source auto never judged" in err and "pose_source=scan-match" in err) == warned, err
         h.node.close()   # a second call (as the fixture's teardown makes) does nothing: no second warning
         assert "never judged" not in capfd.readouterr().err
+    # two concurrent calls: the second, made while the first is still stopping the worker, returns at once
+    h = harness(model_path=str(sm), num_samples=1, horizon=1)
+    inside, release, real_close = threading.Event(), threading.Event(), h.node.slot.close
+    h.node.slot.close = lambda: (inside.set(), release.wait(10), real_close())
+    first = threading.Thread(target=h.node.close)
+    first.start()
+    assert inside.wait(10)
+    h.node.close()                                      # does not wait for the first call, and does not warn again
+    assert first.is_alive()
+    release.set()
+    first.join(10)
+    assert not first.is_alive() and not h.node._worker.is_alive()
+    assert capfd.readouterr().err.count("pose_source auto never judged") == 1
 
 
 def test_scan_flood_is_decimated_and_memory_stays_bounded(harness):
