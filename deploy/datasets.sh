@@ -54,6 +54,6 @@ sim_dataset() {
     frames=$(python -c "print(max(300, int($1 * $scale)))")
     shift
     # SIM_TIMEOUT=S (optional): stop the simulator, all its workers with it, after S seconds (rc 124; a cut dataset
-    # has no meta.json, so nothing reads it as complete)
-    ${SIM_TIMEOUT:+timeout $SIM_TIMEOUT} $SOGMP sim "$@" --frames "$frames" --out "$out" --workers "$workers"
+    # has no meta.json, which the writer makes last, so the loader refuses it; remove the folder to make it again)
+    ${SIM_TIMEOUT:+timeout -k 10 $SIM_TIMEOUT} $SOGMP sim "$@" --frames "$frames" --out "$out" --workers "$workers"
 }

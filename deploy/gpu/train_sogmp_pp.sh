@@ -12,8 +12,9 @@
 # comes from a 40-step probe (windows/s on this machine), so that its cosine schedule ends where the time does.
 # Session 33: the data phase is bounded too (DATA_S, default 240 s): a dataset not made by then is stopped and left
 # out of the mix and of its check (session.log: "data (240 s): NAME rc ...;" and "left out ...").
-# Checked end to end on the 2-core CPU with tiny sizes (7.8 min with another job on the cores: data, probe, both
-# trainings exported, the seven checks' exit statuses logged; on 2 shared cores four of them hit their timeout):
+# Checked end to end on the 2-core CPU with tiny sizes in session 32, before the data phase was bounded (7.8 min with
+# another job on the cores: data, probe, both trainings exported, the seven checks' exit statuses logged; on 2 shared
+# cores four of them hit their timeout; the bound itself is checked by test/test_deploy.py with a fake CLI):
 #     DEVICE=cpu PREC=fp32 SCALE=0.004 BS=4 WINDOWS=8 EVERY=100 WORKERS=2 BUDGET=480 EVAL_S=150 FT_S=40 \
 #         WORK=/tmp/dry_w OUT=/tmp/dry_o bash deploy/gpu/train_sogmp_pp.sh
 # NOT YET RUN on a GPU. It competes with deploy/gpu/session.sh (issue 14) for a session's 15 device minutes.
@@ -72,11 +73,11 @@ for name in office_legs lobby_dark outdoor_dark sim_urg lobby heldout_indoor_rpl
 done
 for name in office_skid lobby_skid; do
     { SIM_TIMEOUT=$(until_deadline) sim_dataset $name $W/$name $(per 8) $SCALE > $W/sim_$name.log 2>&1 &&
-      timeout $(until_deadline) $REMATCH $W/$name $W/${name}_sm --workers $(per 2) \
+      timeout -k 10 $(until_deadline) $REMATCH $W/$name $W/${name}_sm --workers $(per 2) \
         > $W/rematch_$name.log 2>&1; } &
     JOBS="$JOBS ${name}_sm:$!"
 done
-timeout $(until_deadline) $SOGMP extract data/real/mines_exp2.bag --out $W/mines2 --no-progress > $W/extract.log 2>&1 &
+timeout -k 10 $(until_deadline) $SOGMP extract data/real/mines_exp2.bag --out $W/mines2 --no-progress > $W/extract.log 2>&1 &
 JOBS="$JOBS mines2:$!"
 MISSING=" "; DRC=""
 for np in $JOBS; do wait ${np#*:}; rc=$?; DRC="$DRC ${np%%:*} rc $rc;"; [ $rc = 0 ] || MISSING="$MISSING${np%%:*} "; done
@@ -87,6 +88,7 @@ keep() { local sfx=$1 nw; shift; for nw in "$@"; do made ${nw%%:*}$sfx && echo -
 # 2. the generic stage: a 40-step probe gives windows/s, the stage's --steps fill what is left before the checks
 #    and the fine-tune, and --time-limit stops it at a step boundary (checkpoint, export) if the estimate was high
 MIX="$(mix_args $W "" $(keep "" $BASE_MIX))$(mix_args $W _sm $(keep _sm $SKID_MIX))"
+[ -n "$MIX" ] || { log "no training data made: nothing to train"; pack; exit 1; }
 VAL=$W/office_legs; made office_legs || VAL=$(echo $MIX | cut -d' ' -f2)             # the first set made
 COMMON="--model sogmp++ --skip --batch-size $BS --device $DEVICE --precision $PREC --no-progress"
 $SOGMP train $COMMON --init models/sogmp_pp.pt $MIX --val $VAL --steps 40 --lr $LR --seed $SEED \
