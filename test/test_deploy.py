@@ -200,6 +200,11 @@ def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_
                    text=True, check=True)
     cpu = build_parser("train").parse_args(shlex.split((tmp_path / "c" / "train.log").read_text()))
     assert _data_mix(gen) == _data_mix(cpu) and len(gen.data) == 7
+    assert cpu.init == "models/sogmp_pp.pt"                     # INIT (session 33) warm-starts from another model
+    subprocess.run(["bash", "deploy/cpu/train_sogmp_pp_stage.sh"], cwd=REPO, env=cpu_env | {
+        "INIT": "ck/s31.pt", "OUT": str(tmp_path / "c2")}, capture_output=True, text=True, check=True)
+    assert build_parser("train").parse_args(shlex.split((tmp_path / "c2" / "train.log").read_text())).init == "ck/s31.pt"
+    assert "steps from ck/s31.pt" in (tmp_path / "c2" / "stage.log").read_text()
     assert {Path(x).parent for x in gen.data} == {work}
     for a in (probe, gen):
         assert (a.init, a.model, a.skip, a.ssim_weight, a.gap_weight, a.gap_near, a.lr) == (
@@ -247,6 +252,13 @@ def test_the_gpu_stages_data_phase_is_bounded_and_trains_on_what_was_made(tmp_pa
     assert names == ["office_legs", "lobby_dark", "outdoor_dark", "sim_urg", "office_skid_sm"]
     assert Path(gen.val).name == "office_legs"
     assert "heldout48 rc 0;" in log and "lobby1000" not in log.split("checked:")[1]    # no shards without a lobby
+    # nothing made at all: it says so and stops, instead of checking the shipped model for the rest of the budget
+    fake.write_text('#!/bin/bash\n[ "$1" = sim ] || [ "$1" = extract ] && exit 1\necho "$@"\n')
+    env |= {"WORK": str(tmp_path / "w2"), "OUT": str(tmp_path / "o2")}
+    p = subprocess.run(["bash", "deploy/gpu/train_sogmp_pp.sh"], cwd=REPO, env=env, capture_output=True, text=True,
+                       timeout=50)
+    log = (tmp_path / "o2" / "session.log").read_text()
+    assert p.returncode == 1 and "no training data made: nothing to train" in log and "checked:" not in log
 
 
 def test_the_stage_with_no_generic_steps_fine_tunes_the_shipped_model(tmp_path):

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The next CPU training stage of the shipped generic SOGMP++ (issue 11, "train much longer", session 12), for a
-# session with no GPU: warm start from models/sogmp_pp.pt, the session-5 data mix plus the lobby train split, a
+# session with no GPU: warm start from models/sogmp_pp.pt (or INIT), the session-5 data mix plus the lobby train split, a
 # bounded generic stage, the mines_exp2 fine-tune from it, then replays of the held-out mines_exp1.bag and the
 # lobby / held-out-sensor evaluations of docs/results.md. Every stage is bounded by `sogmp train --time-limit`.
 # Nothing is copied into models/: compare the numbers first (docs/results.md, session 12).
@@ -45,7 +45,8 @@
 # INIT (default models/sogmp_pp.pt, the shipped model) is the warm start of the generic stage, or with STEPS=0 of the
 # fine-tune.
 # FT_STEPS=0 skips the fine-tune and its replay. STEPS=0 skips the generic stage and its lobby / held-out evaluations:
-# the fine-tune then starts from the shipped models/sogmp_pp.pt (README's "Adapt the predictor to your robot").
+# the fine-tune then starts from INIT, by default the shipped models/sogmp_pp.pt (README's "Adapt the predictor to
+# your robot").
 # PREC (default auto) is --precision of both stages: auto trains in bf16 only on a CPU that runs it natively
 # (AMX / AVX-512 BF16), else fp32 (session 14: bf16 on an AVX2-only CPU is many times slower than fp32).
 # D holds the datasets; a missing one is generated with its recipe in deploy/datasets.sh (docs/results.md, sessions 3-17).
@@ -91,7 +92,7 @@ fi
 GENERIC=${INIT:-models/sogmp_pp.pt}   # the generic stage's warm start, or with STEPS=0 the fine-tune's
 MODELS=""
 if [ "$STEPS" -gt 0 ]; then
-log "generic stage: $STEPS steps, limit $LIMIT s"
+log "generic stage: $STEPS steps from $GENERIC, limit $LIMIT s"
 $SOGMP train --model sogmp++ --skip --init $GENERIC $(mix_args $D "" $BASE_MIX)$MIX --val $D/office_legs \
     --steps $STEPS --batch-size 16 --lr $LR --lr-final 1e-5 --seed $SEED --val-every 1000 --val-windows 256 --ckpt-every 250 \
     --rollout-steps $ROLL --ssim-weight $SSIM --gap-weight $GAP --gap-near $GAP_NEAR --time-limit $LIMIT --precision $PREC --threads 2 --no-progress --out $OUT/generic.ckpt --export $OUT/sogmp_pp.pt > $OUT/train.log 2>&1
