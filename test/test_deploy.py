@@ -210,7 +210,7 @@ def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_
         assert (a.init, a.model, a.skip, a.ssim_weight, a.gap_weight, a.gap_near, a.lr) == (
             "models/sogmp_pp.pt", "sogmp++", True, 300, 2, "off-map", 1e-4)
         assert _data_mix(a) == _data_mix(gen) and a.device == "cuda-dry" and a.precision == "bf16"
-    assert probe.steps == 40 and gen.steps == 20 and gen.lr_final == 1e-5 and 0 < gen.time_limit < 570
+    assert probe.steps == 40 and probe.time_limit == 90 and gen.steps == 20 and gen.lr_final == 1e-5 and 0 < gen.time_limit < 570
     assert gen.export == str(out / "sogmp_pp_gpu.pt") and gen.out == str(work / "sogmp_pp_gpu.ckpt")   # _best stays
     assert (ft.init, _data_mix(ft), ft.ssim_weight, ft.lr) == (str(out / "sogmp_pp_gpu.pt"),
                                                               [("mines2", 2), ("sim_urg", 1)], 100, 2e-4)

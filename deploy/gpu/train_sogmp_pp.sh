@@ -11,7 +11,8 @@
 # what is left of BUDGET seconds, and what is done is packed into $OUT as it finishes. The generic stage's step count
 # comes from a 40-step probe (windows/s on this machine), so that its cosine schedule ends where the time does.
 # Session 33: the data phase is bounded too (DATA_S, default 240 s): a dataset not made by then is stopped and left
-# out of the mix and of its check (session.log: "data (240 s): NAME rc ...;" and "left out ...").
+# out of the mix and of its check (session.log: "data (240 s): NAME rc ...;" and "left out ..."); so is the probe
+# (--time-limit 90).
 # Checked end to end on the 2-core CPU with tiny sizes in session 32, before the data phase was bounded (7.8 min with
 # another job on the cores: data, probe, both trainings exported, the seven checks' exit statuses logged; on 2 shared
 # cores four of them hit their timeout; the bound itself is checked by test/test_deploy.py with a fake CLI):
@@ -91,7 +92,7 @@ MIX="$(mix_args $W "" $(keep "" $BASE_MIX))$(mix_args $W _sm $(keep _sm $SKID_MI
 [ -n "$MIX" ] || { log "no training data made: nothing to train"; pack; exit 1; }
 VAL=$W/office_legs; made office_legs || VAL=$(echo $MIX | cut -d' ' -f2)             # the first set made
 COMMON="--model sogmp++ --skip --batch-size $BS --device $DEVICE --precision $PREC --no-progress"
-$SOGMP train $COMMON --init models/sogmp_pp.pt $MIX --val $VAL --steps 40 --lr $LR --seed $SEED \
+$SOGMP train $COMMON --init models/sogmp_pp.pt $MIX --val $VAL --steps 40 --time-limit 90 --lr $LR --seed $SEED \
     --ssim-weight $SSIM --gap-weight $GAP --gap-near off-map --val-every 0 --ckpt-every 0 \
     --out $W/probe.ckpt --log-dir $W/probe_logs > $W/probe.log 2>&1
 WPS=$(tail -n 1 $W/probe_logs/log.csv 2>/dev/null | cut -d, -f7)
