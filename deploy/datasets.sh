@@ -57,3 +57,14 @@ sim_dataset() {
     # has no meta.json, which the writer makes last, so the loader refuses it; remove the folder to make it again)
     ${SIM_TIMEOUT:+timeout -k 10 $SIM_TIMEOUT} $SOGMP sim "$@" --frames "$frames" --out "$out" --workers "$workers"
 }
+
+# wait_named NAME:PID ...  waits for each background job; sets WAITED (" NAME rc N; ..." for the log) and FAILED
+# (" NAME NAME ", the jobs whose exit status was not 0), for the GPU scripts' data phase and checks
+wait_named() {
+    local np rc
+    WAITED=""; FAILED=" "
+    for np in "$@"; do
+        wait ${np#*:}; rc=$?
+        WAITED="$WAITED ${np%%:*} rc $rc;"; [ $rc = 0 ] || FAILED="$FAILED${np%%:*} "
+    done
+}

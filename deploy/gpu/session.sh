@@ -42,10 +42,9 @@ log "$(python -c 'import torch; print(torch.__version__, torch.cuda.get_device_n
 . deploy/datasets.sh
 JOBS=""
 for w in $WORLDS; do SIM_TIMEOUT=$DATA_S sim_dataset $w $W/$w $WORKERS $SCALE > $W/sim_$w.log 2>&1 & JOBS="$JOBS $w:$!"; done
-MADE=""; DRC=""
-for np in $JOBS; do wait ${np#*:}; rc=$?; DRC="$DRC ${np%%:*} rc $rc;"; [ $rc = 0 ] && MADE="$MADE ${np%%:*}"; done
-log "data (${DATA_S} s):$DRC"; WORLDS=$MADE
-[[ " $MADE " == *" lobby "* ]] || { MODELS=""; log "no lobby data: nothing to train"; }
+wait_named $JOBS; log "data (${DATA_S} s):$WAITED"
+WORLDS=$(for w in $WORLDS; do [[ "$FAILED" == *" $w "* ]] || echo -n "$w "; done)
+[[ " $WORLDS " == *" lobby "* ]] || { MODELS=""; log "no lobby data: nothing to train"; }
 
 # 2. the baseline(s) on SOGMP's budget (1,500 steps x 16 lobby windows, lr 1e-3, seed 0), side by side on the GPU,
 #    each stopped at a step boundary (checkpoint and export) if the budget runs short

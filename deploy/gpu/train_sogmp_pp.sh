@@ -80,9 +80,8 @@ for name in office_skid lobby_skid; do
 done
 timeout -k 10 $(until_deadline) $SOGMP extract data/real/mines_exp2.bag --out $W/mines2 --no-progress > $W/extract.log 2>&1 &
 JOBS="$JOBS mines2:$!"
-MISSING=" "; DRC=""
-for np in $JOBS; do wait ${np#*:}; rc=$?; DRC="$DRC ${np%%:*} rc $rc;"; [ $rc = 0 ] || MISSING="$MISSING${np%%:*} "; done
-log "data (${DATA_S} s):$DRC"; [ "$MISSING" = " " ] || log "left out (not made in time or failed):$MISSING"
+wait_named $JOBS; MISSING=$FAILED
+log "data (${DATA_S} s):$WAITED"; [ "$MISSING" = " " ] || log "left out (not made in time or failed):$MISSING"
 made() { [[ "$MISSING" != *" $1 "* ]]; }
 keep() { local sfx=$1 nw; shift; for nw in "$@"; do made ${nw%%:*}$sfx && echo -n "$nw "; done; }   # NAME:W made
 
@@ -145,6 +144,6 @@ if made heldout_indoor_rplidar; then
         > $W/eval_heldout.log 2>&1 &
     PIDS="$PIDS heldout48:$!"
 fi
-RCS=""; for np in $PIDS; do wait ${np#*:}; RCS="$RCS ${np%%:*} rc $?;"; done
-log "checked:$RCS"; pack
+wait_named $PIDS
+log "checked:$WAITED"; pack
 log "done; $(ls "$OUT" | tr '\n' ' ')"
