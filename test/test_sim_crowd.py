@@ -222,3 +222,29 @@ def test_a_refused_move_says_what_it_hit():
     sim.robot.pose = np.array([*(mid + side * 1.0), np.arctan2(side[1], side[0])])   # 1 m off, facing away
     sim.step((0.3, 0.0))
     assert not sim.collided and sim.collided_with == ""
+
+
+def test_simulation_pool_workers_do_not_inherit_the_callers_memory():
+    """``generate(workers=2)`` must not fork the caller: a fork copies whatever the caller's threads hold
+    (a lock mid-use hangs the child; this hung the test suite once). Poison the per-process simulation
+    cache of this process: a forked worker would find the poisoned entry and return its frames; a worker
+    started from a fresh interpreter (forkserver / spawn) builds its own simulation and matches workers=1."""
+    from sogmp_ros.sim import runner
+
+    kwargs = dict(scenario="indoor", seed=3, episode_frames=20, num_peds=2)
+    want = [b["scans"] for b in runner.generate(kwargs, 40, workers=1)]
+    assert len(want) == 2
+
+    class Poisoned:
+        def episode_frames_iter(self, episode, length, start_time):
+            raise AssertionError("unreachable in a fresh worker")
+
+    runner._WORKER_SIM.clear()
+    runner._WORKER_SIM[repr(sorted(kwargs.items()))] = Poisoned()
+    try:
+        got = [b["scans"] for b in runner.generate(kwargs, 40, workers=2)]
+    finally:
+        runner._WORKER_SIM.clear()
+    assert len(got) == 2
+    for a, b in zip(want, got):
+        np.testing.assert_array_equal(a, b)

@@ -368,11 +368,23 @@ def generate_jobs(jobs: list[tuple[dict, int, int, float]], workers: int = 1) ->
         for job in jobs:
             yield _simulate_star(job)
         return
+    with _worker_context().Pool(min(workers, len(jobs))) as pool:
+        yield from pool.imap(_simulate_star, jobs)
+
+
+def _worker_context():
+    """The multiprocessing context of the simulation pool: forkserver where the platform has it, else
+    spawn. Never plain fork: the caller may already run threads (torch's intra-op pool, a tqdm
+    monitor, DDS), and a child forked while one of them holds a lock can sleep forever on it (seen as a
+    hung ``sogmp sim --workers 2`` in the test process). The fork server is started once per process,
+    with this module preloaded, so each pool after the first forks cheaply from it."""
     import multiprocessing as mp
 
-    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
-    with ctx.Pool(min(workers, len(jobs))) as pool:
-        yield from pool.imap(_simulate_star, jobs)
+    if "forkserver" not in mp.get_all_start_methods():
+        return mp.get_context("spawn")
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload([__name__])
+    return ctx
 
 
 def draw_profiles(seed: int, episodes: list[int], sensors: list[str], robots: list[str]) -> dict[int, tuple[str, str]]:
