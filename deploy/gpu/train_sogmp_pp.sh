@@ -13,9 +13,10 @@
 # Session 33: the data phase is bounded too (DATA_S, default 240 s): a dataset not made by then is stopped and left
 # out of the mix and of its check (session.log: "data (240 s): NAME rc ...;" and "left out ..."); so is the probe
 # (--time-limit 90).
-# Checked end to end on the 2-core CPU with tiny sizes in session 32, before the data phase was bounded (7.8 min with
-# another job on the cores: data, probe, both trainings exported, the seven checks' exit statuses logged; on 2 shared
-# cores four of them hit their timeout; the bound itself is checked by test/test_deploy.py with a fake CLI):
+# Checked end to end on the 2-core CPU with tiny sizes in session 32 (7.8 min with another job on the cores) and again
+# in session 34 with the bounded data phase (466 s of BUDGET 480, an evaluation on the cores: all nine sets made in
+# 101 s, probe, both trainings exported, the seven checks' exit statuses logged, four cut by their timeout on the
+# shared cores; the bound itself is checked by test/test_deploy.py with a fake CLI):
 #     DEVICE=cpu PREC=fp32 SCALE=0.004 BS=4 WINDOWS=8 EVERY=100 WORKERS=2 BUDGET=480 EVAL_S=150 FT_S=40 \
 #         WORK=/tmp/dry_w OUT=/tmp/dry_o bash deploy/gpu/train_sogmp_pp.sh
 # NOT YET RUN on a GPU. It competes with deploy/gpu/session.sh (issue 14) for a session's 15 device minutes.

@@ -355,7 +355,9 @@ def _simulate_star(args):
 def generate(sim_kwargs: dict, num_frames: int, workers: int = 1) -> Iterator[dict[str, np.ndarray]]:
     """Yield the episodes of a ``num_frames`` run in order, as :func:`stack_frames` dicts.
 
-    ``workers`` > 1 simulates episodes in a process pool; the output is identical for any count.
+    ``workers`` > 1 simulates episodes in a process pool; the output is identical for any count. The
+    workers start from a fresh interpreter (:func:`_worker_context`), so a script that calls this with
+    ``workers`` > 1 needs the usual ``if __name__ == "__main__":`` guard (the CLI has it).
     """
     plan = Simulation(**sim_kwargs).episode_plan(num_frames)
     yield from generate_jobs([(sim_kwargs, ep, length, t0) for ep, length, t0 in plan], workers)
