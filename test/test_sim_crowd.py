@@ -227,7 +227,7 @@ def test_a_refused_move_says_what_it_hit():
 def test_simulation_pool_workers_do_not_inherit_the_callers_memory():
     """``generate(workers=2)`` must not fork the caller: a fork copies whatever the caller's threads hold
     (a lock mid-use hangs the child; this hung the test suite twice in session 33). Poison the per-process simulation
-    cache of this process: a forked worker would find the poisoned entry and return its frames; a worker
+    cache of this process: a forked worker would find the poisoned entry and raise; a worker
     started from a fresh interpreter (forkserver / spawn) builds its own simulation and matches workers=1."""
     from sogmp_ros.sim import runner
 
