@@ -7,7 +7,8 @@ import pytest
 import torch
 
 from sogmp_ros.core.metrics import (class_stats, entropy, extract_targets, gap_cells, gaussian_window, off_map_cells,
-                                    mean_ci95, median_frequency_weights, ospa, ospa_sets, ssim, wmse)
+                                    mean_ci95, median_frequency_weights, ospa, ospa_sets, small_object_cells, ssim,
+                                    wmse)
 
 # ---- WMSE ---------------------------------------------------------------------------------
 T1 = torch.tensor([[1.0, 0.0], [0.0, 0.0]])   # 1 occupied, 3 free
@@ -147,6 +148,38 @@ def test_off_map_gap_cells_by_hand():
     assert batch.shape == (1, 2, 64, 64) and batch[0, 0].sum() == 3 and not batch[0, 1].any()
     nb = gap_cells(torch.tensor(np.stack([t, t])), near=batch[0])
     assert torch.equal(nb[0], near) and not nb[1].any()
+
+
+def test_small_object_cells_by_hand():
+    # a lone cell, a 3-cell leg, a 4-cell blob, two single cells 3 apart (each sees the other), a 2-cell leg 4
+    # cells from a wall piece (out of reach 3)
+    t = _grid([(5, 5),
+               (20, 20), (20, 21), (21, 21),
+               (40, 40), (40, 41), (41, 40), (41, 41),
+               (10, 40), (10, 43),
+               (50, 10), (51, 10), (55, 10), (55, 11), (55, 12), (55, 13)])
+    got = set(map(tuple, np.argwhere(small_object_cells(torch.tensor(t)).numpy())))
+    assert got == {(5, 5), (20, 20), (20, 21), (21, 21), (10, 40), (10, 43), (50, 10), (51, 10)}
+    # max_cells 1: only cells with nothing else within 3 cells; at reach 4 the leg's near cell (51, 10) sees the wall
+    assert set(map(tuple, np.argwhere(small_object_cells(torch.tensor(t), max_cells=1).numpy()))) == {(5, 5)}
+    wide = set(map(tuple, np.argwhere(small_object_cells(torch.tensor(t), reach=4).numpy())))
+    assert (51, 10) not in wide and {(50, 10), (5, 5)} <= wide
+    # every kept cell lies in an OSPA target of at most 3 cells
+    from sklearn.cluster import DBSCAN
+    pts = np.argwhere(t > 0.5)
+    lab = DBSCAN(eps=1.5, min_samples=1).fit_predict(pts.astype(float))
+    size = {tuple(p): int((lab == l).sum()) for p, l in zip(pts, lab)}
+    assert all(size[c] <= 3 for c in got)
+    # near keeps only its own cells; batched shape; reach below max_cells is refused
+    near = torch.zeros(64, 64, dtype=torch.bool)
+    near[20:22, 20:22] = True
+    assert set(map(tuple, np.argwhere(small_object_cells(torch.tensor(t), near=near).numpy()))) == \
+        {(20, 20), (20, 21), (21, 21)}
+    batch = small_object_cells(torch.tensor(np.stack([t, np.zeros_like(t)]))[None])
+    assert batch.shape == (1, 2, 64, 64) and torch.equal(batch[0, 0], small_object_cells(torch.tensor(t)))
+    assert not batch[0, 1].any()
+    with pytest.raises(ValueError, match="reach"):
+        small_object_cells(torch.tensor(t), max_cells=3, reach=2)
 
 
 def test_ospa_by_hand():

@@ -235,6 +235,42 @@ def test_off_map_gap_term_weighs_only_the_gaps_next_to_cells_the_map_lacks(tiny_
         Trainer(cfg(tiny_dataset, tmp_path / "bad.ckpt", model_type="sogmp++", gap_near="people"), progress=False)
 
 
+def test_object_term_is_added_and_raises_the_small_objects(tiny_dataset, tmp_path):
+    import math
+    from sogmp_ros.core.metrics import off_map_cells, small_object_cells
+    from sogmp_ros.learn.train import object_bce
+
+    def run(weight, near="all"):
+        parts, prob, target = train_repeated_batch(tiny_dataset, tmp_path / f"b{weight}{near}.ckpt",
+                                                   model_type="sogmp++", object_weight=weight, object_near=near)
+        small = small_object_cells(target)
+        return parts, float(prob[small].mean()), int(small.sum())
+
+    plain, p_plain, n_small = run(0.0)
+    raised, p_raised, _ = run(20.0)
+    assert n_small > 0                                        # the lobby's targets hold legs to find
+    assert "object_bce" not in plain and raised["object_bce"] > 0
+    assert raised["loss"] == pytest.approx(raised["bce"] + 0.01 * raised["kl"] + 20.0 * raised["object_bce"],
+                                           rel=1e-4)
+    assert p_raised > p_plain                                 # the term does what it is for
+    # the sum is over the small objects' cells (off-map: only those m lacks), BCE(p, 1) = log 2 at p = 0.5
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "o.ckpt", model_type="sogmp++"), progress=False)
+    _, m, target = make_batch(tr.pred, tr.train, np.array([0, 7, 20, 33]))
+    every = small_object_cells(target)
+    off = small_object_cells(target, near=off_map_cells(target, m))
+    assert int(off.sum()) <= int(every.sum())
+    zero = torch.zeros_like(target)
+    assert float(object_bce(zero, target)) == pytest.approx(math.log(2) * int(every.sum()) / 4, rel=1e-6)
+    assert float(object_bce(zero, target, m)) == pytest.approx(math.log(2) * int(off.sum()) / 4, rel=1e-6)
+    assert float(object_bce(torch.full_like(target, 30.0), target)) < 1e-6        # p = 1 there: no loss
+    with pytest.raises(ValueError, match="--object-weight must be a finite number >= 0"):
+        Trainer(cfg(tiny_dataset, tmp_path / "bad.ckpt", object_weight=float("nan")), progress=False)
+    with pytest.raises(ValueError, match="--object-near off-map reads the local static map m"):
+        Trainer(cfg(tiny_dataset, tmp_path / "bad.ckpt", object_weight=1.0, object_near="off-map"), progress=False)
+    with pytest.raises(ValueError, match="--object-near must be"):
+        Trainer(cfg(tiny_dataset, tmp_path / "bad.ckpt", model_type="sogmp++", object_near="legs"), progress=False)
+
+
 def test_skip_last_warm_start_from_a_skip_model_predicts_the_same(tiny_dataset, tmp_path):
     from sogmp_ros.core.models import load_model
     from test_pipeline import sharp_model

@@ -12,8 +12,12 @@ lie between two occupied ones (offsets 1-2 on either side along a row, column or
 merges objects), and p set to 0 on every free cell (only misses remain). Session 28 adds a third: p set to 0 only on
 the gap cells next to an occupied target cell that the local static map m does not explain (``metrics.off_map_cells``:
 people, and structure no input frame saw), the cells the ``--gap-near off-map`` training term weighs.
+Session 35 adds two oracles for lost objects: p raised to at least 0.5 on the cells of the target's small isolated
+objects (``metrics.small_object_cells``: at most 3 cells, nothing else occupied within 3 cells), and on those of
+them that m does not explain (the cells the ``--object-weight`` training term weighs).
 
-    python docs/experiments/ospa_fate.py DATASET MODEL [WINDOWS]      (test split, 16 samples, horizons 1 and 3)
+    python docs/experiments/ospa_fate.py DATASET MODEL [WINDOWS [HORIZONS]]   (test split, 16 samples; HORIZONS
+                                                                            comma-separated, default 1,3)
 """
 import sys
 import numpy as np, torch
@@ -24,7 +28,7 @@ from sogmp_ros.core.pipeline import Predictor, seeded_generator, trivial_grid
 from sogmp_ros.core.scan import ScanLayout
 from sogmp_ros.data.dataset import WindowIndex, load_dataset
 torch.set_num_threads(1)
-HS = (1, 3)
+HS = tuple(int(h) for h in sys.argv[4].split(",")) if len(sys.argv) > 4 else (1, 3)
 d = load_dataset(sys.argv[1]); model, _ = load_model(sys.argv[2]); n_win = int(sys.argv[3]) if len(sys.argv) > 3 else 24
 L = ScanLayout.from_meta(d.meta); win = WindowIndex(d, split="test", length=10 + max(HS))
 idx = np.linspace(0, len(win) - 1, n_win).round().astype(int); pred = Predictor(model)
@@ -60,7 +64,7 @@ def fate(p, t):
 
 
 READS = ("as published", "read r = 2", "read r = 3", "oracle: gaps cleared", "oracle: off-map gaps cleared",
-         "oracle: free cells cleared", "last-frame")
+         "oracle: free cells cleared", "oracle: small objects found", "oracle: small off-map found", "last-frame")
 acc = {name: {h: np.zeros(6) for h in HS} for name in ("model", "last-frame")}
 ospa = {name: {h: [] for h in HS} for name in READS}
 share = {h: np.zeros(2) for h in HS}                         # gap cells, and those next to an off-map cell
@@ -79,8 +83,13 @@ for s in range(0, len(idx), 8):
         zero = torch.zeros_like(p)
         gaps, near = M.gap_cells(t), M.gap_cells(t, near=M.off_map_cells(t, obs.local_map))   # session 28
         share[h] += [float(gaps.sum()), float(near.sum())]
+        small = M.small_object_cells(t)                                                      # session 35
+        small_off = M.small_object_cells(t, near=M.off_map_cells(t, obs.local_map))
+        half = torch.full_like(p, 0.5)
         for name, q in zip(READS, (p, p / (p + 2 * (1 - p)), p / (p + 3 * (1 - p)), torch.where(gaps, zero, p),
-                                   torch.where(near, zero, p), torch.where(t < 0.5, zero, p), LF)):
+                                   torch.where(near, zero, p), torch.where(t < 0.5, zero, p),
+                                   torch.where(small, torch.maximum(p, half), p),
+                                   torch.where(small_off, torch.maximum(p, half), p), LF)):
             ospa[name][h].append(M.ospa(q, t))
 print(f"{sys.argv[1]}, {len(idx)} test windows; per map: true objects, and what the prediction made of them")
 print("predictor    h | true  lost  merged  found | predicted  spurious")

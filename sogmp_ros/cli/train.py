@@ -37,6 +37,13 @@ def add_arguments(p):
     p.add_argument("--gap-near", choices=("all", "off-map"), default="all",
                    help="which gap cells --gap-weight weighs: all, or off-map (sogmp++: only those next to an "
                         "occupied cell that the local static map m does not explain, i.e. people, not mapped walls)")
+    p.add_argument("--object-weight", type=float, default=0.0, metavar="W",
+                   help="count the BCE of the cells of small isolated objects (at most 3 cells, nothing else within "
+                        "3 cells: a person's leg) 1 + W times (ours; fewer objects lost by blur, for OSPA; default "
+                        "0: the paper's loss)")
+    p.add_argument("--object-near", choices=("all", "off-map"), default="all",
+                   help="which small objects --object-weight weighs: all, or off-map (sogmp++: only those the "
+                        "local static map m does not explain)")
     p.add_argument("--rollout-steps", type=int, default=1, metavar="K",
                    help="SOGMP: train K-step rollouts, each step fed the model's own prediction, loss averaged over "
                         "the steps (ours; default 1: the paper's one-step teacher-forced training)")
@@ -96,7 +103,8 @@ def run(args) -> int:
                       val_every=args.val_every, val_windows=args.val_windows, ckpt_every=args.ckpt_every,
                       train_split=args.train_split, stride=args.stride, log_dir=args.log_dir,
                       init=args.init, skip=args.skip, skip_last=args.skip_last,
-                      ssim_weight=args.ssim_weight, gap_weight=args.gap_weight, gap_near=args.gap_near, time_limit=args.time_limit,
+                      ssim_weight=args.ssim_weight, gap_weight=args.gap_weight, gap_near=args.gap_near,
+                      object_weight=args.object_weight, object_near=args.object_near, time_limit=args.time_limit,
                       rollout_steps=args.rollout_steps)
     try:
         trainer = Trainer(cfg, progress=not args.no_progress)

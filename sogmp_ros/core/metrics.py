@@ -46,7 +46,7 @@ import torch
 import torch.nn.functional as F
 
 __all__ = ["class_stats", "median_frequency_weights", "wmse", "ssim", "gaussian_window",
-           "extract_targets", "ospa_sets", "ospa", "entropy", "mean_ci95"]
+           "extract_targets", "small_object_cells", "ospa_sets", "ospa", "entropy", "mean_ci95"]
 
 
 def _as_tensor(x) -> torch.Tensor:
@@ -222,6 +222,30 @@ def gap_cells(target, threshold: float = 0.5, reach: int = 2, near=None) -> torc
         close = F.max_pool2d(_as_tensor(near).reshape(-1, 1, h, w).float(), k, stride=1, padding=r)[:, 0] > 0
         gap &= close
     return gap.reshape(*lead, h, w)
+
+
+def small_object_cells(target, threshold: float = 0.5, max_cells: int = 3, reach: int = 3, near=None) -> torch.Tensor:
+    """Occupied cells of small isolated objects: [..., H, W] -> bool [..., H, W].
+
+    An occupied cell is kept when at most ``max_cells`` occupied cells (itself included) lie within ``reach``
+    cells of it (Chebyshev). With ``reach >= max_cells`` every kept cell belongs to an 8-connected object of at
+    most ``max_cells`` cells (a larger one has ``max_cells`` + 1 cells within that many steps of each of its
+    cells), and such an object is kept whole when nothing else is occupied within ``reach`` of it: a walking
+    person's leg, a thin pillar. These are the objects a blurred mean map drops below OSPA's 0.3 and OSPA charges
+    the cut-off for (docs/results.md, session 8). ``near`` (bool, the target's shape), when given, keeps only
+    the cells that are also in it, e.g. ``off_map_cells``. Used by the optional object term of training
+    (``sogmp train --object-weight``) and by docs/experiments/ospa_fate.py."""
+    t = _as_tensor(target)
+    lead, (h, w) = t.shape[:-2], t.shape[-2:]
+    if reach < max_cells:
+        raise ValueError(f"reach ({reach}) must be >= max_cells ({max_cells}) for the kept cells to be small objects")
+    occ = (t >= threshold).reshape(-1, 1, h, w).float()
+    k = 2 * int(reach) + 1
+    count = F.avg_pool2d(occ, k, stride=1, padding=int(reach), count_include_pad=True) * (k * k)   # [M,1,H,W]
+    small = (occ[:, 0] > 0) & (count[:, 0] < max_cells + 0.5)
+    if near is not None:
+        small &= _as_tensor(near).reshape(-1, h, w).bool()
+    return small.reshape(*lead, h, w)
 
 
 def ospa_sets(X, Y, c: float = 10.0, p: float = 1.0) -> float:

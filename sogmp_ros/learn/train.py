@@ -15,6 +15,11 @@ batch. A blurred map above 0.3 there joins two objects into one, and OSPA charge
 ``gap_near="off-map"`` (SOGMP++ only) keeps only the gap cells next to an occupied target cell that the local
 static map m does not explain (``core.metrics.off_map_cells``: people, unseen structure), so that the term leaves
 the gaps between two pieces of mapped wall alone (session 28).
+Optional, ours (``object_weight`` W > 0, off by default): the BCE of the target's small isolated objects
+(occupied cells of objects of at most 3 cells with nothing else occupied within 3 cells,
+``core.metrics.small_object_cells``: a walking person's leg) counts 1 + W times. The calibrated mean map spreads
+such an object below OSPA's 0.3, and OSPA charges the cut-off for each one lost (docs/results.md, sessions 8
+and 35). ``object_near="off-map"`` (SOGMP++ only) keeps only those that the local static map m does not explain.
 
 Optional, ours (``rollout_steps`` K > 1, off by default; the paper trains one step): every training window
 becomes the K-step rollout that ``sogmp eval``, replay and the node run at horizon K. The observed frames,
@@ -49,7 +54,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..core.metrics import gap_cells, off_map_cells, ssim
+from ..core.metrics import gap_cells, off_map_cells, small_object_cells, ssim
 from ..core.models import (BASELINE_TYPES, SOGMP, ModelConfig, baseline_loss, build_model, loss_fn,
                            num_parameters, save_model)
 from ..core.pipeline import Predictor, autocast_context, resolve_precision
@@ -90,6 +95,8 @@ class TrainConfig:
     ssim_weight: float = 0.0                     # + ssim_weight * (1 - SSIM) per window (module docstring)
     gap_weight: float = 0.0                      # gap cells' BCE counts 1 + gap_weight times (module docstring)
     gap_near: str = "all"                        # which gap cells: "all", or "off-map" (next to cells m lacks)
+    object_weight: float = 0.0                   # small isolated objects' BCE counts 1 + object_weight times
+    object_near: str = "all"                     # which of them: "all", or "off-map" (cells m does not explain)
     time_limit: float = 0.0                      # s of fit(); > 0: stop at the first step boundary past it
     rollout_steps: int = 1                       # SOGMP: > 1 trains K-step rollouts (module docstring)
 
@@ -208,6 +215,14 @@ def gap_bce(logits: torch.Tensor, target: torch.Tensor, local_map: torch.Tensor 
     return (F.softplus(logits.float()) * gap_cells(target, near=near)).sum((-2, -1)).mean()
 
 
+def object_bce(logits: torch.Tensor, target: torch.Tensor, local_map: torch.Tensor | None = None) -> torch.Tensor:
+    """The object term's BCE(p, 1) summed over the cells of the target's small isolated objects, mean over the
+    batch (module docstring). logits, target [B, X, Y]; local_map [B, X, Y] or None: with it, only the cells
+    that m does not explain count (``--object-near off-map``)."""
+    near = None if local_map is None else off_map_cells(target, local_map)
+    return (F.softplus(-logits.float()) * small_object_cells(target, near=near)).sum((-2, -1)).mean()
+
+
 class Trainer:
     def __init__(self, cfg: TrainConfig, progress: bool = True):
         self.cfg = cfg
@@ -226,14 +241,16 @@ class Trainer:
             raise ValueError(f"batch size {cfg.batch_size} is not divisible by the {self.world} ranks")
         if not 1 <= cfg.rollout_steps <= 10:
             raise ValueError(f"rollout steps must be 1..10 (the windows' future frames), got {cfg.rollout_steps}")
-        for name in ("ssim_weight", "gap_weight"):
+        for name in ("ssim_weight", "gap_weight", "object_weight"):
             if not (math.isfinite(getattr(cfg, name)) and getattr(cfg, name) >= 0):
                 raise ValueError(f"--{name.replace('_', '-')} must be a finite number >= 0, got {getattr(cfg, name)}")
-        if cfg.gap_near not in ("all", "off-map"):
-            raise ValueError(f"--gap-near must be 'all' or 'off-map', got {cfg.gap_near!r}")
-        if cfg.gap_near == "off-map" and cfg.model_type != "sogmp++":
-            raise ValueError(f"--gap-near off-map reads the local static map m, which only sogmp++ has "
-                             f"(model {cfg.model_type!r})")
+        for name in ("gap_near", "object_near"):
+            flag = "--" + name.replace("_", "-")
+            if getattr(cfg, name) not in ("all", "off-map"):
+                raise ValueError(f"{flag} must be 'all' or 'off-map', got {getattr(cfg, name)!r}")
+            if getattr(cfg, name) == "off-map" and cfg.model_type != "sogmp++":
+                raise ValueError(f"{flag} off-map reads the local static map m, which only sogmp++ has "
+                                 f"(model {cfg.model_type!r})")
         torch.manual_seed(cfg.seed)                                  # same initial weights on every rank
         self.baseline = cfg.model_type in BASELINE_TYPES
         if self.baseline:
@@ -395,6 +412,7 @@ class Trainer:
             w = csv.DictWriter(f, fieldnames=["kind", "step", "epoch", "loss", "bce", "kl", "windows_per_s", "lr",
                                               *(["dssim"] if self.cfg.ssim_weight else []),
                                               *(["gap_bce"] if self.cfg.gap_weight else []),
+                                              *(["object_bce"] if self.cfg.object_weight else []),
                                               *(["moment"] if self.cfg.model_type == "phydnet" else [])],
                                extrasaction="ignore")
             if new:
@@ -448,6 +466,12 @@ class Trainer:
                 gap = torch.stack([gap_bce(lg, tg, m_near) for lg, tg in zip(step_logits, step_targets)]).mean()
             loss = loss + cfg.gap_weight * gap
             extra["gap_bce"] = float(gap.detach())
+        if cfg.object_weight:
+            with torch.autocast(device_type=self.device.type, enabled=False):
+                m_near = m if cfg.object_near == "off-map" else None
+                obj = torch.stack([object_bce(lg, tg, m_near) for lg, tg in zip(step_logits, step_targets)]).mean()
+            loss = loss + cfg.object_weight * obj
+            extra["object_bce"] = float(obj.detach())
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         if cfg.grad_clip:
@@ -584,6 +608,8 @@ class Trainer:
                          **({"ssim_weight": self.cfg.ssim_weight} if self.cfg.ssim_weight else {}),
                          **({"gap_weight": self.cfg.gap_weight, "gap_near": self.cfg.gap_near}
                             if self.cfg.gap_weight else {}),
+                         **({"object_weight": self.cfg.object_weight, "object_near": self.cfg.object_near}
+                            if self.cfg.object_weight else {}),
                          **({"rollout_steps": self.cfg.rollout_steps} if self.cfg.rollout_steps > 1 else {}),
                          "precision": self.cfg.precision, "seed": self.cfg.seed,
                          **({"stopped_early": self.stopped_early} if self.stopped_early else {})},
