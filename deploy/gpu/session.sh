@@ -9,6 +9,10 @@
 # Session 27: rewritten for what is left of issue 14 (DeepTracking is trained and committed, models/deeptracking.pt),
 # and checked end to end on the CPU with tiny sizes (DEVICE=cpu STEPS=2 WINDOWS=8 SCALE=0.004, ~3 min). NOT YET
 # RUN on a GPU. It competes with deploy/gpu/train_sogmp_pp.sh (issue 11) for a session's 15 device minutes.
+# Session 35, on the 2-core AVX2 CPU beside a training run: DEVICE=cpu STEPS=2 WINDOWS=8 SCALE=0.004 PREC=fp32
+# WORKERS=2 ran end to end in 530 s of its 560 (data 12 s, PhyDNet's 2 steps and export 393 s); PhyDNet's three
+# evaluations were stopped by their timeouts (122 s each) and only the CPU last-frame checks came back, in
+# fig3_gpu.tar.gz with session.log.
 #
 # With the device tool, from the repository root, in one call (timeout_s 600; nothing to carry):
 #     bash deploy/gpu/session.sh
@@ -27,6 +31,9 @@ set -u
 OUT=${OUT:-/tmp/gpu_out}; W=${WORK:-/tmp/gpu_work}
 DEVICE=${DEVICE:-cuda}; STEPS=${STEPS:-1500}; WINDOWS=${WINDOWS:-1000}; SCALE=${SCALE:-1}; WORKERS=${WORKERS:-16}
 BUDGET=${BUDGET:-560}; MODELS=${MODELS:-phydnet}; WORLDS=${WORLDS:-lobby outdoor indoor}; DATA_S=${DATA_S:-200}
+# PREC: training and evaluation precision (bf16 on the GPU; PREC=fp32 for a CPU dry run on a CPU without native bf16,
+# which emulates it many times slower: session 34's dry run stopped there)
+PREC=${PREC:-bf16}
 mkdir -p "$OUT" "$W"
 export PYTHONPATH=$PWD PYTHONUNBUFFERED=1
 SOGMP=${SOGMP:-python -m sogmp_ros.cli.main}
@@ -50,7 +57,7 @@ WORLDS=$(for w in $WORLDS; do [[ "$FAILED" == *" $w "* ]] || echo -n "$w "; done
 #    each stopped at a step boundary (checkpoint and export) if the budget runs short
 for m in $MODELS; do
     $SOGMP train --model $m --data $W/lobby --steps $STEPS --batch-size 16 --lr 1e-3 --seed 0 --device $DEVICE \
-        --precision bf16 --ckpt-every 500 --val-every 100000 --time-limit $(( $(left) * 55 / 100 )) --no-progress \
+        --precision $PREC --ckpt-every 500 --val-every 100000 --time-limit $(( $(left) * 55 / 100 )) --no-progress \
         --out $W/$m.ckpt --export $W/$m.pt > $W/train_$m.log 2>&1 &
 done
 wait
@@ -63,7 +70,7 @@ PTS=$(for m in $MODELS; do [ -f $W/$m.pt ] && echo -n "$W/$m.pt "; done)
 per=$(( $(left) * 80 / 100 ))
 for w in $WORLDS; do
     [ -n "$PTS" ] && timeout $per $SOGMP eval --data $W/$w --split test --model $PTS last-frame --horizons 10 --samples 32 \
-        --max-windows $WINDOWS --device $DEVICE --precision bf16 --no-progress --out $W/eval_$w > $W/eval_$w.log 2>&1 &
+        --max-windows $WINDOWS --device $DEVICE --precision $PREC --no-progress --out $W/eval_$w > $W/eval_$w.log 2>&1 &
     timeout $per $SOGMP eval --data $W/$w --split test --model last-frame --horizons 10 --samples 32 \
         --max-windows $WINDOWS --device cpu --no-progress --out $W/eval_${w}_cpu_last > $W/eval_${w}_cpu_last.log 2>&1 &
 done

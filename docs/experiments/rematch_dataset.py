@@ -9,7 +9,8 @@ from the source, and ``meta.json`` saying so (``pose_source``, ``scan_match``, `
     python docs/experiments/rematch_dataset.py /work/data/office_skid /work/data_sm/office_skid [--workers N]
 
 Episodes are matched independently (the matcher restarts at each one), so ``--workers N`` processes share them out
-and write the same poses as one process (session 32: the GPU run's 16 cores).
+and write the same poses as one process (session 32: the GPU run's 16 cores). The workers start from a fork server
+(``sim.runner.worker_context``, session 35), not by forking this process.
 """
 import argparse
 import json
@@ -18,7 +19,6 @@ import shutil
 from collections import Counter
 from contextlib import nullcontext
 from functools import lru_cache
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +27,7 @@ from tqdm import tqdm
 from sogmp_ros.core.scan import ScanLayout
 from sogmp_ros.core.scanmatch import ScanOdometry
 from sogmp_ros.data.dataset import load_dataset
+from sogmp_ros.sim.runner import worker_context
 
 
 @lru_cache(maxsize=1)
@@ -52,7 +53,7 @@ def rematch(src: Path, out: Path, workers: int = 1) -> dict:
     cut = np.flatnonzero(np.r_[True, ep[1:] != ep[:-1], True])            # episode starts, then len(ep)
     jobs = [(src, int(a), int(b)) for a, b in zip(cut[:-1], cut[1:])]
     P, counts = np.array(d.poses, dtype=np.float64), Counter()
-    with get_context("fork").Pool(workers) if workers > 1 else nullcontext() as pool:
+    with worker_context(("sogmp_ros.core.scanmatch",)).Pool(workers) if workers > 1 else nullcontext() as pool:
         done = pool.imap_unordered(_match_episode, jobs) if pool else map(_match_episode, jobs)
         for lo, p, c in tqdm(done, total=len(jobs), desc=src.name, unit="episode", mininterval=10):
             P[lo:lo + len(p)] = p

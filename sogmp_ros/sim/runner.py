@@ -356,7 +356,7 @@ def generate(sim_kwargs: dict, num_frames: int, workers: int = 1) -> Iterator[di
     """Yield the episodes of a ``num_frames`` run in order, as :func:`stack_frames` dicts.
 
     ``workers`` > 1 simulates episodes in a process pool; the output is identical for any count. The
-    workers start from a fresh interpreter (:func:`_worker_context`), so a script that calls this with
+    workers start from a fresh interpreter (:func:`worker_context`), so a script that calls this with
     ``workers`` > 1 needs the usual ``if __name__ == "__main__":`` guard (the CLI has it).
     """
     plan = Simulation(**sim_kwargs).episode_plan(num_frames)
@@ -370,22 +370,23 @@ def generate_jobs(jobs: list[tuple[dict, int, int, float]], workers: int = 1) ->
         for job in jobs:
             yield _simulate_star(job)
         return
-    with _worker_context().Pool(min(workers, len(jobs))) as pool:
+    with worker_context().Pool(min(workers, len(jobs))) as pool:
         yield from pool.imap(_simulate_star, jobs)
 
 
-def _worker_context():
-    """The multiprocessing context of the simulation pool: forkserver where the platform has it, else
-    spawn. Never plain fork: the caller may already run threads (torch's intra-op pool, a tqdm
-    monitor, DDS), and a child forked while one of them holds a lock can sleep forever on it (seen as a
-    hung ``sogmp sim --workers 2`` in the test process). The fork server is started once per process,
-    with this module preloaded, so each pool after the first forks cheaply from it."""
+def worker_context(preload: tuple[str, ...] = (__name__,)):
+    """The multiprocessing context of a worker pool (the simulation's, and docs/experiments/rematch_dataset.py's):
+    forkserver where the platform has it, else spawn. Never plain fork: the caller may already run threads
+    (torch's intra-op pool, a tqdm monitor, DDS), and a child forked while one of them holds a lock can sleep
+    forever on it (seen as a hung ``sogmp sim --workers 2`` in the test process). The fork server is started
+    once per process, with the ``preload`` modules imported (default: this one), so each pool after the first
+    forks cheaply from it. A script whose workers run its own functions needs the ``__main__`` guard."""
     import multiprocessing as mp
 
     if "forkserver" not in mp.get_all_start_methods():
         return mp.get_context("spawn")
     ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload([__name__])
+    ctx.set_forkserver_preload(list(preload))
     return ctx
 
 
