@@ -141,7 +141,7 @@ def test_the_gpu_session_trains_the_uncommittable_baselines_and_evaluates_fig3s_
     for m in ("phydnet", "convlstm"):
         a = build_parser("train").parse_args(shlex.split((work / f"train_{m}.log").read_text()))
         assert (a.model, a.steps, a.batch_size, a.lr, a.seed, a.data) == (m, 1500, 16, 1e-3, 0, [f"{work}/lobby"])
-        assert a.device == "cuda-dry" and 0 < a.time_limit < 560
+        assert a.device == "cuda-dry" and 0 < a.time_limit < 560 and a.precision == "bf16"
     for w in ("lobby", "outdoor", "indoor"):
         sim = shlex.split((work / f"sim_{w}.log").read_text())
         assert build_parser("sim").parse_args(sim).scenario == w
@@ -150,13 +150,19 @@ def test_the_gpu_session_trains_the_uncommittable_baselines_and_evaluates_fig3s_
         assert gpu.model == [f"{work}/phydnet.pt", f"{work}/convlstm.pt", "last-frame"] and cpu.model == ["last-frame"]
         for a in (gpu, cpu):     # the protocol of docs/eval/fig3_*1000
             assert (a.split, a.horizons, a.samples, a.max_windows, a.seed) == ("test", 10, 32, 1000, 0)
-        assert (gpu.device, cpu.device) == ("cuda-dry", "cpu")
+        assert (gpu.device, cpu.device) == ("cuda-dry", "cpu") and gpu.precision == "bf16"
     assert (out / "session.log").exists() and (out / "fig3_gpu.tar.gz").exists()
     # by default PhyDNet alone: ConvLSTM's committed command retrains session 7's model on the CPU (session 27)
     work2 = tmp_path / "w2"
+    work2.mkdir()
+    (work2 / "phydnet.pt").write_bytes(b"")
     env = {k: v for k, v in env.items() if k != "MODELS"} | {"WORK": str(work2), "OUT": str(tmp_path / "o2")}
-    subprocess.run(["bash", "deploy/gpu/session.sh"], cwd=REPO, env=env, capture_output=True, text=True, check=True)
+    subprocess.run(["bash", "deploy/gpu/session.sh"], cwd=REPO, env=env | {"PREC": "fp32"}, capture_output=True,
+                   text=True, check=True)
     assert (work2 / "train_phydnet.log").exists() and not (work2 / "train_convlstm.log").exists()
+    # PREC=fp32 (a CPU dry run on a CPU without native bf16, session 35) reaches training and evaluation
+    assert build_parser("train").parse_args(shlex.split((work2 / "train_phydnet.log").read_text())).precision == "fp32"
+    assert build_parser("eval").parse_args(shlex.split((work2 / "eval_lobby.log").read_text())).precision == "fp32"
     # a world not simulated within DATA_S is stopped and left out; without the lobby nothing trains
     fake = tmp_path / "sogmp"
     fake.write_text('#!/bin/bash\ncase " $* " in *" sim --scenario lobby "*) sleep 60 ;; esac\necho "$@"\n')

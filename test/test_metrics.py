@@ -164,12 +164,14 @@ def test_small_object_cells_by_hand():
     assert set(map(tuple, np.argwhere(small_object_cells(torch.tensor(t), max_cells=1).numpy()))) == {(5, 5)}
     wide = set(map(tuple, np.argwhere(small_object_cells(torch.tensor(t), reach=4).numpy())))
     assert (51, 10) not in wide and {(50, 10), (5, 5)} <= wide
-    # every kept cell lies in an OSPA target of at most 3 cells
-    from sklearn.cluster import DBSCAN
-    pts = np.argwhere(t > 0.5)
-    lab = DBSCAN(eps=1.5, min_samples=1).fit_predict(pts.astype(float))
-    size = {tuple(p): int((lab == l).sum()) for p, l in zip(pts, lab)}
-    assert all(size[c] <= 3 for c in got)
+    # at the border the window's padding counts as free (a 4-cell diagonal there is still one object)
+    edge = _grid([(0, 0), (63, 62), (63, 63), (30, 0), (31, 1), (32, 2), (33, 3)])
+    assert set(map(tuple, np.argwhere(small_object_cells(torch.tensor(edge)).numpy()))) == {(0, 0), (63, 62), (63, 63)}
+    # the window is Chebyshev: 3 cells along a diagonal is within reach, (3, 4) away is not; so the L-shaped
+    # 3-cell leg at (23..24, 23..24) keeps the two cells out of the lone cell's reach and loses the one in it
+    diag = [(10, 10), (13, 13), (14, 14), (40, 40), (44, 44), (45, 45), (46, 46), (20, 20), (23, 23), (23, 24), (24, 23)]
+    kept = set(map(tuple, np.argwhere(small_object_cells(torch.tensor(_grid(diag))).numpy())))
+    assert kept == set(diag) - {(23, 23)}
     # near keeps only its own cells; batched shape; reach below max_cells is refused
     near = torch.zeros(64, 64, dtype=torch.bool)
     near[20:22, 20:22] = True

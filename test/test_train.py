@@ -240,25 +240,27 @@ def test_object_term_is_added_and_raises_the_small_objects(tiny_dataset, tmp_pat
     from sogmp_ros.core.metrics import off_map_cells, small_object_cells
     from sogmp_ros.learn.train import object_bce
 
-    def run(weight, near="all"):
-        parts, prob, target = train_repeated_batch(tiny_dataset, tmp_path / f"b{weight}{near}.ckpt",
-                                                   model_type="sogmp++", object_weight=weight, object_near=near)
-        small = small_object_cells(target)
-        return parts, float(prob[small].mean()), int(small.sum())
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "o.ckpt", model_type="sogmp++"), progress=False)
+    _, m, target = make_batch(tr.pred, tr.train, np.array([0, 7, 20, 33]))     # train_repeated_batch's windows
+    every = small_object_cells(target)
+    off = small_object_cells(target, near=off_map_cells(target, m))
+    assert 0 < int(off.sum()) < int(every.sum())              # legs to find, and small objects that m holds
 
-    plain, p_plain, n_small = run(0.0)
-    raised, p_raised, _ = run(20.0)
-    assert n_small > 0                                        # the lobby's targets hold legs to find
+    def run(weight, near="all"):
+        parts, prob, _ = train_repeated_batch(tiny_dataset, tmp_path / f"b{weight}{near}.ckpt",
+                                              model_type="sogmp++", object_weight=weight, object_near=near)
+        return parts, float(prob[every].mean()), float(prob[every & ~off].mean())
+
+    plain, p_plain, _ = run(0.0)
+    raised, p_raised, mapped_all = run(20.0)
     assert "object_bce" not in plain and raised["object_bce"] > 0
     assert raised["loss"] == pytest.approx(raised["bce"] + 0.01 * raised["kl"] + 20.0 * raised["object_bce"],
                                            rel=1e-4)
     assert p_raised > p_plain                                 # the term does what it is for
+    off_parts, _, mapped_off = run(20.0, "off-map")
+    assert off_parts["object_bce"] > 0
+    assert mapped_off < mapped_all                            # off-map: the small objects m holds are not weighed
     # the sum is over the small objects' cells (off-map: only those m lacks), BCE(p, 1) = log 2 at p = 0.5
-    tr = Trainer(cfg(tiny_dataset, tmp_path / "o.ckpt", model_type="sogmp++"), progress=False)
-    _, m, target = make_batch(tr.pred, tr.train, np.array([0, 7, 20, 33]))
-    every = small_object_cells(target)
-    off = small_object_cells(target, near=off_map_cells(target, m))
-    assert int(off.sum()) <= int(every.sum())
     zero = torch.zeros_like(target)
     assert float(object_bce(zero, target)) == pytest.approx(math.log(2) * int(every.sum()) / 4, rel=1e-6)
     assert float(object_bce(zero, target, m)) == pytest.approx(math.log(2) * int(off.sum()) / 4, rel=1e-6)

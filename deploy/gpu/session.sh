@@ -31,8 +31,8 @@ set -u
 OUT=${OUT:-/tmp/gpu_out}; W=${WORK:-/tmp/gpu_work}
 DEVICE=${DEVICE:-cuda}; STEPS=${STEPS:-1500}; WINDOWS=${WINDOWS:-1000}; SCALE=${SCALE:-1}; WORKERS=${WORKERS:-16}
 BUDGET=${BUDGET:-560}; MODELS=${MODELS:-phydnet}; WORLDS=${WORLDS:-lobby outdoor indoor}; DATA_S=${DATA_S:-200}
-# PREC: training and evaluation precision (bf16 on the GPU; PREC=fp32 for a CPU dry run on a CPU without native bf16,
-# which emulates it many times slower: session 34's dry run stopped there)
+# PREC: training and evaluation precision, bf16 or fp32 (bf16 on the GPU; PREC=fp32 for a CPU dry run on a CPU
+# without native bf16, which emulates it many times slower: session 34's dry run stopped there)
 PREC=${PREC:-bf16}
 mkdir -p "$OUT" "$W"
 export PYTHONPATH=$PWD PYTHONUNBUFFERED=1

@@ -13,7 +13,7 @@ merges objects), and p set to 0 on every free cell (only misses remain). Session
 the gap cells next to an occupied target cell that the local static map m does not explain (``metrics.off_map_cells``:
 people, and structure no input frame saw), the cells the ``--gap-near off-map`` training term weighs.
 Session 35 adds two oracles for lost objects: p raised to at least 0.5 on the cells of the target's small isolated
-objects (``metrics.small_object_cells``: at most 3 cells, nothing else occupied within 3 cells), and on those of
+objects (``metrics.small_object_cells``: at most 3 occupied cells within 3 cells of each), and on those of
 them that m does not explain (the cells the ``--object-weight`` training term weighs).
 
     python docs/experiments/ospa_fate.py DATASET MODEL [WINDOWS [HORIZONS]]   (test split, 16 samples; HORIZONS

@@ -38,8 +38,8 @@ def add_arguments(p):
                    help="which gap cells --gap-weight weighs: all, or off-map (sogmp++: only those next to an "
                         "occupied cell that the local static map m does not explain, i.e. people, not mapped walls)")
     p.add_argument("--object-weight", type=float, default=0.0, metavar="W",
-                   help="count the BCE of the cells of small isolated objects (at most 3 cells, nothing else within "
-                        "3 cells: a person's leg) 1 + W times (ours; fewer objects lost by blur, for OSPA; default "
+                   help="count the BCE of the cells of small isolated objects (at most 3 occupied cells within 3 "
+                        "cells of each: a person's leg) 1 + W times (ours; fewer objects lost by blur, for OSPA; default "
                         "0: the paper's loss)")
     p.add_argument("--object-near", choices=("all", "off-map"), default="all",
                    help="which small objects --object-weight weighs: all, or off-map (sogmp++: only those the "

@@ -16,8 +16,8 @@ batch. A blurred map above 0.3 there joins two objects into one, and OSPA charge
 static map m does not explain (``core.metrics.off_map_cells``: people, unseen structure), so that the term leaves
 the gaps between two pieces of mapped wall alone (session 28).
 Optional, ours (``object_weight`` W > 0, off by default): the BCE of the target's small isolated objects
-(occupied cells of objects of at most 3 cells with nothing else occupied within 3 cells,
-``core.metrics.small_object_cells``: a walking person's leg) counts 1 + W times. The calibrated mean map spreads
+(occupied cells with at most 3 occupied cells, themselves included, within 3 cells (Chebyshev), so each belongs to
+an object of at most 3 cells, ``core.metrics.small_object_cells``: a walking person's leg) counts 1 + W times. The calibrated mean map spreads
 such an object below OSPA's 0.3, and OSPA charges the cut-off for each one lost (docs/results.md, sessions 8
 and 35). ``object_near="off-map"`` (SOGMP++ only) keeps only those that the local static map m does not explain.
 
