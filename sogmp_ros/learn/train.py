@@ -460,18 +460,14 @@ class Trainer:
                                       for lg, tg in zip(step_logits, step_targets)]).mean()
             loss = loss + cfg.ssim_weight * dissim
             extra["dssim"] = float(dissim.detach())
-        if cfg.gap_weight:
-            with torch.autocast(device_type=self.device.type, enabled=False):
-                m_near = m if cfg.gap_near == "off-map" else None
-                gap = torch.stack([gap_bce(lg, tg, m_near) for lg, tg in zip(step_logits, step_targets)]).mean()
-            loss = loss + cfg.gap_weight * gap
-            extra["gap_bce"] = float(gap.detach())
-        if cfg.object_weight:
-            with torch.autocast(device_type=self.device.type, enabled=False):
-                m_near = m if cfg.object_near == "off-map" else None
-                obj = torch.stack([object_bce(lg, tg, m_near) for lg, tg in zip(step_logits, step_targets)]).mean()
-            loss = loss + cfg.object_weight * obj
-            extra["object_bce"] = float(obj.detach())
+        for name, weight, near, term in (("gap_bce", cfg.gap_weight, cfg.gap_near, gap_bce),
+                                         ("object_bce", cfg.object_weight, cfg.object_near, object_bce)):
+            if weight:                                      # the cell-weighted BCE terms (module docstring)
+                with torch.autocast(device_type=self.device.type, enabled=False):
+                    m_near = m if near == "off-map" else None
+                    v = torch.stack([term(lg, tg, m_near) for lg, tg in zip(step_logits, step_targets)]).mean()
+                loss = loss + weight * v
+                extra[name] = float(v.detach())
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         if cfg.grad_clip:
