@@ -81,15 +81,14 @@ for s in range(0, len(idx), 8):
             acc["last-frame"][h] += fate(LF[i].numpy(), T[i, h - 1].numpy())
         p, t = P[:, h - 1], T[:, h - 1]
         zero = torch.zeros_like(p)
-        gaps, near = M.gap_cells(t), M.gap_cells(t, near=M.off_map_cells(t, obs.local_map))   # session 28
+        off = M.off_map_cells(t, obs.local_map)
+        gaps, near = M.gap_cells(t), M.gap_cells(t, near=off)                                # session 28
         share[h] += [float(gaps.sum()), float(near.sum())]
-        small = M.small_object_cells(t)                                                      # session 35
-        small_off = M.small_object_cells(t, near=M.off_map_cells(t, obs.local_map))
-        half = torch.full_like(p, 0.5)
+        small, small_off = M.small_object_cells(t), M.small_object_cells(t, near=off)        # session 35
         for name, q in zip(READS, (p, p / (p + 2 * (1 - p)), p / (p + 3 * (1 - p)), torch.where(gaps, zero, p),
                                    torch.where(near, zero, p), torch.where(t < 0.5, zero, p),
-                                   torch.where(small, torch.maximum(p, half), p),
-                                   torch.where(small_off, torch.maximum(p, half), p), LF)):
+                                   torch.where(small, p.clamp(min=0.5), p),
+                                   torch.where(small_off, p.clamp(min=0.5), p), LF)):
             ospa[name][h].append(M.ospa(q, t))
 print(f"{sys.argv[1]}, {len(idx)} test windows; per map: true objects, and what the prediction made of them")
 print("predictor    h | true  lost  merged  found | predicted  spurious")
