@@ -16,8 +16,9 @@ Session 35 adds two oracles for lost objects: p raised to at least 0.5 on the ce
 objects (``metrics.small_object_cells``: at most 3 occupied cells within 3 cells of each), and on those of
 them that m does not explain (the cells the ``--object-weight`` training term weighs).
 
-    python docs/experiments/ospa_fate.py DATASET MODEL [WINDOWS [HORIZONS]]   (test split, 16 samples; HORIZONS
-                                                                            comma-separated, default 1,3)
+    python docs/experiments/ospa_fate.py DATASET MODEL [WINDOWS [HORIZONS [SPLIT]]]   (16 samples; HORIZONS
+        comma-separated, default 1,3; SPLIT test (default), or all for a dataset with no test split, such as
+        one bag made by `sogmp extract`: session 36)
 """
 import sys
 import numpy as np, torch
@@ -30,7 +31,10 @@ from sogmp_ros.data.dataset import WindowIndex, load_dataset
 torch.set_num_threads(1)
 HS = tuple(int(h) for h in sys.argv[4].split(",")) if len(sys.argv) > 4 else (1, 3)
 d = load_dataset(sys.argv[1]); model, _ = load_model(sys.argv[2]); n_win = int(sys.argv[3]) if len(sys.argv) > 3 else 24
-L = ScanLayout.from_meta(d.meta); win = WindowIndex(d, split="test", length=10 + max(HS))
+SPLIT = sys.argv[5] if len(sys.argv) > 5 else "test"
+L = ScanLayout.from_meta(d.meta); win = WindowIndex(d, split=None if SPLIT == "all" else SPLIT, length=10 + max(HS))
+if len(win) == 0:
+    sys.exit(f"ospa_fate: no {10 + max(HS)}-frame windows in the {SPLIT} split of {sys.argv[1]} (try SPLIT all)")
 idx = np.linspace(0, len(win) - 1, n_win).round().astype(int); pred = Predictor(model)
 
 
@@ -90,7 +94,7 @@ for s in range(0, len(idx), 8):
                                    torch.where(small, p.clamp(min=0.5), p),
                                    torch.where(small_off, p.clamp(min=0.5), p), LF)):
             ospa[name][h].append(M.ospa(q, t))
-print(f"{sys.argv[1]}, {len(idx)} test windows; per map: true objects, and what the prediction made of them")
+print(f"{sys.argv[1]}, {len(idx)} {SPLIT} windows; per map: true objects, and what the prediction made of them")
 print("predictor    h | true  lost  merged  found | predicted  spurious")
 for name, by_h in acc.items():
     for h, c in by_h.items():
