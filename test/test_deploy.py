@@ -213,8 +213,8 @@ def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_
     assert "steps from ck/s31.pt" in (tmp_path / "c2" / "stage.log").read_text()
     assert {Path(x).parent for x in gen.data} == {work}
     for a in (probe, gen):
-        assert (a.init, a.model, a.skip, a.ssim_weight, a.gap_weight, a.gap_near, a.lr) == (
-            "models/sogmp_pp.pt", "sogmp++", True, 300, 2, "off-map", 1e-4)
+        assert (a.init, a.model, a.skip, a.ssim_weight, a.gap_weight, a.gap_near, a.object_weight, a.lr) == (
+            "models/sogmp_pp.pt", "sogmp++", True, 300, 2, "off-map", 0, 1e-4)
         assert _data_mix(a) == _data_mix(gen) and a.device == "cuda-dry" and a.precision == "bf16"
     assert probe.steps == 40 and probe.time_limit == 90 and gen.steps == 20 and gen.lr_final == 1e-5 and 0 < gen.time_limit < 570
     assert gen.export == str(out / "sogmp_pp_gpu.pt") and gen.out == str(work / "sogmp_pp_gpu.ckpt")   # _best stays
@@ -234,6 +234,13 @@ def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_
     log = (out / "session.log").read_text()
     assert (out / "results.tar.gz").exists() and "probe: 0 windows/s -> 20 steps" in log   # no probe log: fallback
     assert "heldout48 rc 0;" in log and "lobby1000_shard3of4 rc 0;" in log     # each check's exit status
+    # OBJ / GAP (session 37): session 35's terms reach the probe and the stage, not the fine-tune
+    subprocess.run(["bash", "deploy/gpu/train_sogmp_pp.sh"], cwd=REPO, capture_output=True, text=True, check=True,
+                   env=env | {"WORK": str(tmp_path / "w3"), "OUT": str(out), "OBJ": "4", "GAP": "4"})
+    for log_name in ("probe.log", "generic.log"):
+        a = build_parser("train").parse_args(shlex.split((tmp_path / "w3" / log_name).read_text()))
+        assert (a.object_weight, a.object_near, a.gap_weight, a.gap_near) == (4, "off-map", 4, "off-map")
+    assert build_parser("train").parse_args(shlex.split((tmp_path / "w3" / "ft.log").read_text())).object_weight == 0
 
 
 def test_the_gpu_stages_data_phase_is_bounded_and_trains_on_what_was_made(tmp_path):
