@@ -121,3 +121,29 @@ def test_compiled_gates_match_eager_and_fall_back_cleanly(monkeypatch):
     assert not fallback.compiled and "no C++ compiler" in fallback.compile_error
     again = fallback.predict(r, L, p, v, horizon=4, num_samples=3, generator=torch.Generator().manual_seed(2))
     torch.testing.assert_close(again.samples, ref.samples, rtol=0, atol=0)
+
+
+def test_seen_free_cells_by_hand():
+    """``observe(..., with_free=True)``: the cells the window's log-odds map calls free (seen free more often than
+    hit), for the object term's off-map-free set. A still robot; every beam returns at 2.03 m in 6 frames and at
+    3.03 m in 4. Cell (ix, iy) has its centre at (0.1 ix + 0.05, 0.1 iy - 3.15)."""
+    from sogmp_ros.core.mapping import local_map, map_logodds
+    from sogmp_ros.core.motion import compensate
+    r = torch.full((1, 10, L.num_beams), 2.03)
+    r[0, 6:] = 3.03
+    p, v = torch.zeros(1, 10, 3), torch.zeros(1, 10, 2)
+    pred = Predictor(sharp_model("sogmp++"))
+    obs = pred.observe(r, L, p, v, 1, with_free=True)
+    free, m = obs.seen_free[0], obs.local_map[0]
+    assert free.dtype == torch.bool and free.shape == (64, 64)
+    assert bool(free[5, 32])                        # free in all 10 frames
+    assert bool(free[25, 32])                       # beyond the 2.03-m hits (no update), free in the 3.03-m frames
+    assert not free[20, 32] and m[20, 32] == 1      # hit 6 times, free 4 times: l = 2 logit(0.7) > logit(0.8)
+    assert not free[30, 32] and m[30, 32] == 1      # hit in the 4 far frames, never seen free
+    assert not free[40, 32] and m[40, 32] == 0      # behind every hit: unknown, not free
+    comp = compensate(r, L, p, v, horizon=1)
+    assert torch.equal(obs.seen_free, map_logodds(comp, L) < 0)
+    assert torch.equal(obs.local_map, local_map(comp, L))                  # m is unchanged by the shared log-odds
+    assert pred.observe(r, L, p, v, 1).seen_free is None
+    sogmp = Predictor(sharp_model("sogmp")).observe(r, L, p, v, 1, with_free=True)
+    assert sogmp.local_map is None and torch.equal(sogmp.seen_free, obs.seen_free)

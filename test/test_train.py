@@ -162,9 +162,9 @@ def test_init_adds_a_zero_skip_head_to_a_model_without_one(tiny_dataset, tmp_pat
     assert torch.equal(again.model.skip.net[-1].weight, load_model(tmp_path / "s.pt")[0].skip.net[-1].weight)
 
 
-def train_repeated_batch(data, out, **kw):
+def train_repeated_batch(data, out, idx=(0, 7, 20, 33), **kw):
     """12 steps on one fixed batch of 4 windows -> (last step's parts, mean map of the batch at z = 0, targets)."""
-    idx = np.array([0, 7, 20, 33])
+    idx = np.array(idx)
     torch.manual_seed(0)
     tr = Trainer(cfg(data, out, lr=2e-3, **kw), progress=False)
     for _ in range(12):
@@ -271,6 +271,36 @@ def test_object_term_is_added_and_raises_the_small_objects(tiny_dataset, tmp_pat
         Trainer(cfg(tiny_dataset, tmp_path / "bad.ckpt", object_weight=1.0, object_near="off-map"), progress=False)
     with pytest.raises(ValueError, match="--object-near must be"):
         Trainer(cfg(tiny_dataset, tmp_path / "bad.ckpt", model_type="sogmp++", object_near="legs"), progress=False)
+
+
+def test_object_term_off_map_free_leaves_the_objects_on_floor_not_seen_free(tiny_dataset, tmp_path):
+    import math
+    from sogmp_ros.core.metrics import off_map_cells, small_object_cells
+    from sogmp_ros.learn.train import object_bce
+
+    idx = (1, 11, 26, 35)                                     # windows of the tiny lobby with both kinds
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "o.ckpt", model_type="sogmp++"), progress=False)
+    _, m, target, free = make_batch(tr.pred, tr.train, np.array(idx), with_free=True)
+    assert free.dtype == torch.bool and free.shape == target.shape
+    off = small_object_cells(target, near=off_map_cells(target, m))
+    unseen = off & ~free                                      # off the map, on cells the inputs did not see free
+    assert 0 < int(unseen.sum()) < int(off.sum())
+    zero = torch.zeros_like(target)                           # BCE(p, 1) = log 2 per weighed cell at p = 0.5
+    assert float(object_bce(zero, target, m, free)) == pytest.approx(math.log(2) * int((off & free).sum()) / 4,
+                                                                   rel=1e-6)
+
+    def run(near):
+        parts, prob, _ = train_repeated_batch(tiny_dataset, tmp_path / f"f{near}.ckpt", idx=idx, model_type="sogmp++",
+                                              object_weight=20.0, object_near=near)
+        return parts, float(prob[unseen].mean())
+
+    parts_off, unseen_off = run("off-map")
+    parts_free, unseen_free = run("off-map-free")
+    assert 0 < parts_free["object_bce"] < parts_off["object_bce"]
+    assert unseen_free < unseen_off                           # those are left alone
+    with pytest.raises(ValueError, match="--object-near off-map-free reads the local static map m"):
+        Trainer(cfg(tiny_dataset, tmp_path / "bad.ckpt", object_weight=1.0, object_near="off-map-free"),
+                progress=False)
 
 
 def test_skip_last_warm_start_from_a_skip_model_predicts_the_same(tiny_dataset, tmp_path):

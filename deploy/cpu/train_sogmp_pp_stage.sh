@@ -39,7 +39,8 @@
 # GAP_NEAR=off-map counts only the gap cells next to a cell the local static map lacks (sogmp train --gap-near; default all).
 # OBJ=W counts the BCE of the targets' small isolated objects (at most 3 occupied cells within 3 cells) 1 + W times
 # (sogmp train --object-weight W; default 0);
-# OBJ_NEAR=off-map only those the local static map does not explain (sogmp train --object-near; default all).
+# OBJ_NEAR=off-map only those the local static map does not explain; off-map-free only those of them on cells the inputs saw
+#   free more often than hit (sogmp train --object-near; default all).
 # ROLL=K trains K-step rollouts (sogmp train --rollout-steps K; default 1, the paper's one-step training).
 # SKID=1 adds the session-22 skid-rover sets (office_skid, lobby_skid: poor wheel odometry) to the mix; SKID=2 adds
 # them with their poses corrected by scan matching (office_skid_sm, lobby_skid_sm, made by

@@ -4,7 +4,9 @@ Session 35's `--object-weight W --object-near off-map` raises the small isolated
 local static map m does not explain (`metrics.small_object_cells` & `metrics.off_map_cells`). It lowered the
 lobby's h2 OSPA and cost SSIM on the real mine. Would a narrower set, the objects no input frame had seen (a leg
 that moved; no occupied cell within 1 cell in any of the 10 compensated input grids: "unseen-any"; or in the
-newest one: "unseen-last"), spare the mine? Only if the mine has few of them against the lobby. Per map, at steps
+newest one: "unseen-last"; session 38: or the off-map ones on cells that the window's log-odds map calls free,
+l < 0, i.e. seen free more often than hit: "seen-free", a person on floor the scans saw empty, not structure
+coming into view), spare the mine? Only if the mine has few of them against the lobby. Per map, at steps
 1-3, over N evenly spaced windows: the cells of each set, and how many of them the model's mean map (8 samples)
 draws below OSPA's 0.3 (lost).
 
@@ -18,6 +20,8 @@ import torch
 import torch.nn.functional as F
 
 from sogmp_ros.core import metrics as M
+from sogmp_ros.core.mapping import map_logodds
+from sogmp_ros.core.motion import compensate
 from sogmp_ros.core.models import load_model
 from sogmp_ros.core.pipeline import Predictor, seeded_generator
 from sogmp_ros.core.scan import ScanLayout
@@ -29,7 +33,7 @@ d = load_dataset(sys.argv[1]); model, _ = load_model(sys.argv[2]); N = int(sys.a
 split = None if sys.argv[4] == "all" else sys.argv[4]
 L = ScanLayout.from_meta(d.meta); win = WindowIndex(d, split=split, length=10 + max(HS))
 idx = np.linspace(0, len(win) - 1, N).round().astype(int); pred = Predictor(model)
-acc = {h: np.zeros(8) for h in HS}
+acc = {h: np.zeros(10) for h in HS}
 
 
 def dilate(x, s=1):
@@ -42,12 +46,16 @@ for s in range(0, N, 8):
     obs = pred.observe(b["scans"][:, :10], L, b["poses"][:, :10], b["velocities"][:, :10], horizon=max(HS))
     T = pred.targets(b["scans"][:, 10:10 + max(HS)], L, b["poses"][:, 10:10 + max(HS)], obs.reference).float()
     P = pred.rollout_stats(obs, max(HS), 8, generator=seeded_generator(0, s), return_steps=True)[0]
+    comp = compensate(b["scans"][:, :10].float(), L, b["poses"][:, :10].float(), b["velocities"][:, :10].float(),
+                      horizon=max(HS), dt=pred.dt, compensate=pred.compensate)
+    free = map_logodds(comp, L, pred.grid, pred.mapper) < 0                        # seen free more than hit
     seen_any, seen_last = dilate((obs.grids >= 0.5).any(1)), dilate(obs.grids[:, -1] >= 0.5)
     for h in HS:
         t, lost = T[:, h - 1], P[:, h - 1] < 0.3
         small = M.small_object_cells(t)
-        sets = (small, small & M.off_map_cells(t, obs.local_map), small & ~seen_any, small & ~seen_last)
+        off = small & M.off_map_cells(t, obs.local_map)
+        sets = (small, off, small & ~seen_any, small & ~seen_last, off & free)
         acc[h] += np.array([float(x.sum()) for x in sets] + [float((x & lost).sum()) for x in sets]) / N
-print("cells per map: small, off-map, unseen-any, unseen-last | of each, lost (mean map < 0.3)")
+print("cells per map: small, off-map, unseen-any, unseen-last, seen-free | of each, lost (mean map < 0.3)")
 for h in HS:
     print(h, " ".join(f"{x:6.2f}" for x in acc[h]))

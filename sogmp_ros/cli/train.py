@@ -41,9 +41,10 @@ def add_arguments(p):
                    help="count the BCE of the cells of small isolated objects (at most 3 occupied cells within 3 "
                         "cells of each: a person's leg) 1 + W times (ours; fewer objects lost by blur, for OSPA; default "
                         "0: the paper's loss)")
-    p.add_argument("--object-near", choices=("all", "off-map"), default="all",
-                   help="which small objects --object-weight weighs: all, or off-map (sogmp++: only those the "
-                        "local static map m does not explain)")
+    p.add_argument("--object-near", choices=("all", "off-map", "off-map-free"), default="all",
+                   help="which small objects --object-weight weighs: all, off-map (sogmp++: only those the "
+                        "local static map m does not explain) or off-map-free (of those, only the ones on cells "
+                        "the inputs saw free more often than hit: people, not structure coming into view)")
     p.add_argument("--rollout-steps", type=int, default=1, metavar="K",
                    help="SOGMP: train K-step rollouts, each step fed the model's own prediction, loss averaged over "
                         "the steps (ours; default 1: the paper's one-step teacher-forced training)")

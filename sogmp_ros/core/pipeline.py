@@ -30,7 +30,7 @@ import torch
 from .conversion import points_to_grid
 from .engines import EngineError, auto_engine, make_engine
 from .grid import DEFAULT_GRID, GridSpec
-from .mapping import MapperConfig, local_map
+from .mapping import MapperConfig, binary_map, map_logodds
 from .motion import compensate
 from .scan import ScanLayout
 
@@ -50,6 +50,8 @@ class Observation:
     grids: torch.Tensor        # [B, T, X, Y] binary grids o_{t-tau:t}
     local_map: torch.Tensor | None  # [B, X, Y] binary static map m (SOGMP++), else None
     reference: torch.Tensor    # [B, 3] pose of that frame in the odometry frame
+    seen_free: torch.Tensor | None = None  # [B, X, Y] bool: log-odds < 0, seen free more often than hit
+                                           # (``observe(..., with_free=True)`` only; training's object term)
 
 
 TRIVIAL_GRIDS = ("last-frame", "local-map", "last-or-map")
@@ -231,18 +233,22 @@ class Predictor:
 
     # ---------------------------------------------------------------- inputs
     def observe(self, ranges: torch.Tensor, layout: ScanLayout, poses: torch.Tensor, velocities: torch.Tensor,
-                horizon: int, with_map: bool | None = None) -> Observation:
+                horizon: int, with_map: bool | None = None, with_free: bool = False) -> Observation:
         """k() + c() + g(): ranges [B, T, N], poses [B, T, 3], velocities [B, T, 2] -> model inputs.
         ``with_map``: compute the local map m even for a model without one (the trivial predictors
-        ``local-map`` / ``last-or-map`` of eval and replay); default: when the model uses it."""
+        ``local-map`` / ``last-or-map`` of eval and replay); default: when the model uses it.
+        ``with_free``: also the cells the window's log-odds map calls free (``Observation.seen_free``)."""
         if ranges.dim() != 3 or poses.shape[:2] != ranges.shape[:2] or velocities.shape[:2] != ranges.shape[:2]:
             raise ValueError(f"expected ranges [B,T,N], poses [B,T,3], velocities [B,T,2]; got "
                              f"{tuple(ranges.shape)}, {tuple(poses.shape)}, {tuple(velocities.shape)}")
         ranges, poses, velocities = (t.to(self.device, torch.float32) for t in (ranges, poses, velocities))
         comp = compensate(ranges, layout, poses, velocities, horizon=horizon, dt=self.dt, compensate=self.compensate)
         grids = points_to_grid(comp.x, comp.y, comp.valid, self.grid)
-        m = local_map(comp, layout, self.grid, self.mapper) if (self.use_map if with_map is None else with_map) else None
-        return Observation(grids=grids, local_map=m, reference=comp.reference)
+        need_map = self.use_map if with_map is None else with_map
+        l = map_logodds(comp, layout, self.grid, self.mapper) if need_map or with_free else None
+        m = binary_map(l, self.mapper, dtype=comp.x.dtype) if need_map else None     # = mapping.local_map
+        return Observation(grids=grids, local_map=m, reference=comp.reference,
+                           seen_free=(l < 0) if with_free else None)
 
     def targets(self, ranges: torch.Tensor, layout: ScanLayout, poses: torch.Tensor,
                 reference: torch.Tensor) -> torch.Tensor:

@@ -19,7 +19,10 @@ Optional, ours (``object_weight`` W > 0, off by default): the BCE of the target'
 (occupied cells with at most 3 occupied cells, themselves included, within 3 cells (Chebyshev), so each belongs to
 an object of at most 3 cells, ``core.metrics.small_object_cells``: a walking person's leg) counts 1 + W times. The calibrated mean map spreads
 such an object below OSPA's 0.3, and OSPA charges the cut-off for each one lost (docs/results.md, sessions 8
-and 35). ``object_near="off-map"`` (SOGMP++ only) keeps only those that the local static map m does not explain.
+and 35). ``object_near="off-map"`` (SOGMP++ only) keeps only those that the local static map m does not explain;
+``"off-map-free"`` only those of them on cells that the inputs' log-odds map calls free (l < 0: seen free more
+often than hit, ``Observation.seen_free``): a person on floor the scans saw empty, not structure coming into view
+(on the real mine the off-map set has as many cells per map as on the lobby, this one 5-7x fewer; session 38).
 
 Optional, ours (``rollout_steps`` K > 1, off by default; the paper trains one step): every training window
 becomes the K-step rollout that ``sogmp eval``, replay and the node run at horizon K. The observed frames,
@@ -64,6 +67,10 @@ from ..data.dataset import DatasetError, WindowIndex, load_dataset
 OBSERVED = 10
 
 
+GAP_NEAR = ("all", "off-map")                    # --gap-near: which gap cells the gap term weighs
+OBJECT_NEAR = ("all", "off-map", "off-map-free")  # --object-near: which small objects the object term weighs
+
+
 @dataclass
 class TrainConfig:
     model_type: str = "sogmp"
@@ -96,7 +103,7 @@ class TrainConfig:
     gap_weight: float = 0.0                      # gap cells' BCE counts 1 + gap_weight times (module docstring)
     gap_near: str = "all"                        # which gap cells: "all", or "off-map" (next to cells m lacks)
     object_weight: float = 0.0                   # small isolated objects' BCE counts 1 + object_weight times
-    object_near: str = "all"                     # which of them: "all", or "off-map" (cells m does not explain)
+    object_near: str = "all"                     # which of them: OBJECT_NEAR (module docstring)
     time_limit: float = 0.0                      # s of fit(); > 0: stop at the first step boundary past it
     rollout_steps: int = 1                       # SOGMP: > 1 trains K-step rollouts (module docstring)
 
@@ -178,26 +185,29 @@ class Windows:
             yield self.layouts[k], {n: torch.from_numpy(v) for n, v in b.items()}
 
 
-def make_batch(pred: Predictor, windows: Windows, indices: np.ndarray, steps: int = 1):
+def make_batch(pred: Predictor, windows: Windows, indices: np.ndarray, steps: int = 1, with_free: bool = False):
     """Model inputs and targets of the windows ``indices`` through the shared pipeline.
 
     steps 1: the t+1 target [B, X, Y], inputs compensated into the frame of t+1. steps K > 1: the targets
     t+1 .. t+K [B, K, X, Y], inputs and targets in the frame of t+K, as a K-step rollout of eval / the node
-    sees them."""
-    grids, maps, targets = [], [], []
+    sees them. ``with_free``: a fourth item, the cells the inputs' log-odds map calls free [B, X, Y] bool
+    (``Observation.seen_free``, for ``--object-near off-map-free``)."""
+    grids, maps, targets, free = [], [], [], []
     for layout, b in windows.groups(indices):
         if b["scans"].shape[1] < OBSERVED + steps:
             raise ValueError(f"{steps} rollout steps need windows of {OBSERVED + steps} frames, "
                              f"these have {b['scans'].shape[1]}")
         obs = pred.observe(b["scans"][:, :OBSERVED], layout, b["poses"][:, :OBSERVED],
-                           b["velocities"][:, :OBSERVED], horizon=steps)
+                           b["velocities"][:, :OBSERVED], horizon=steps, with_free=with_free)
         tgt = pred.targets(b["scans"][:, OBSERVED:OBSERVED + steps], layout, b["poses"][:, OBSERVED:OBSERVED + steps],
                            obs.reference)
         grids.append(obs.grids)
         maps.append(obs.local_map)
         targets.append(tgt[:, 0] if steps == 1 else tgt)
+        free.append(obs.seen_free)
     m = None if maps[0] is None else torch.cat(maps)
-    return torch.cat(grids), m, torch.cat(targets)
+    out = (torch.cat(grids), m, torch.cat(targets))
+    return (*out, torch.cat(free)) if with_free else out
 
 
 def _dist_info():
@@ -215,11 +225,15 @@ def gap_bce(logits: torch.Tensor, target: torch.Tensor, local_map: torch.Tensor 
     return (F.softplus(logits.float()) * gap_cells(target, near=near)).sum((-2, -1)).mean()
 
 
-def object_bce(logits: torch.Tensor, target: torch.Tensor, local_map: torch.Tensor | None = None) -> torch.Tensor:
+def object_bce(logits: torch.Tensor, target: torch.Tensor, local_map: torch.Tensor | None = None,
+               seen_free: torch.Tensor | None = None) -> torch.Tensor:
     """The object term's BCE(p, 1) summed over the cells of the target's small isolated objects, mean over the
     batch (module docstring). logits, target [B, X, Y]; local_map [B, X, Y] or None: with it, only the cells
-    that m does not explain count (``--object-near off-map``)."""
+    that m does not explain count (``--object-near off-map``); seen_free [B, X, Y] bool or None (needs
+    local_map): of those, only the cells the inputs saw free (``--object-near off-map-free``)."""
     near = None if local_map is None else off_map_cells(target, local_map)
+    if seen_free is not None:
+        near = near & seen_free
     return (F.softplus(-logits.float()) * small_object_cells(target, near=near)).sum((-2, -1)).mean()
 
 
@@ -244,12 +258,12 @@ class Trainer:
         for name in ("ssim_weight", "gap_weight", "object_weight"):
             if not (math.isfinite(getattr(cfg, name)) and getattr(cfg, name) >= 0):
                 raise ValueError(f"--{name.replace('_', '-')} must be a finite number >= 0, got {getattr(cfg, name)}")
-        for name in ("gap_near", "object_near"):
+        for name, allowed in (("gap_near", GAP_NEAR), ("object_near", OBJECT_NEAR)):
             flag = "--" + name.replace("_", "-")
-            if getattr(cfg, name) not in ("all", "off-map"):
-                raise ValueError(f"{flag} must be 'all' or 'off-map', got {getattr(cfg, name)!r}")
-            if getattr(cfg, name) == "off-map" and cfg.model_type != "sogmp++":
-                raise ValueError(f"{flag} off-map reads the local static map m, which only sogmp++ has "
+            if getattr(cfg, name) not in allowed:
+                raise ValueError(f"{flag} must be one of {', '.join(map(repr, allowed))}, got {getattr(cfg, name)!r}")
+            if getattr(cfg, name) != "all" and cfg.model_type != "sogmp++":
+                raise ValueError(f"{flag} {getattr(cfg, name)} reads the local static map m, which only sogmp++ has "
                                  f"(model {cfg.model_type!r})")
         torch.manual_seed(cfg.seed)                                  # same initial weights on every rank
         self.baseline = cfg.model_type in BASELINE_TYPES
@@ -432,7 +446,8 @@ class Trainer:
         for group in self.opt.param_groups:                 # overrides the lr a checkpoint restored
             group["lr"] = lr
         K = cfg.rollout_steps
-        grids, m, target = make_batch(self.pred, self.train, mine, steps=K)
+        free = cfg.object_weight > 0 and cfg.object_near == "off-map-free"
+        grids, m, target, *seen_free = make_batch(self.pred, self.train, mine, steps=K, with_free=free)
         self.net.train()
         if self.baseline:                                   # one step, teacher-forced (module docstring)
             with autocast_context(self.device, cfg.precision):
@@ -464,8 +479,9 @@ class Trainer:
                                          ("object_bce", cfg.object_weight, cfg.object_near, object_bce)):
             if weight:                                      # the cell-weighted BCE terms (module docstring)
                 with torch.autocast(device_type=self.device.type, enabled=False):
-                    m_near = m if near == "off-map" else None
-                    v = torch.stack([term(lg, tg, m_near) for lg, tg in zip(step_logits, step_targets)]).mean()
+                    m_near = m if near != "all" else None
+                    f = (seen_free[0],) if near == "off-map-free" else ()
+                    v = torch.stack([term(lg, tg, m_near, *f) for lg, tg in zip(step_logits, step_targets)]).mean()
                 loss = loss + weight * v
                 extra[name] = float(v.detach())
         self.opt.zero_grad(set_to_none=True)
