@@ -245,10 +245,10 @@ class Predictor:
         comp = compensate(ranges, layout, poses, velocities, horizon=horizon, dt=self.dt, compensate=self.compensate)
         grids = points_to_grid(comp.x, comp.y, comp.valid, self.grid)
         need_map = self.use_map if with_map is None else with_map
-        l = map_logodds(comp, layout, self.grid, self.mapper) if need_map or with_free else None
-        m = binary_map(l, self.mapper, dtype=comp.x.dtype) if need_map else None     # = mapping.local_map
+        logodds = map_logodds(comp, layout, self.grid, self.mapper) if need_map or with_free else None
+        m = binary_map(logodds, self.mapper, dtype=comp.x.dtype) if need_map else None     # = mapping.local_map
         return Observation(grids=grids, local_map=m, reference=comp.reference,
-                           seen_free=(l < 0) if with_free else None)
+                           seen_free=(logodds < 0) if with_free else None)
 
     def targets(self, ranges: torch.Tensor, layout: ScanLayout, poses: torch.Tensor,
                 reference: torch.Tensor) -> torch.Tensor:

@@ -22,7 +22,7 @@ such an object below OSPA's 0.3, and OSPA charges the cut-off for each one lost 
 and 35). ``object_near="off-map"`` (SOGMP++ only) keeps only those that the local static map m does not explain;
 ``"off-map-free"`` only those of them on cells that the inputs' log-odds map calls free (l < 0: seen free more
 often than hit, ``Observation.seen_free``): a person on floor the scans saw empty, not structure coming into view
-(on the real mine the off-map set has as many cells per map as on the lobby, this one 5-7x fewer; session 38).
+(on the real mine the off-map set has about as many cells per map as on the lobby, this one 5-8x fewer; session 38).
 
 Optional, ours (``rollout_steps`` K > 1, off by default; the paper trains one step): every training window
 becomes the K-step rollout that ``sogmp eval``, replay and the node run at horizon K. The observed frames,
