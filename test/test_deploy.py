@@ -241,6 +241,12 @@ def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_
         a = build_parser("train").parse_args(shlex.split((tmp_path / "w3" / log_name).read_text()))
         assert (a.object_weight, a.object_near, a.gap_weight, a.gap_near) == (4, "off-map", 4, "off-map")
     assert build_parser("train").parse_args(shlex.split((tmp_path / "w3" / "ft.log").read_text())).object_weight == 0
+    # OBJ_NEAR (session 38): the narrower object set reaches the same two trainings
+    subprocess.run(["bash", "deploy/gpu/train_sogmp_pp.sh"], cwd=REPO, capture_output=True, text=True, check=True,
+                   env=env | {"WORK": str(tmp_path / "w4"), "OUT": str(out), "OBJ": "4", "OBJ_NEAR": "off-map-free"})
+    for log_name in ("probe.log", "generic.log"):
+        a = build_parser("train").parse_args(shlex.split((tmp_path / "w4" / log_name).read_text()))
+        assert (a.object_weight, a.object_near) == (4, "off-map-free")
 
 
 def test_the_gpu_stages_data_phase_is_bounded_and_trains_on_what_was_made(tmp_path):

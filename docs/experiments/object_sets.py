@@ -20,8 +20,6 @@ import torch
 import torch.nn.functional as F
 
 from sogmp_ros.core import metrics as M
-from sogmp_ros.core.mapping import map_logodds
-from sogmp_ros.core.motion import compensate
 from sogmp_ros.core.models import load_model
 from sogmp_ros.core.pipeline import Predictor, seeded_generator
 from sogmp_ros.core.scan import ScanLayout
@@ -43,12 +41,11 @@ def dilate(x, s=1):
 
 for s in range(0, N, 8):
     b = {k: torch.from_numpy(v) for k, v in win.batch(idx[s:s + 8]).items()}
-    obs = pred.observe(b["scans"][:, :10], L, b["poses"][:, :10], b["velocities"][:, :10], horizon=max(HS))
+    obs = pred.observe(b["scans"][:, :10], L, b["poses"][:, :10], b["velocities"][:, :10], horizon=max(HS),
+                       with_free=True)                                               # seen_free: l < 0
     T = pred.targets(b["scans"][:, 10:10 + max(HS)], L, b["poses"][:, 10:10 + max(HS)], obs.reference).float()
     P = pred.rollout_stats(obs, max(HS), 8, generator=seeded_generator(0, s), return_steps=True)[0]
-    comp = compensate(b["scans"][:, :10].float(), L, b["poses"][:, :10].float(), b["velocities"][:, :10].float(),
-                      horizon=max(HS), dt=pred.dt, compensate=pred.compensate)
-    free = map_logodds(comp, L, pred.grid, pred.mapper) < 0                        # seen free more than hit
+    free = obs.seen_free                                                             # seen free more than hit
     seen_any, seen_last = dilate((obs.grids >= 0.5).any(1)), dilate(obs.grids[:, -1] >= 0.5)
     for h in HS:
         t, lost = T[:, h - 1], P[:, h - 1] < 0.3
