@@ -326,6 +326,44 @@ def test_skip_last_warm_start_from_a_skip_model_predicts_the_same(tiny_dataset, 
                    progress=False).model.cfg.skip_last
 
 
+def test_skip_context_warm_start_predicts_the_same_and_the_branch_sees_15_cells(tiny_dataset, tmp_path):
+    from sogmp_ros.core.models import load_model
+    from test_pipeline import sharp_model
+    src = tmp_path / "skip.pt"
+    save_model(src, sharp_model("sogmp+++skip").eval(), {})
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "c.ckpt", model_type="sogmp++", init=str(src), skip_context=8),
+                 progress=False)
+    ctx = tr.model.skip.context
+    assert tr.model.cfg.skip and tr.model.cfg.skip_context == 8 and not tr.model.cfg.skip_last
+    # 33 -> 8 (3x3), 8 -> 8 (3x3, dilation 2), 8 -> 8 (3x3, dilation 4), 8 -> 1 (1x1), with biases
+    assert sum(p.numel() for p in ctx.parameters()) == (33 * 9 + 1) * 8 + 2 * (8 * 9 + 1) * 8 + 8 + 1 == 3561
+    grids, m, _ = make_batch(tr.pred, tr.train, np.array([0, 9]))
+    eps = torch.randn((2, 2, 16, 16), generator=torch.Generator().manual_seed(0))
+    base = load_model(src)[0]
+    tr.model.eval()
+    with torch.no_grad():
+        torch.testing.assert_close(tr.model(grids, m, eps=eps)[0], base(grids, m, eps=eps)[0])
+        # the branch's view: a change at one cell reaches the cells at most 7 away (1 + 2 + 4), no further
+        for layer in ctx:
+            if isinstance(layer, torch.nn.Conv2d):
+                layer.weight.fill_(0.1)
+                layer.bias.zero_()
+        x = torch.zeros(1, 33, 64, 64)
+        x2 = x.clone()
+        x2[0, :, 30, 30] = 1.0
+        d = (ctx(x2) - ctx(x))[0, 0].abs() > 0
+        rows, cols = torch.nonzero(d, as_tuple=True)
+        assert (int(rows.min()), int(rows.max()), int(cols.min()), int(cols.max())) == (23, 37, 23, 37)
+    # the exported model keeps the branch (a later --init without the flag too), and a wrong width is refused
+    path = tr.export(tmp_path / "ctx.pt")
+    assert load_model(path)[0].cfg.skip_context == 8
+    assert Trainer(cfg(tiny_dataset, tmp_path / "k.ckpt", model_type="sogmp++", init=str(path)),
+                   progress=False).model.cfg.skip_context == 8
+    with pytest.raises(ValueError, match="differs from the one trained here"):
+        Trainer(cfg(tiny_dataset, tmp_path / "w.ckpt", model_type="sogmp++", init=str(path), skip_context=16),
+                progress=False)
+
+
 def test_time_limit_stops_at_a_step_boundary_checkpoints_and_the_card_says_so(tiny_dataset, tmp_path):
     from sogmp_ros.core.models import load_model
     tr = Trainer(cfg(tiny_dataset, tmp_path / "t.ckpt", max_steps=10, time_limit=1e-6, val_every=5), progress=False)

@@ -99,6 +99,7 @@ class TrainConfig:
     init: str | None = None                      # warm start: weights of a shipped model (fresh optimizer)
     skip: bool = False                           # add the full-resolution skip head (ModelConfig.skip)
     skip_last: bool = False                      # ... reading the newest frame too (ModelConfig.skip_last)
+    skip_context: int = 0                        # ... with a dilated context branch of R channels (ModelConfig)
     ssim_weight: float = 0.0                     # + ssim_weight * (1 - SSIM) per window (module docstring)
     gap_weight: float = 0.0                      # gap cells' BCE counts 1 + gap_weight times (module docstring)
     gap_near: str = "all"                        # which gap cells: "all", or "off-map" (next to cells m lacks)
@@ -268,8 +269,9 @@ class Trainer:
         torch.manual_seed(cfg.seed)                                  # same initial weights on every rank
         self.baseline = cfg.model_type in BASELINE_TYPES
         if self.baseline:
-            if cfg.skip or cfg.skip_last:
-                raise ValueError(f"--skip / --skip-last are SOGMP heads; model {cfg.model_type!r} has none")
+            if cfg.skip or cfg.skip_last or cfg.skip_context:
+                raise ValueError(f"--skip / --skip-last / --skip-context are SOGMP heads; model {cfg.model_type!r} "
+                                 "has none")
             if cfg.rollout_steps != 1:
                 raise ValueError(f"--rollout-steps trains SOGMP rollouts; model {cfg.model_type!r} trains one step")
             self.model = build_model({"model_type": cfg.model_type}).to(self.device)
@@ -277,9 +279,10 @@ class Trainer:
             # a warm start from a model with the skip head keeps it (--skip adds one to a model without)
             src = self._init_config(cfg.init) if cfg.init else None
             skip_last = cfg.skip_last or bool(src is not None and src.skip_last)
-            skip = cfg.skip or skip_last or bool(src is not None and src.skip)
+            context = cfg.skip_context or (src.skip_context if src is not None else 0)
+            skip = cfg.skip or skip_last or bool(context) or bool(src is not None and src.skip)
             self.model = SOGMP(ModelConfig(model_type=cfg.model_type, beta=cfg.beta, skip=skip,
-                                           skip_last=skip_last)).to(self.device)
+                                           skip_last=skip_last, skip_context=context)).to(self.device)
         if self.device.type == "cpu":   # oneDNN convolutions are ~1.4x faster in NHWC (measured, bf16)
             self.model = self.model.to(memory_format=torch.channels_last)
         self.pred = Predictor(self.model, device=self.device, precision="fp32")  # data path in fp32
@@ -387,18 +390,22 @@ class Trainer:
             self.model.load_state_dict(src.state_dict(), strict=True)
             return card
         adds_skip = mine.skip and not src.cfg.skip and replace(
-            src.cfg, skip=True, skip_channels=mine.skip_channels, skip_last=mine.skip_last) == mine
+            src.cfg, skip=True, skip_channels=mine.skip_channels, skip_last=mine.skip_last,
+            skip_context=mine.skip_context) == mine
         adds_last = (mine.skip_last and src.cfg.skip and not src.cfg.skip_last
-                     and replace(src.cfg, skip_last=True) == mine)
-        if src.cfg != mine and not adds_skip and not adds_last:
+                     and replace(src.cfg, skip_last=True, skip_context=mine.skip_context) == mine)
+        adds_context = (mine.skip_context and src.cfg.skip and not src.cfg.skip_context
+                        and replace(src.cfg, skip_context=mine.skip_context, skip_last=mine.skip_last) == mine)
+        if src.cfg != mine and not adds_skip and not adds_last and not adds_context:
             raise ValueError(f"{path}: model config {src.cfg} differs from the one trained here {mine}")
         state = src.state_dict()
         if adds_last:   # the head's first conv gets a zero-weight input channel for x: same predictions
             w = state["skip.net.0.weight"]
             state["skip.net.0.weight"] = torch.cat([w, torch.zeros_like(w[:, :1])], 1)
-        # a model without a skip head can seed one with it: the head starts at zero (same predictions)
-        missing, unexpected = self.model.load_state_dict(state, strict=not adds_skip)
-        if unexpected or any(not k.startswith("skip.") for k in missing):
+        # a model without a skip head (or its context branch) can seed one: it starts at zero (same predictions)
+        new_prefix = "skip." if adds_skip else "skip.context."
+        missing, unexpected = self.model.load_state_dict(state, strict=not (adds_skip or adds_context))
+        if unexpected or any(not k.startswith(new_prefix) for k in missing):
             raise ValueError(f"{path}: weights do not fit this model (missing {missing[:3]}, unexpected {unexpected[:3]})")
         return card
 

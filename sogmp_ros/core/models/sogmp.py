@@ -43,6 +43,10 @@ what that network did until training moves it. The samples still differ only thr
 ``skip_last`` the head also reads the newest frame x the ConvLSTM has consumed (the last observed
 grid, or in a rollout the fed-back prediction): cat[h, m, x], C_in + 1 channels, so it can keep the last
 scan's thin structure instead of recovering it from h (a warm start gives the new channel zero weights).
+With ``skip_context`` = R > 0 the head gains a second branch over the same input, conv3x3(C_in -> R) + ReLU +
+conv3x3 dilation 2 (R -> R) + ReLU + conv3x3 dilation 4 (R -> R) + ReLU + conv1x1(R -> 1), whose logits are added too:
+a 15 x 15 cell view instead of 5 x 5, to keep two close objects apart (docs/results.md, session 41). Its last layer
+starts at zero, so a warm start from a head without it predicts what that head did.
 - The decoder can return logits so training uses BCE-with-logits (numerically safe, fp32 under
   autocast); the sigmoid is applied outside the Sequential.
 
@@ -87,6 +91,7 @@ class ModelConfig:
     skip: bool = False             # full-resolution skip head (ours, see the module docstring)
     skip_channels: int = 16        # its hidden channels
     skip_last: bool = False        # the skip head also reads the newest input frame (ours, module docstring)
+    skip_context: int = 0          # > 0: the skip head's dilated context branch, this many channels (ours, docstring)
     use_map: bool = field(init=False)
     compensate: bool = field(init=False)
 
@@ -95,6 +100,8 @@ class ModelConfig:
             raise ValueError(f"unknown model_type {self.model_type!r}; expected one of {MODEL_TYPES}")
         if self.skip_last and not self.skip:
             raise ValueError("skip_last needs the skip head (skip=True)")
+        if self.skip_context < 0 or (self.skip_context and not self.skip):
+            raise ValueError(f"skip_context must be 0, or > 0 with the skip head (skip=True), got {self.skip_context}")
         if self.grid_size % 4 != 0:
             raise ValueError(f"grid_size must be divisible by 4 (two stride-2 stages), got {self.grid_size}")
         self.use_map = self.model_type == "sogmp++"
@@ -255,9 +262,13 @@ class Decoder(nn.Module):
 
 
 class SkipHead(nn.Module):
-    """cat[h, m] [B,C_in,64,64] -> per-cell logits [B,1,64,64] added to the decoder's (ours)."""
+    """cat[h, m] [B,C_in,64,64] -> per-cell logits [B,1,64,64] added to the decoder's (ours).
 
-    def __init__(self, in_channels: int, channels: int):
+    ``context`` > 0 adds a second branch with dilated convolutions (dilation 1, 2, 4: a 15 x 15 cell view, against
+    the first branch's 5 x 5), so the head can tell two close objects and the free cells between them from one
+    blob. Its last layer starts at zero, so adding it to a trained head changes no prediction."""
+
+    def __init__(self, in_channels: int, channels: int, context: int = 0):
         super().__init__()
         self.net = nn.Sequential(
             nn.Conv2d(in_channels, channels, 3, padding=1),              # -> [B,16,64,64]
@@ -266,8 +277,23 @@ class SkipHead(nn.Module):
         )
         nn.init.zeros_(self.net[-1].weight)                              # starts as "no skip"
         nn.init.zeros_(self.net[-1].bias)
+        self.context = None
+        if context:
+            self.context = nn.Sequential(
+                nn.Conv2d(in_channels, context, 3, padding=1),           # -> [B,R,64,64], 3 x 3 view
+                nn.ReLU(),
+                nn.Conv2d(context, context, 3, padding=2, dilation=2),   # -> [B,R,64,64], 7 x 7
+                nn.ReLU(),
+                nn.Conv2d(context, context, 3, padding=4, dilation=4),   # -> [B,R,64,64], 15 x 15
+                nn.ReLU(),
+                nn.Conv2d(context, 1, 1),                                # -> [B,1,64,64]
+            )
+            nn.init.zeros_(self.context[-1].weight)                      # starts as "no context branch"
+            nn.init.zeros_(self.context[-1].bias)
 
     def forward(self, x):
+        if self.context is not None:
+            return self.net(x) + self.context(x)
         return self.net(x)
 
 
@@ -280,8 +306,8 @@ class SOGMP(nn.Module):
         self.cell = ConvLSTMCell(1, cfg.hidden, cfg.kernel_size)
         self.encoder = Encoder(cfg.hidden + (1 if cfg.use_map else 0), cfg)
         self.decoder = Decoder(cfg)
-        self.skip = (SkipHead(cfg.hidden + (1 if cfg.use_map else 0) + (1 if cfg.skip_last else 0), cfg.skip_channels)
-                     if cfg.skip else None)
+        self.skip = (SkipHead(cfg.hidden + (1 if cfg.use_map else 0) + (1 if cfg.skip_last else 0), cfg.skip_channels,
+                              cfg.skip_context) if cfg.skip else None)
 
     # ---- recurrent part -------------------------------------------------------------------
     def init_state(self, batch: int, device=None, dtype=None):
