@@ -212,8 +212,10 @@ def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_
     c2 = build_parser("train").parse_args(shlex.split((tmp_path / "c2" / "train.log").read_text()))
     assert c2.init == "ck/s31.pt" and cpu.skip_context == 0
     subprocess.run(["bash", "deploy/cpu/train_sogmp_pp_stage.sh"], cwd=REPO, env=cpu_env | {
-        "CTX": "24", "OUT": str(tmp_path / "c3")}, capture_output=True, text=True, check=True)   # CTX (session 41)
-    assert build_parser("train").parse_args(shlex.split((tmp_path / "c3" / "train.log").read_text())).skip_context == 24
+        "CTX": "24", "TRAIN_ONLY": "skip.context.", "OUT": str(tmp_path / "c3")}, capture_output=True, text=True,
+        check=True)                                             # CTX and TRAIN_ONLY (session 41)
+    c3 = build_parser("train").parse_args(shlex.split((tmp_path / "c3" / "train.log").read_text()))
+    assert (c3.skip_context, c3.train_only, cpu.train_only) == (24, ["skip.context."], None)
     assert "steps from ck/s31.pt" in (tmp_path / "c2" / "stage.log").read_text()
     assert {Path(x).parent for x in gen.data} == {work}
     for a in (probe, gen):

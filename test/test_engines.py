@@ -32,7 +32,7 @@ def sharp_model(model_type, seed=0):
 
 @pytest.fixture(scope="module")
 def models():
-    return {t: sharp_model(t) for t in ("sogmp", "sogmp++", "sogmp+++skip", "sogmp+++skip+last")}
+    return {t: sharp_model(t) for t in ("sogmp", "sogmp++", "sogmp+++skip", "sogmp+++skip+last", "sogmp+++skip+ctx")}
 
 
 def engine_for(models, model_type, name, precision):
@@ -99,7 +99,7 @@ def reference(models):
     return out
 
 
-@pytest.mark.parametrize("model_type", ["sogmp", "sogmp++", "sogmp+++skip", "sogmp+++skip+last"])
+@pytest.mark.parametrize("model_type", ["sogmp", "sogmp++", "sogmp+++skip", "sogmp+++skip+last", "sogmp+++skip+ctx"])
 @pytest.mark.parametrize("name,precision", CASES)
 @pytest.mark.parametrize("fused", [True, False], ids=["fused", "per-step"])
 def test_rollout_matches_torch(models, reference, model_type, name, precision, fused):

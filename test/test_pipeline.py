@@ -13,24 +13,30 @@ from sogmp_ros.core.scan import HOKUYO_UTM30LX as L
 def sharp_model(model_type, seed=0):
     """A random model with weights scaled up so that its outputs depend strongly on inputs and noise.
     ``model_type`` may end in "+skip": that model with the skip head, its zero last layer made random, or in
-    "+skip+last": the skip head that also reads the newest frame (ModelConfig.skip_last)."""
+    "+skip+last": the skip head that also reads the newest frame (ModelConfig.skip_last), or in "+skip+ctx": the
+    skip head with an 8-channel context branch (ModelConfig.skip_context), its zero last layer made random too."""
     torch.manual_seed(seed)
+    ctx = model_type.endswith("+skip+ctx")
     last = model_type.endswith("+skip+last")
-    base = model_type.removesuffix("+last")
+    base = model_type.removesuffix("+last").removesuffix("+ctx")
     skip = base.endswith("+skip")
-    model = SOGMP(ModelConfig(model_type=base.removesuffix("+skip"), skip=skip, skip_last=last))
+    model = SOGMP(ModelConfig(model_type=base.removesuffix("+skip"), skip=skip, skip_last=last,
+                              skip_context=8 if ctx else 0))
     with torch.no_grad():
         for p in model.parameters():
             p.mul_(2.0)
         if skip:
             for p in model.skip.net[-1].parameters():
                 p.normal_(0.0, 0.2)
+        if ctx:
+            for p in model.skip.context[-1].parameters():
+                p.normal_(0.0, 0.2)
     return model
 
 
 @pytest.mark.parametrize("model_type,horizon", [("sogmp", 1), ("sogmp", 6), ("sogmp", 12), ("sogmp++", 6),
                                                 ("sogmp_nemc", 4), ("sogmp+++skip", 6), ("sogmp+++skip+last", 6),
-                                                ("sogmp+skip+last", 12)])
+                                                ("sogmp+skip+last", 12), ("sogmp+++skip+ctx", 6)])
 def test_fast_rollout_equals_naive_loop(model_type, horizon):
     r, p, v = synthetic_window(2, seed=horizon)
     pred = Predictor(sharp_model(model_type))

@@ -364,6 +364,30 @@ def test_skip_context_warm_start_predicts_the_same_and_the_branch_sees_15_cells(
                 progress=False)
 
 
+def test_train_only_moves_the_named_parameters_and_nothing_else(tiny_dataset, tmp_path):
+    from sogmp_ros.core.models import load_model
+    from test_pipeline import sharp_model
+    src = tmp_path / "skip.pt"
+    save_model(src, sharp_model("sogmp+++skip").eval(), {})
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "o.ckpt", model_type="sogmp++", init=str(src), skip_context=8,
+                     train_only=("skip.context.",)), progress=False)
+    before = {n: q.detach().clone() for n, q in tr.model.named_parameters()}
+    buffers = {n: b.detach().clone() for n, b in tr.model.named_buffers() if b.is_floating_point()}
+    for _ in range(3):
+        tr.train_step(np.array([0, 9]))
+    moved = {n for n, q in tr.model.named_parameters() if not torch.equal(q, before[n])}
+    assert moved and all(n.startswith("skip.context.") for n in moved)
+    assert "skip.context.6.weight" in moved                    # the zero last layer learns first
+    assert len(tr.opt.param_groups[0]["params"]) == 8          # 4 convs' weights and biases
+    # BatchNorm statistics of the frozen network still follow the data, as in any training step
+    assert any(not torch.equal(b, buffers[n]) for n, b in tr.model.named_buffers() if n in buffers)
+    _, card = load_model(tr.export(tmp_path / "o.pt"))
+    assert card["training"]["train_only"] == ["skip.context."]
+    with pytest.raises(ValueError, match="--train-only 'decoder.nope': no parameter"):
+        Trainer(cfg(tiny_dataset, tmp_path / "b.ckpt", model_type="sogmp++", init=str(src),
+                    train_only=("decoder.nope",)), progress=False)
+
+
 def test_time_limit_stops_at_a_step_boundary_checkpoints_and_the_card_says_so(tiny_dataset, tmp_path):
     from sogmp_ros.core.models import load_model
     tr = Trainer(cfg(tiny_dataset, tmp_path / "t.ckpt", max_steps=10, time_limit=1e-6, val_every=5), progress=False)

@@ -48,6 +48,23 @@ for s in range(0, len(idx), 8):
 T, LF = torch.cat(T), torch.cat(LF)          # [N, H, X, Y]
 print(f"# {data}, {model_path}: {len(idx)} windows ({split}), horizon {H}, {S} samples, fp32")
 
+# What z carries at step 1 (the first 8 windows): the encoder's sigma, and how far the decoder's map moves when z
+# moves by sigma * eps (the sampler's own spread) or by a unit-variance eps, on the cells where p(z = mu) > 0.1.
+b = {k: torch.from_numpy(v) for k, v in win.batch(idx[:8]).items()}
+obs = pred.observe(b["scans"][:, :10], L, b["poses"][:, :10], b["velocities"][:, :10], horizon=1, with_map=True)
+with torch.no_grad():
+    h, _ = model.convlstm(obs.grids)
+    mu, logvar = model.encode(h, obs.local_map)
+    sigma, g = torch.exp(0.5 * logvar), torch.Generator().manual_seed(0)
+    decode = lambda z: model.decode(z, h, obs.local_map, obs.grids[:, -1])   # noqa: E731
+    p0 = decode(mu)
+    near = p0 > 0.1
+    moved = {name: float((decode(mu + scale * torch.randn(mu.shape, generator=g)) - p0).abs()[near].mean())
+             for name, scale in (("sigma * eps", sigma), ("eps (sd 1)", 1.0))}
+print(f"latent at step 1: |mu| mean {float(mu.abs().mean()):.3f}, sigma mean {float(sigma.mean()):.3f} "
+      f"(median {float(sigma.median()):.3f}); mean |p - p(z = mu)| on cells with p(z = mu) > 0.1: "
+      + ", ".join(f"z = mu + {k}: {v:.4f}" for k, v in moved.items()))
+
 
 def show(name, p, std=None):
     w, ss = M.wmse(p, T).mean(0), M.ssim(p, T).mean(0)

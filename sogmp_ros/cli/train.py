@@ -32,6 +32,9 @@ def add_arguments(p):
     p.add_argument("--skip-context", type=int, default=0, metavar="R",
                    help="give the skip head a dilated context branch of R channels, a 15 x 15 cell view (ours; "
                         "implies --skip; --init may be a model without it: the branch starts at zero)")
+    p.add_argument("--train-only", nargs="+", action="extend", default=None, metavar="PREFIX",
+                   help="train only the parameters whose names start with PREFIX (repeatable), e.g. skip.context. "
+                        "for a new context branch on a trained network; the rest stays frozen")
     p.add_argument("--ssim-weight", type=float, default=0.0,
                    help="add W x (1 - SSIM) per window to the loss (ours; sharper maps; default 0: the paper's loss)")
     p.add_argument("--gap-weight", type=float, default=0.0, metavar="W",
@@ -107,6 +110,7 @@ def run(args) -> int:
                       val_every=args.val_every, val_windows=args.val_windows, ckpt_every=args.ckpt_every,
                       train_split=args.train_split, stride=args.stride, log_dir=args.log_dir,
                       init=args.init, skip=args.skip, skip_last=args.skip_last, skip_context=args.skip_context,
+                      train_only=tuple(args.train_only or ()),
                       ssim_weight=args.ssim_weight, gap_weight=args.gap_weight, gap_near=args.gap_near,
                       object_weight=args.object_weight, object_near=args.object_near, time_limit=args.time_limit,
                       rollout_steps=args.rollout_steps)

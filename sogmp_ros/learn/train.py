@@ -100,6 +100,7 @@ class TrainConfig:
     skip: bool = False                           # add the full-resolution skip head (ModelConfig.skip)
     skip_last: bool = False                      # ... reading the newest frame too (ModelConfig.skip_last)
     skip_context: int = 0                        # ... with a dilated context branch of R channels (ModelConfig)
+    train_only: tuple[str, ...] = ()             # train just the parameters whose names start so; the rest frozen
     ssim_weight: float = 0.0                     # + ssim_weight * (1 - SSIM) per window (module docstring)
     gap_weight: float = 0.0                      # gap cells' BCE counts 1 + gap_weight times (module docstring)
     gap_near: str = "all"                        # which gap cells: "all", or "off-map" (next to cells m lacks)
@@ -293,7 +294,16 @@ class Trainer:
         if self.world > 1:
             from torch.nn.parallel import DistributedDataParallel as DDP
             self.net = DDP(self.model, device_ids=[self.device.index] if self.device.type == "cuda" else None)
-        self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        if cfg.train_only:   # e.g. ("skip.context.",): a new head learns on a trained network that stays as it is
+            names = [n for n, _ in self.model.named_parameters()]
+            for prefix in cfg.train_only:
+                if not any(n.startswith(prefix) for n in names):
+                    raise ValueError(f"--train-only {prefix!r}: no parameter of this model starts so "
+                                     f"(e.g. {', '.join(sorted({n.rsplit('.', 2)[0] for n in names})[:6])})")
+            for n, q in self.model.named_parameters():
+                q.requires_grad_(any(n.startswith(prefix) for prefix in cfg.train_only))
+        self.opt = torch.optim.Adam([q for q in self.model.parameters() if q.requires_grad], lr=cfg.lr,
+                                    weight_decay=cfg.weight_decay)
         self.train = Windows(cfg.data, None if cfg.train_split == "all" else "train", cfg.stride, cfg.weights)
         val_src = cfg.val or cfg.data[0]
         try:
@@ -630,6 +640,7 @@ class Trainer:
                          **({"object_weight": self.cfg.object_weight, "object_near": self.cfg.object_near}
                             if self.cfg.object_weight else {}),
                          **({"rollout_steps": self.cfg.rollout_steps} if self.cfg.rollout_steps > 1 else {}),
+                         **({"train_only": list(self.cfg.train_only)} if self.cfg.train_only else {}),
                          "precision": self.cfg.precision, "seed": self.cfg.seed,
                          **({"stopped_early": self.stopped_early} if self.stopped_early else {})},
             # a model trained on recorded bags learns their poses: when all of those were scan-matched, the node and
