@@ -303,21 +303,35 @@ def test_object_term_off_map_free_leaves_the_objects_on_floor_not_seen_free(tiny
                 progress=False)
 
 
-def test_skip_last_warm_start_from_a_skip_model_predicts_the_same(tiny_dataset, tmp_path):
-    from sogmp_ros.core.models import load_model
+def skip_source(tmp_path):
+    """A saved random SOGMP++ with the skip head (its last layer non-zero), to warm-start from."""
     from test_pipeline import sharp_model
     src = tmp_path / "skip.pt"
     save_model(src, sharp_model("sogmp+++skip").eval(), {})
-    tr = Trainer(cfg(tiny_dataset, tmp_path / "l.ckpt", model_type="sogmp++", init=str(src), skip_last=True),
-                 progress=False)
-    assert tr.model.cfg.skip and tr.model.cfg.skip_last
-    assert tr.model.skip.net[0].weight.shape[1] == 34 and not tr.model.skip.net[0].weight[:, 33].any()
+    return src
+
+
+def same_as_source(tr, src):
+    """Checks that the warm-started ``tr.model`` predicts on two windows what the model saved at ``src`` does ->
+    (grids, m, eps, that model), for the checks that follow."""
+    from sogmp_ros.core.models import load_model
     grids, m, _ = make_batch(tr.pred, tr.train, np.array([0, 9]))
     eps = torch.randn((2, 2, 16, 16), generator=torch.Generator().manual_seed(0))
     base = load_model(src)[0]
     tr.model.eval()
     with torch.no_grad():
         torch.testing.assert_close(tr.model(grids, m, eps=eps)[0], base(grids, m, eps=eps)[0])
+    return grids, m, eps, base
+
+
+def test_skip_last_warm_start_from_a_skip_model_predicts_the_same(tiny_dataset, tmp_path):
+    src = skip_source(tmp_path)
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "l.ckpt", model_type="sogmp++", init=str(src), skip_last=True),
+                 progress=False)
+    assert tr.model.cfg.skip and tr.model.cfg.skip_last
+    assert tr.model.skip.net[0].weight.shape[1] == 34 and not tr.model.skip.net[0].weight[:, 33].any()
+    grids, m, eps, base = same_as_source(tr, src)
+    with torch.no_grad():
         tr.model.skip.net[0].weight[:, 33] = 1.0                 # now the newest frame matters
         assert (tr.model(grids, m, eps=eps)[0] - base(grids, m, eps=eps)[0]).abs().max() > 1e-3
     # a later --init of the skip_last model keeps it without the flag
@@ -328,21 +342,15 @@ def test_skip_last_warm_start_from_a_skip_model_predicts_the_same(tiny_dataset, 
 
 def test_skip_context_warm_start_predicts_the_same_and_the_branch_sees_15_cells(tiny_dataset, tmp_path):
     from sogmp_ros.core.models import load_model
-    from test_pipeline import sharp_model
-    src = tmp_path / "skip.pt"
-    save_model(src, sharp_model("sogmp+++skip").eval(), {})
+    src = skip_source(tmp_path)
     tr = Trainer(cfg(tiny_dataset, tmp_path / "c.ckpt", model_type="sogmp++", init=str(src), skip_context=8),
                  progress=False)
     ctx = tr.model.skip.context
     assert tr.model.cfg.skip and tr.model.cfg.skip_context == 8 and not tr.model.cfg.skip_last
     # 33 -> 8 (3x3), 8 -> 8 (3x3, dilation 2), 8 -> 8 (3x3, dilation 4), 8 -> 1 (1x1), with biases
     assert sum(p.numel() for p in ctx.parameters()) == (33 * 9 + 1) * 8 + 2 * (8 * 9 + 1) * 8 + 8 + 1 == 3561
-    grids, m, _ = make_batch(tr.pred, tr.train, np.array([0, 9]))
-    eps = torch.randn((2, 2, 16, 16), generator=torch.Generator().manual_seed(0))
-    base = load_model(src)[0]
-    tr.model.eval()
+    grids, m, eps, base = same_as_source(tr, src)
     with torch.no_grad():
-        torch.testing.assert_close(tr.model(grids, m, eps=eps)[0], base(grids, m, eps=eps)[0])
         # the branch's view: a change at one cell reaches the cells at most 7 away (1 + 2 + 4), no further
         for layer in ctx:
             if isinstance(layer, torch.nn.Conv2d):
@@ -354,6 +362,7 @@ def test_skip_context_warm_start_predicts_the_same_and_the_branch_sees_15_cells(
         d = (ctx(x2) - ctx(x))[0, 0].abs() > 0
         rows, cols = torch.nonzero(d, as_tuple=True)
         assert (int(rows.min()), int(rows.max()), int(cols.min()), int(cols.max())) == (23, 37, 23, 37)
+        assert (tr.model(grids, m, eps=eps)[0] - base(grids, m, eps=eps)[0]).abs().max() > 1e-3   # and it is added
     # the exported model keeps the branch (a later --init without the flag too), and a wrong width is refused
     path = tr.export(tmp_path / "ctx.pt")
     assert load_model(path)[0].cfg.skip_context == 8
@@ -366,9 +375,7 @@ def test_skip_context_warm_start_predicts_the_same_and_the_branch_sees_15_cells(
 
 def test_train_only_moves_the_named_parameters_and_nothing_else(tiny_dataset, tmp_path):
     from sogmp_ros.core.models import load_model
-    from test_pipeline import sharp_model
-    src = tmp_path / "skip.pt"
-    save_model(src, sharp_model("sogmp+++skip").eval(), {})
+    src = skip_source(tmp_path)
     tr = Trainer(cfg(tiny_dataset, tmp_path / "o.ckpt", model_type="sogmp++", init=str(src), skip_context=8,
                      train_only=("skip.context.",)), progress=False)
     before = {n: q.detach().clone() for n, q in tr.model.named_parameters()}
