@@ -290,11 +290,8 @@ class Trainer:
         self.init_card = None
         if cfg.init:
             self.init_card = self.init_from(cfg.init)
-        self.net = self.model
-        if self.world > 1:
-            from torch.nn.parallel import DistributedDataParallel as DDP
-            self.net = DDP(self.model, device_ids=[self.device.index] if self.device.type == "cuda" else None)
-        if cfg.train_only:   # e.g. ("skip.context.",): a new head learns on a trained network that stays as it is
+        if cfg.train_only:   # e.g. ("skip.context.",): a new head learns on a trained network that stays as it is;
+            # set before DDP wraps the model, which registers the parameters that need a gradient
             names = [n for n, _ in self.model.named_parameters()]
             for prefix in cfg.train_only:
                 if not any(n.startswith(prefix) for n in names):
@@ -302,6 +299,10 @@ class Trainer:
                                      f"(e.g. {', '.join(sorted({n.rsplit('.', 2)[0] for n in names})[:6])})")
             for n, q in self.model.named_parameters():
                 q.requires_grad_(any(n.startswith(prefix) for prefix in cfg.train_only))
+        self.net = self.model
+        if self.world > 1:
+            from torch.nn.parallel import DistributedDataParallel as DDP
+            self.net = DDP(self.model, device_ids=[self.device.index] if self.device.type == "cuda" else None)
         self.opt = torch.optim.Adam([q for q in self.model.parameters() if q.requires_grad], lr=cfg.lr,
                                     weight_decay=cfg.weight_decay)
         self.train = Windows(cfg.data, None if cfg.train_split == "all" else "train", cfg.stride, cfg.weights)
