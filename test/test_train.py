@@ -386,8 +386,10 @@ def test_train_only_moves_the_named_parameters_and_nothing_else(tiny_dataset, tm
     assert moved and all(n.startswith("skip.context.") for n in moved)
     assert "skip.context.6.weight" in moved                    # the zero last layer learns first
     assert len(tr.opt.param_groups[0]["params"]) == 8          # 4 convs' weights and biases
-    # BatchNorm statistics of the frozen network still follow the data, as in any training step
-    assert any(not torch.equal(b, buffers[n]) for n, b in tr.model.named_buffers() if n in buffers)
+    # the frozen network's BatchNorm statistics stay as the warm start had them (its layers run in eval mode)
+    assert len(tr.frozen_norms) == 12 and buffers
+    assert all(torch.equal(b, buffers[n]) for n, b in tr.model.named_buffers() if n in buffers)
+    assert Trainer(cfg(tiny_dataset, tmp_path / "all.ckpt", model_type="sogmp++"), progress=False).frozen_norms == []
     _, card = load_model(tr.export(tmp_path / "o.pt"))
     assert card["training"]["train_only"] == ["skip.context."]
     with pytest.raises(ValueError, match="--train-only 'decoder.nope': no parameter"):

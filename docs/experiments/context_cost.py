@@ -8,6 +8,7 @@ Arguments: MODEL R REPEATS. The branch's weights are random (its cost does not d
 """
 import sys
 import time
+from dataclasses import replace
 
 import numpy as np
 import torch
@@ -18,9 +19,7 @@ from sogmp_ros.core.pipeline import Observation, Predictor
 
 path, R, repeats = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 base, _ = load_model(path)
-cfg = base.cfg.__class__(**{**{k: getattr(base.cfg, k) for k in ("model_type", "skip", "skip_last")},
-                            "skip_context": R})
-wide = SOGMP(cfg)
+wide = SOGMP(replace(base.cfg, skip_context=R))
 wide.load_state_dict(base.state_dict(), strict=False)
 torch.set_num_threads(2)
 g = torch.Generator().manual_seed(0)

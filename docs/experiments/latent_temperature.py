@@ -1,15 +1,17 @@
 """Does drawing the latent closer to its mean sharpen the mean map enough to keep small objects? (issue 11, session 41)
 
-SOGMP draws z = mu + eps * sigma with eps ~ N(0, I). A mean of S such samples blurs a person's legs that split
-differently across samples (docs/results.md, session 15), which drops them below OSPA's 0.3 threshold or merges
-them. With a temperature t, eps ~ N(0, t^2 I): t = 1 is the paper's sampler, t = 0 a single deterministic map
+SOGMP draws z = mu + eps * sigma with eps ~ N(0, I). Session 15 read the lobby's lost and merged small objects as a
+blur of the mean of such samples (legs that split differently across samples); if so, a latent drawn closer to its
+mean would sharpen the mean map (it does not: docs/results.md, session 41). With a temperature t, eps ~ N(0, t^2 I): t = 1 is the paper's sampler, t = 0 a single deterministic map
 (z = mu). This scores the same windows and the same noise (scaled) for several t, next to the last frame.
 
     python docs/experiments/latent_temperature.py /work/data/lobby models/sogmp_pp.pt 48 10 32 test
+    sogmp extract data/real/mines_exp1.bag --out /work/data/mines1
     python docs/experiments/latent_temperature.py /work/data/mines1 models/sogmp_pp.pt 48 6 8
 
 Arguments: DATA MODEL WINDOWS HORIZON SAMPLES [SPLIT (default: every window)] [TEMPERATURES, comma-separated].
-fp32, seeded as `sogmp eval` (chunks of 8 windows, noise seeded per chunk).
+fp32, noise drawn as `sogmp eval` draws it (chunks of 8 windows, seeded per chunk): at t = 1 the scores equal
+`sogmp eval --samples S --max-windows WINDOWS`'s.
 """
 import sys
 

@@ -299,6 +299,10 @@ class Trainer:
                                      f"(e.g. {', '.join(sorted({n.rsplit('.', 2)[0] for n in names})[:6])})")
             for n, q in self.model.named_parameters():
                 q.requires_grad_(any(n.startswith(prefix) for prefix in cfg.train_only))
+        # BatchNorm layers left with nothing to train stay in eval mode in every step, so that their running
+        # statistics, too, stay as the warm start had them: the frozen part predicts exactly what it did
+        norms = (mod for mod in self.model.modules() if isinstance(mod, torch.nn.modules.batchnorm._BatchNorm))
+        self.frozen_norms = [mod for mod in norms if not any(q.requires_grad for q in mod.parameters())]
         self.net = self.model
         if self.world > 1:
             from torch.nn.parallel import DistributedDataParallel as DDP
@@ -467,6 +471,8 @@ class Trainer:
         free = cfg.object_weight > 0 and cfg.object_near == "off-map-free"
         grids, m, target, *seen_free = make_batch(self.pred, self.train, mine, steps=K, with_free=free)
         self.net.train()
+        for mod in self.frozen_norms:                       # --train-only: the frozen part's BatchNorm as it was
+            mod.eval()
         if self.baseline:                                   # one step, teacher-forced (module docstring)
             with autocast_context(self.device, cfg.precision):
                 logits = self.net(grids, m, return_logits=True)
