@@ -216,6 +216,11 @@ def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_
         check=True)                                             # CTX and TRAIN_ONLY (session 41)
     c3 = build_parser("train").parse_args(shlex.split((tmp_path / "c3" / "train.log").read_text()))
     assert (c3.skip_context, c3.train_only, cpu.train_only) == (24, ["skip.context."], None)
+    subprocess.run(["bash", "deploy/cpu/train_sogmp_pp_stage.sh"], cwd=REPO, env=cpu_env | {
+        "SSIM": "1000", "OBJ": "4", "SPARE": "1", "OUT": str(tmp_path / "c4")}, capture_output=True, text=True,
+        check=True)                                             # SPARE (session 42)
+    c4 = build_parser("train").parse_args(shlex.split((tmp_path / "c4" / "train.log").read_text()))
+    assert (c4.ssim_spare_objects, c4.ssim_weight, cpu.ssim_spare_objects) == (True, 1000, False)
     assert "steps from ck/s31.pt" in (tmp_path / "c2" / "stage.log").read_text()
     assert {Path(x).parent for x in gen.data} == {work}
     for a in (probe, gen):
@@ -252,7 +257,13 @@ def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_
                    env=env | {"WORK": str(tmp_path / "w4"), "OUT": str(out), "OBJ": "4", "OBJ_NEAR": "off-map-free"})
     for log_name in ("probe.log", "generic.log"):
         a = build_parser("train").parse_args(shlex.split((tmp_path / "w4" / log_name).read_text()))
-        assert (a.object_weight, a.object_near) == (4, "off-map-free")
+        assert (a.object_weight, a.object_near, a.ssim_spare_objects) == (4, "off-map-free", False)
+    # SPARE (session 42): the spared SSIM term reaches the same two trainings, not the fine-tune
+    subprocess.run(["bash", "deploy/gpu/train_sogmp_pp.sh"], cwd=REPO, capture_output=True, text=True, check=True,
+                   env=env | {"WORK": str(tmp_path / "w5"), "OUT": str(out), "OBJ": "4", "SPARE": "1"})
+    for log_name in ("probe.log", "generic.log"):
+        assert build_parser("train").parse_args(shlex.split((tmp_path / "w5" / log_name).read_text())).ssim_spare_objects
+    assert not build_parser("train").parse_args(shlex.split((tmp_path / "w5" / "ft.log").read_text())).ssim_spare_objects
 
 
 def test_the_gpu_stages_data_phase_is_bounded_and_trains_on_what_was_made(tmp_path):

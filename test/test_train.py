@@ -303,6 +303,60 @@ def test_object_term_off_map_free_leaves_the_objects_on_floor_not_seen_free(tiny
                 progress=False)
 
 
+def test_spared_windows_and_the_spared_ssim_term_by_hand():
+    from sogmp_ros.core.metrics import ssim, ssim_map
+    from sogmp_ros.learn.train import dissimilarity, spared_windows
+    cells = torch.zeros(2, 64, 64, dtype=torch.bool)
+    cells[0, 32, 40] = True                                   # windows a in 22..32, b in 30..40 hold it
+    cells[1, 0, 0] = True                                     # only the window at (0, 0) holds a corner cell
+    sp = spared_windows(cells)
+    assert sp.shape == (2, 54, 54) and int(sp[0].sum()) == 121 and int(sp[1].sum()) == 1
+    assert bool(sp[0, 22:33, 30:41].all()) and not bool(sp[0, 21, 30]) and not bool(sp[0, 22, 41]) and bool(sp[1, 0, 0])
+    g = torch.Generator().manual_seed(0)
+    logits, target = torch.randn(2, 64, 64, generator=g), (torch.rand(2, 64, 64, generator=g) > 0.9).float()
+    s = ssim_map(torch.sigmoid(logits), target)
+    assert torch.allclose(s.mean((-2, -1)), ssim(torch.sigmoid(logits), target))
+    assert float(dissimilarity(logits, target)) == pytest.approx(float((1 - ssim(torch.sigmoid(logits), target)).mean()),
+                                                                 rel=1e-6)
+    want = 0.5 * (float((1 - s[0])[~sp[0]].mean()) + float((1 - s[1])[~sp[1]].mean()))
+    assert float(dissimilarity(logits, target, sp)) == pytest.approx(want, rel=1e-6)
+    # the object's own cell (32, 40) lies in the spared windows only: the spared term does not see it, the plain does
+    moved = logits.clone()
+    moved[0, 32, 40] += 5.0
+    assert float(dissimilarity(moved, target, sp)) == pytest.approx(float(dissimilarity(logits, target, sp)), rel=1e-7)
+    assert float(dissimilarity(moved, target)) != pytest.approx(float(dissimilarity(logits, target)), rel=1e-7)
+    every = torch.ones(1, 54, 54, dtype=torch.bool)           # a map with every position spared adds 0
+    assert float(dissimilarity(logits[:1], target[:1], every)) == 0.0
+
+
+def test_ssim_spare_objects_trains_and_is_recorded_and_refused_without_both_terms(tiny_dataset, tmp_path):
+    from sogmp_ros.core.models import load_model
+    from sogmp_ros.learn.train import dissimilarity, object_cells, spared_windows
+    idx = np.array([0, 7, 20, 33])
+    kw = dict(model_type="sogmp++", object_weight=20.0, object_near="off-map", ssim_weight=200.0)
+    torch.manual_seed(0)
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "s.ckpt", ssim_spare_objects=True, **kw), progress=False)
+    _, m, target = make_batch(tr.pred, tr.train, idx)
+    cells = object_cells(target, m)
+    assert int(cells.sum()) > 0                               # the lobby's batch has small off-map objects to spare
+    # the first step's SSIM term is the spared one: recompute it from the same weights and noise
+    state = torch.get_rng_state()
+    grids = make_batch(tr.pred, tr.train, idx)[0]
+    with torch.no_grad():
+        tr.net.train()
+        logits = tr.net(grids, m, return_logits=True)[0]
+    torch.set_rng_state(state)
+    parts = tr.train_step(idx)
+    want = float(dissimilarity(logits, target, spared_windows(cells)))
+    assert parts["dssim"] == pytest.approx(want, rel=1e-4)
+    assert parts["dssim"] != pytest.approx(float(dissimilarity(logits, target)), rel=1e-4)
+    _, card = load_model(tr.export(tmp_path / "s.pt"))
+    assert card["training"]["ssim_spare_objects"] is True
+    for bad in ({"ssim_weight": 0.0}, {"object_weight": 0.0}):
+        with pytest.raises(ValueError, match="--ssim-spare-objects .* needs --ssim-weight > 0 and --object-weight > 0"):
+            Trainer(cfg(tiny_dataset, tmp_path / "bad.ckpt", ssim_spare_objects=True, **(kw | bad)), progress=False)
+
+
 def skip_source(tmp_path):
     """A saved random SOGMP++ with the skip head (its last layer non-zero), to warm-start from."""
     from test_pipeline import sharp_model

@@ -51,6 +51,10 @@ def add_arguments(p):
                    help="which small objects --object-weight weighs: all, off-map (sogmp++: only those the "
                         "local static map m does not explain) or off-map-free (of those, only the ones on cells "
                         "the inputs saw free more often than hit: people, not structure coming into view)")
+    p.add_argument("--ssim-spare-objects", action="store_true",
+                   help="leave out of the --ssim-weight term every 11x11 window that holds a cell --object-weight "
+                        "weighs (its --object-near set), so that the two terms do not pull against each other on "
+                        "the same objects (ours; needs both terms)")
     p.add_argument("--rollout-steps", type=int, default=1, metavar="K",
                    help="SOGMP: train K-step rollouts, each step fed the model's own prediction, loss averaged over "
                         "the steps (ours; default 1: the paper's one-step teacher-forced training)")
@@ -112,7 +116,8 @@ def run(args) -> int:
                       init=args.init, skip=args.skip, skip_last=args.skip_last, skip_context=args.skip_context,
                       train_only=tuple(args.train_only or ()),
                       ssim_weight=args.ssim_weight, gap_weight=args.gap_weight, gap_near=args.gap_near,
-                      object_weight=args.object_weight, object_near=args.object_near, time_limit=args.time_limit,
+                      object_weight=args.object_weight, object_near=args.object_near,
+                      ssim_spare_objects=args.ssim_spare_objects, time_limit=args.time_limit,
                       rollout_steps=args.rollout_steps)
     try:
         trainer = Trainer(cfg, progress=not args.no_progress)

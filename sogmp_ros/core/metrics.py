@@ -45,7 +45,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-__all__ = ["class_stats", "median_frequency_weights", "wmse", "ssim", "gaussian_window",
+__all__ = ["class_stats", "median_frequency_weights", "wmse", "ssim", "ssim_map", "gaussian_window",
            "extract_targets", "small_object_cells", "ospa_sets", "ospa", "entropy", "mean_ci95"]
 
 
@@ -133,6 +133,13 @@ def gaussian_window(size: int = 11, sigma: float = 1.5, dtype=torch.float32, dev
 def ssim(pred, target, *, window: int = 11, sigma: float = 1.5, c1: float = 1e-4, c2: float = 9e-4,
          padding: str = "valid") -> torch.Tensor:
     """Mean SSIM (eq. 16) per map -> [...]; data range 1 (C1, C2 as in the paper)."""
+    return ssim_map(pred, target, window=window, sigma=sigma, c1=c1, c2=c2, padding=padding).mean((-2, -1))
+
+
+def ssim_map(pred, target, *, window: int = 11, sigma: float = 1.5, c1: float = 1e-4, c2: float = 9e-4,
+             padding: str = "valid") -> torch.Tensor:
+    """SSIM (eq. 16) of each window position [..., H', W'] (``valid``: H' = H - window + 1; ``same``: H); its mean
+    over the positions is ``ssim``. Position (a, b) of ``valid`` is the window over cells a .. a + window - 1."""
     pred, target = _check_pair(pred, target)
     lead, (h, w) = pred.shape[:-2], pred.shape[-2:]
     x = pred.reshape(-1, 1, h, w)
@@ -147,11 +154,12 @@ def ssim(pred, target, *, window: int = 11, sigma: float = 1.5, c1: float = 1e-4
         raise ValueError(f"maps {h}x{w} are smaller than the {window}x{window} SSIM window")
     stack = torch.cat([x, y, x * x, y * y, x * y], dim=1)               # [M,5,H,W]
     mom = F.conv2d(stack.reshape(-1, 1, *stack.shape[-2:]), k)         # [M*5,1,h',w']
+    hw = mom.shape[-2:]
     mom = mom.reshape(stack.shape[0], 5, -1)                            # [M,5,h'*w']
     mx, my, mxx, myy, mxy = mom.unbind(1)                               # [M, windows]
     vx, vy, cxy = mxx - mx * mx, myy - my * my, mxy - mx * my
     s = ((2 * mx * my + c1) * (2 * cxy + c2)) / ((mx * mx + my * my + c1) * (vx + vy + c2))
-    return s.mean(-1).reshape(lead)
+    return s.reshape(*lead, *hw)
 
 
 # ---- OSPA ----------------------------------------------------------------------------------

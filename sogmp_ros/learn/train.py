@@ -23,6 +23,9 @@ and 35). ``object_near="off-map"`` (SOGMP++ only) keeps only those that the loca
 ``"off-map-free"`` only those of them on cells that the inputs' log-odds map calls free (l < 0: seen free more
 often than hit, ``Observation.seen_free``): a person on floor the scans saw empty, not structure coming into view
 (on the real mine the off-map set has about as many cells per map as on the lobby, this one 5-8x fewer; session 38).
+Optional, ours (``ssim_spare_objects``, needs both terms): the SSIM term leaves out of each map's mean every
+11 x 11 window that holds a cell the object term weighs (``spared_windows``), so that the sharpness term does not
+push back the faint objects the object term raises; the rest of the map keeps it (session 42).
 
 Optional, ours (``rollout_steps`` K > 1, off by default; the paper trains one step): every training window
 becomes the K-step rollout that ``sogmp eval``, replay and the node run at horizon K. The observed frames,
@@ -57,7 +60,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..core.metrics import gap_cells, off_map_cells, small_object_cells, ssim
+from ..core.metrics import gap_cells, off_map_cells, small_object_cells, ssim_map
 from ..core.models import (BASELINE_TYPES, SOGMP, ModelConfig, baseline_loss, build_model, loss_fn,
                            num_parameters, save_model)
 from ..core.pipeline import Predictor, autocast_context, resolve_precision
@@ -106,6 +109,7 @@ class TrainConfig:
     gap_near: str = "all"                        # which gap cells: "all", or "off-map" (next to cells m lacks)
     object_weight: float = 0.0                   # small isolated objects' BCE counts 1 + object_weight times
     object_near: str = "all"                     # which of them: OBJECT_NEAR (module docstring)
+    ssim_spare_objects: bool = False             # the SSIM term leaves out the windows holding those cells
     time_limit: float = 0.0                      # s of fit(); > 0: stop at the first step boundary past it
     rollout_steps: int = 1                       # SOGMP: > 1 trains K-step rollouts (module docstring)
 
@@ -227,16 +231,39 @@ def gap_bce(logits: torch.Tensor, target: torch.Tensor, local_map: torch.Tensor 
     return (F.softplus(logits.float()) * gap_cells(target, near=near)).sum((-2, -1)).mean()
 
 
-def object_bce(logits: torch.Tensor, target: torch.Tensor, local_map: torch.Tensor | None = None,
-               seen_free: torch.Tensor | None = None) -> torch.Tensor:
-    """The object term's BCE(p, 1) summed over the cells of the target's small isolated objects, mean over the
-    batch (module docstring). logits, target [B, X, Y]; local_map [B, X, Y] or None: with it, only the cells
-    that m does not explain count (``--object-near off-map``); seen_free [B, X, Y] bool or None (needs
-    local_map): of those, only the cells the inputs saw free (``--object-near off-map-free``)."""
+def object_cells(target: torch.Tensor, local_map: torch.Tensor | None = None,
+                 seen_free: torch.Tensor | None = None) -> torch.Tensor:
+    """The cells the object term weighs: the target's small isolated objects [B, X, Y] bool. local_map [B, X, Y]
+    or None: with it, only the cells that m does not explain (``--object-near off-map``); seen_free [B, X, Y] bool
+    or None (needs local_map): of those, only the cells the inputs saw free (``--object-near off-map-free``)."""
     near = None if local_map is None else off_map_cells(target, local_map)
     if seen_free is not None:
         near = near & seen_free
-    return (F.softplus(-logits.float()) * small_object_cells(target, near=near)).sum((-2, -1)).mean()
+    return small_object_cells(target, near=near)
+
+
+def object_bce(logits: torch.Tensor, target: torch.Tensor, local_map: torch.Tensor | None = None,
+               seen_free: torch.Tensor | None = None) -> torch.Tensor:
+    """The object term's BCE(p, 1) summed over ``object_cells`` (same arguments), mean over the batch (module
+    docstring). logits, target [B, X, Y]."""
+    return (F.softplus(-logits.float()) * object_cells(target, local_map, seen_free)).sum((-2, -1)).mean()
+
+
+def spared_windows(cells: torch.Tensor, window: int = 11) -> torch.Tensor:
+    """The SSIM window positions (``valid``, as ``core.metrics.ssim_map``) whose window holds one of ``cells``:
+    [B, X, Y] bool -> [B, X - window + 1, Y - window + 1] bool (``--ssim-spare-objects``)."""
+    return F.max_pool2d(cells.float()[:, None], window, stride=1)[:, 0] > 0
+
+
+def dissimilarity(logits: torch.Tensor, target: torch.Tensor, spare: torch.Tensor | None = None) -> torch.Tensor:
+    """The SSIM term: 1 - SSIM(sigmoid(logits), target) per map, mean over the batch. logits, target [B, X, Y];
+    spare [B, X', Y'] bool or None: the window positions left out of each map's mean (``spared_windows``); a map
+    with every position spared adds 0."""
+    s = ssim_map(torch.sigmoid(logits.float()), target.float())              # [B, X', Y']
+    if spare is None:
+        return (1.0 - s).mean()
+    keep = (~spare).to(s.dtype)
+    return (((1.0 - s) * keep).sum((-2, -1)) / keep.sum((-2, -1)).clamp_min(1.0)).mean()
 
 
 class Trainer:
@@ -267,6 +294,10 @@ class Trainer:
             if getattr(cfg, name) != "all" and cfg.model_type != "sogmp++":
                 raise ValueError(f"{flag} {getattr(cfg, name)} reads the local static map m, which only sogmp++ has "
                                  f"(model {cfg.model_type!r})")
+        if cfg.ssim_spare_objects and not (cfg.ssim_weight > 0 and cfg.object_weight > 0):
+            raise ValueError("--ssim-spare-objects leaves the object term's cells out of the SSIM term: it needs "
+                             f"--ssim-weight > 0 and --object-weight > 0 (got {cfg.ssim_weight:g} and "
+                             f"{cfg.object_weight:g})")
         torch.manual_seed(cfg.seed)                                  # same initial weights on every rank
         self.baseline = cfg.model_type in BASELINE_TYPES
         if self.baseline:
@@ -495,7 +526,10 @@ class Trainer:
         extra = {}
         if cfg.ssim_weight:
             with torch.autocast(device_type=self.device.type, enabled=False):
-                dissim = torch.stack([(1.0 - ssim(torch.sigmoid(lg.float()), tg.float())).mean()
+                m_near = m if cfg.object_near != "all" else None
+                f = (seen_free[0],) if cfg.object_near == "off-map-free" else ()
+                dissim = torch.stack([dissimilarity(lg, tg, spared_windows(object_cells(tg, m_near, *f))
+                                                    if cfg.ssim_spare_objects else None)
                                       for lg, tg in zip(step_logits, step_targets)]).mean()
             loss = loss + cfg.ssim_weight * dissim
             extra["dssim"] = float(dissim.detach())
@@ -642,6 +676,7 @@ class Trainer:
                                         if self.cfg.model_type == "phydnet" else "")}
                             if self.baseline else {"beta": self.cfg.beta}),
                          **({"ssim_weight": self.cfg.ssim_weight} if self.cfg.ssim_weight else {}),
+                         **({"ssim_spare_objects": True} if self.cfg.ssim_spare_objects else {}),
                          **({"gap_weight": self.cfg.gap_weight, "gap_near": self.cfg.gap_near}
                             if self.cfg.gap_weight else {}),
                          **({"object_weight": self.cfg.object_weight, "object_near": self.cfg.object_near}
