@@ -500,7 +500,9 @@ class Trainer:
             group["lr"] = lr
         K = cfg.rollout_steps
         free = cfg.object_weight > 0 and cfg.object_near == "off-map-free"
-        grids, m, target, *seen_free = make_batch(self.pred, self.train, mine, steps=K, with_free=free)
+        grids, m, target, *rest = make_batch(self.pred, self.train, mine, steps=K, with_free=free)
+        # what object_cells reads for --object-near: (m or None, the seen-free cells or None)
+        obj_near = (m if cfg.object_near != "all" else None, rest[0] if free else None)
         self.net.train()
         for mod in self.frozen_norms:                       # --train-only: the frozen part's BatchNorm as it was
             mod.eval()
@@ -526,20 +528,16 @@ class Trainer:
         extra = {}
         if cfg.ssim_weight:
             with torch.autocast(device_type=self.device.type, enabled=False):
-                m_near = m if cfg.object_near != "all" else None
-                f = (seen_free[0],) if cfg.object_near == "off-map-free" else ()
-                dissim = torch.stack([dissimilarity(lg, tg, spared_windows(object_cells(tg, m_near, *f))
+                dissim = torch.stack([dissimilarity(lg, tg, spared_windows(object_cells(tg, *obj_near))
                                                     if cfg.ssim_spare_objects else None)
                                       for lg, tg in zip(step_logits, step_targets)]).mean()
             loss = loss + cfg.ssim_weight * dissim
             extra["dssim"] = float(dissim.detach())
-        for name, weight, near, term in (("gap_bce", cfg.gap_weight, cfg.gap_near, gap_bce),
-                                         ("object_bce", cfg.object_weight, cfg.object_near, object_bce)):
+        for name, weight, near, term in (("gap_bce", cfg.gap_weight, (m if cfg.gap_near != "all" else None,), gap_bce),
+                                         ("object_bce", cfg.object_weight, obj_near, object_bce)):
             if weight:                                      # the cell-weighted BCE terms (module docstring)
                 with torch.autocast(device_type=self.device.type, enabled=False):
-                    m_near = m if near != "all" else None
-                    f = (seen_free[0],) if near == "off-map-free" else ()
-                    v = torch.stack([term(lg, tg, m_near, *f) for lg, tg in zip(step_logits, step_targets)]).mean()
+                    v = torch.stack([term(lg, tg, *near) for lg, tg in zip(step_logits, step_targets)]).mean()
                 loss = loss + weight * v
                 extra[name] = float(v.detach())
         self.opt.zero_grad(set_to_none=True)
