@@ -427,6 +427,20 @@ def test_skip_context_warm_start_predicts_the_same_and_the_branch_sees_15_cells(
                 progress=False)
 
 
+def test_warm_start_adding_skip_last_and_the_context_branch_at_once_predicts_the_same(tiny_dataset, tmp_path):
+    src = skip_source(tmp_path)
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "lc.ckpt", model_type="sogmp++", init=str(src), skip_last=True,
+                     skip_context=8), progress=False)
+    assert tr.model.cfg.skip_last and tr.model.cfg.skip_context == 8
+    # both read cat[h, m, newest frame]: 34 channels; the head's new channel and the branch's last layer start at 0
+    assert tr.model.skip.net[0].weight.shape[1] == 34 and tr.model.skip.context[0].weight.shape[1] == 34
+    assert not tr.model.skip.net[0].weight[:, 33].any() and not tr.model.skip.context[-1].weight.any()
+    grids, m, eps, base = same_as_source(tr, src)
+    with torch.no_grad():
+        tr.model.skip.context[-1].bias.fill_(0.5)                # the branch is added once it is non-zero
+        assert (tr.model(grids, m, eps=eps)[0] - base(grids, m, eps=eps)[0]).abs().max() > 1e-3
+
+
 def test_train_only_moves_the_named_parameters_and_nothing_else(tiny_dataset, tmp_path):
     from sogmp_ros.core.models import load_model
     src = skip_source(tmp_path)
