@@ -441,6 +441,19 @@ def test_warm_start_adding_skip_last_and_the_context_branch_at_once_predicts_the
         assert (tr.model(grids, m, eps=eps)[0] - base(grids, m, eps=eps)[0]).abs().max() > 1e-3
 
 
+def test_skip_last_warm_start_from_a_model_with_the_context_branch_predicts_the_same(tiny_dataset, tmp_path):
+    from test_pipeline import sharp_model
+    src = tmp_path / "ctx.pt"
+    save_model(src, sharp_model("sogmp+++skip+ctx").eval(), {})    # both branches non-zero, 33 input channels
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "cl.ckpt", model_type="sogmp++", init=str(src), skip_last=True),
+                 progress=False)
+    assert tr.model.cfg.skip_last and tr.model.cfg.skip_context == 8
+    # both branches read the newest frame now, through a new zero-weight input channel each
+    for first in (tr.model.skip.net[0], tr.model.skip.context[0]):
+        assert first.weight.shape[1] == 34 and not first.weight[:, 33].any()
+    same_as_source(tr, src)
+
+
 def test_train_only_moves_the_named_parameters_and_nothing_else(tiny_dataset, tmp_path):
     from sogmp_ros.core.models import load_model
     src = skip_source(tmp_path)

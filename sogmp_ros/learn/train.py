@@ -445,9 +445,10 @@ class Trainer:
         if src.cfg != mine and not adds_skip and not adds_last and not adds_context:
             raise ValueError(f"{path}: model config {src.cfg} differs from the one trained here {mine}")
         state = src.state_dict()
-        if adds_last:   # the head's first conv gets a zero-weight input channel for x: same predictions
-            w = state["skip.net.0.weight"]
-            state["skip.net.0.weight"] = torch.cat([w, torch.zeros_like(w[:, :1])], 1)
+        if adds_last:   # each branch's first conv gets a zero-weight input channel for x: same predictions
+            for key in ("skip.net.0.weight", "skip.context.0.weight"):
+                if key in state:
+                    state[key] = torch.cat([state[key], torch.zeros_like(state[key][:, :1])], 1)
         # a model without a skip head (or its context branch) can seed one: it starts at zero (same predictions)
         new_prefix = "skip." if adds_skip else "skip.context."
         missing, unexpected = self.model.load_state_dict(state, strict=not (adds_skip or adds_context))
