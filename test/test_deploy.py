@@ -221,6 +221,10 @@ def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_
         check=True)                                             # SPARE (session 42)
     c4 = build_parser("train").parse_args(shlex.split((tmp_path / "c4" / "train.log").read_text()))
     assert (c4.ssim_spare_objects, c4.ssim_weight, cpu.ssim_spare_objects) == (True, 1000, False)
+    subprocess.run(["bash", "deploy/cpu/train_sogmp_pp_stage.sh"], cwd=REPO, env=cpu_env | {
+        "MAP": "3", "OUT": str(tmp_path / "c5")}, capture_output=True, text=True, check=True)     # MAP (session 43)
+    c5 = build_parser("train").parse_args(shlex.split((tmp_path / "c5" / "train.log").read_text()))
+    assert (c5.map_weight, cpu.map_weight) == (3, 0)
     assert "steps from ck/s31.pt" in (tmp_path / "c2" / "stage.log").read_text()
     assert {Path(x).parent for x in gen.data} == {work}
     for a in (probe, gen):
@@ -260,10 +264,12 @@ def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_
         assert (a.object_weight, a.object_near, a.ssim_spare_objects) == (4, "off-map-free", False)
     # SPARE (session 42): the spared SSIM term reaches the same two trainings, not the fine-tune
     subprocess.run(["bash", "deploy/gpu/train_sogmp_pp.sh"], cwd=REPO, capture_output=True, text=True, check=True,
-                   env=env | {"WORK": str(tmp_path / "w5"), "OUT": str(out), "OBJ": "4", "SPARE": "1"})
-    for log_name in ("probe.log", "generic.log"):
-        assert build_parser("train").parse_args(shlex.split((tmp_path / "w5" / log_name).read_text())).ssim_spare_objects
-    assert not build_parser("train").parse_args(shlex.split((tmp_path / "w5" / "ft.log").read_text())).ssim_spare_objects
+                   env=env | {"WORK": str(tmp_path / "w5"), "OUT": str(out), "OBJ": "4", "SPARE": "1", "MAP": "3"})
+    for log_name in ("probe.log", "generic.log"):   # and MAP (session 43), with it
+        a = build_parser("train").parse_args(shlex.split((tmp_path / "w5" / log_name).read_text()))
+        assert a.ssim_spare_objects and a.map_weight == 3
+    ft = build_parser("train").parse_args(shlex.split((tmp_path / "w5" / "ft.log").read_text()))
+    assert not ft.ssim_spare_objects and ft.map_weight == 0 and gen.map_weight == 0
 
 
 def test_the_gpu_stages_data_phase_is_bounded_and_trains_on_what_was_made(tmp_path):

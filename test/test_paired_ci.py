@@ -48,3 +48,16 @@ def test_block_means_pair_overlapping_windows_by_runs_of_consecutive_rows(tmp_pa
     p = paired(d, "m", "wmse")                            # rows: 0.1, 0.3, 0.2, -0.1 (the NaN left out)
     assert "h1 +0.1250 ± " in p.stdout and "(n 4)" in p.stdout
     assert paired(d, "m", "wmse", "--block", "0").returncode != 0
+
+
+def test_base_subtracts_another_trivial_predictor_of_the_same_run(tmp_path):
+    d = tmp_path / "b"
+    d.mkdir()
+    np.savez(d / "per_prediction.npz", **{"model|wmse": np.array([[0.4], [0.2]]),
+                                          "last-frame|wmse": np.array([[0.5], [0.5]]),
+                                          "last-or-map|wmse": np.array([[0.1], [0.3]])})
+    p = paired(d, "model", "wmse", "--base", "last-or-map")          # (0.3 - 0.1) / 2
+    assert p.returncode == 0, p.stderr
+    assert "model - last-or-map, wmse: h1 +0.1000 ± " in p.stdout
+    assert "model - last-frame, wmse: h1 -0.2000 ± " in paired(d, "model", "wmse").stdout
+    assert paired(d, "model", "wmse", "--base", "oracle").returncode != 0

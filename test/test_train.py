@@ -329,6 +329,38 @@ def test_spared_windows_and_the_spared_ssim_term_by_hand():
     assert float(dissimilarity(logits[:1], target[:1], every)) == 0.0
 
 
+def test_map_term_by_hand_raises_the_mapped_cells_only_and_is_recorded(tiny_dataset, tmp_path):
+    import math
+    from sogmp_ros.core.models import load_model
+    from sogmp_ros.learn.train import map_bce, on_map_cells
+    # by hand: 3 occupied target cells, m holds 2 of them and one free cell; the term sums BCE(p, 1) over those 2
+    target, m = torch.zeros(1, 4, 4), torch.zeros(1, 4, 4)
+    target[0, 0, 0] = target[0, 1, 2] = target[0, 3, 3] = 1.0
+    m[0, 0, 0] = m[0, 1, 2] = m[0, 2, 2] = 1.0
+    cells = on_map_cells(target, m)
+    assert torch.nonzero(cells[0]).tolist() == [[0, 0], [1, 2]]
+    logits = torch.zeros(1, 4, 4)
+    logits[0, 0, 0] = 30.0                                    # p = 1 there: no loss; (1, 2) at p = 0.5: log 2
+    assert float(map_bce(logits, target, m)) == pytest.approx(math.log(2), rel=1e-6)
+    # in training: the term is added with its weight, raises the mapped cells and leaves the others as they were
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "o.ckpt", model_type="sogmp++"), progress=False)
+    _, m, target = make_batch(tr.pred, tr.train, np.array([0, 7, 20, 33]))     # train_repeated_batch's windows
+    on = on_map_cells(target, m)
+    assert 0 < int(on.sum()) < int((target >= 0.5).sum())     # mapped walls, and occupied cells that m lacks
+    plain, p_plain, _ = train_repeated_batch(tiny_dataset, tmp_path / "m0.ckpt", model_type="sogmp++")
+    leaned, p_leaned, _ = train_repeated_batch(tiny_dataset, tmp_path / "m20.ckpt", model_type="sogmp++",
+                                               map_weight=20.0)
+    assert "map_bce" not in plain and leaned["map_bce"] > 0
+    assert leaned["loss"] == pytest.approx(leaned["bce"] + 0.01 * leaned["kl"] + 20.0 * leaned["map_bce"], rel=1e-4)
+    assert float(p_leaned[on].mean()) > float(p_plain[on].mean())
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "mc.ckpt", model_type="sogmp++", map_weight=3.0), progress=False)
+    assert load_model(tr.export(tmp_path / "mc.pt"))[1]["training"]["map_weight"] == 3.0
+    with pytest.raises(ValueError, match="--map-weight weighs the cells the local static map m holds"):
+        Trainer(cfg(tiny_dataset, tmp_path / "bad.ckpt", map_weight=1.0), progress=False)
+    with pytest.raises(ValueError, match="--map-weight must be a finite number >= 0"):
+        Trainer(cfg(tiny_dataset, tmp_path / "bad.ckpt", model_type="sogmp++", map_weight=-1.0), progress=False)
+
+
 def test_ssim_spare_objects_trains_and_is_recorded_and_refused_without_both_terms(tiny_dataset, tmp_path):
     from sogmp_ros.core.models import load_model
     from sogmp_ros.learn.train import dissimilarity, object_cells, spared_windows
@@ -425,6 +457,26 @@ def test_skip_context_warm_start_predicts_the_same_and_the_branch_sees_15_cells(
     with pytest.raises(ValueError, match="differs from the one trained here"):
         Trainer(cfg(tiny_dataset, tmp_path / "w.ckpt", model_type="sogmp++", init=str(path), skip_context=16),
                 progress=False)
+
+
+def test_head_gains_lets_the_skip_head_only_gain_parts():
+    from dataclasses import replace
+    from sogmp_ros.core.models.sogmp import ModelConfig
+    from sogmp_ros.learn.train import head_gains
+    plain = ModelConfig(model_type="sogmp++")
+    skip = replace(plain, skip=True)
+    last, ctx = replace(skip, skip_last=True), replace(skip, skip_context=8)
+    both = replace(last, skip_context=8)
+    assert head_gains(skip, skip) == set() and head_gains(plain, plain) == set()
+    assert head_gains(plain, skip) == head_gains(plain, both) == {"skip"}      # a whole new head, with its parts
+    assert head_gains(skip, last) == {"skip_last"} and head_gains(skip, ctx) == {"skip_context"}
+    assert head_gains(skip, both) == {"skip_last", "skip_context"}
+    assert head_gains(ctx, both) == {"skip_last"} and head_gains(last, both) == {"skip_context"}
+    # a part lost or changed, or anything outside the head changed, is not a gain
+    for src, mine in ((skip, plain), (last, skip), (last, ctx), (both, last), (ctx, replace(skip, skip_context=16)),
+                      (skip, replace(skip, skip_channels=8)), (skip, replace(last, hidden=16)),
+                      (plain, replace(skip, hidden=16))):
+        assert head_gains(src, mine) is None, (src, mine)
 
 
 def test_warm_start_adding_skip_last_and_the_context_branch_at_once_predicts_the_same(tiny_dataset, tmp_path):

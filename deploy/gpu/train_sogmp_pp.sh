@@ -29,6 +29,8 @@
 # 0, the shipped network), a 15 x 15 cell view for telling close objects apart (docs/results.md, session 41).
 # Session 42: SPARE=1 leaves the object term's cells out of the SSIM term (sogmp train --ssim-spare-objects; needs
 # SSIM and OBJ > 0; default 0).
+# Session 43: MAP=W counts the BCE of the occupied target cells that the local static map holds 1 + W times (sogmp
+# train --map-weight W; default 0), a lean towards mapped structure that WMSE rewards (docs/results.md, session 43).
 # NOT YET RUN on a GPU. It competes with deploy/gpu/session.sh (issue 14) for a session's 15 device minutes.
 #
 # rosbags is not in the GPU image: fetch its wheels here first (bash deploy/gpu/wheels.sh -> .whl/, git-ignored),
@@ -53,7 +55,7 @@ set -u
 OUT=${OUT:-/tmp/gpu_out}; W=${WORK:-/tmp/gpu_work}
 DEVICE=${DEVICE:-cuda}; SCALE=${SCALE:-1}; WORKERS=${WORKERS:-16}; BUDGET=${BUDGET:-570}
 BS=${BS:-64}; LR=${LR:-1e-4}; SEED=${SEED:-321}; FT_SEED=${FT_SEED:-322}; PREC=${PREC:-bf16}
-SSIM=${SSIM:-300}; SPARE=${SPARE:-0}; CTX=${CTX:-0}; GAP=${GAP:-2}; OBJ=${OBJ:-0}; OBJ_NEAR=${OBJ_NEAR:-off-map}; WINDOWS=${WINDOWS:-1000}; EVERY=${EVERY:-1}
+SSIM=${SSIM:-300}; SPARE=${SPARE:-0}; CTX=${CTX:-0}; GAP=${GAP:-2}; OBJ=${OBJ:-0}; OBJ_NEAR=${OBJ_NEAR:-off-map}; MAP=${MAP:-0}; WINDOWS=${WINDOWS:-1000}; EVERY=${EVERY:-1}
 EVAL_S=${EVAL_S:-120}; FT_S=${FT_S:-45}     # seconds kept back for the checks and for the fine-tune
 DATA_S=${DATA_S:-240}                       # seconds the data phase may take (its full-scale time is unmeasured)
 mkdir -p "$OUT" "$W"
@@ -103,7 +105,7 @@ MIX="$(mix_args $W "" $(keep "" $BASE_MIX))$(mix_args $W _sm $(keep _sm $SKID_MI
 VAL=$W/office_legs; made office_legs || VAL=$(echo $MIX | cut -d' ' -f2)             # the first set made
 COMMON="--model sogmp++ --skip --batch-size $BS --device $DEVICE --precision $PREC --no-progress"
 $SOGMP train $COMMON --init models/sogmp_pp.pt $MIX --val $VAL --steps 40 --time-limit 90 --lr $LR --seed $SEED \
-    --skip-context $CTX --ssim-weight $SSIM --gap-weight $GAP --gap-near off-map --object-weight $OBJ --object-near $OBJ_NEAR$([ "$SPARE" = 1 ] && echo " --ssim-spare-objects") \
+    --skip-context $CTX --ssim-weight $SSIM --gap-weight $GAP --gap-near off-map --object-weight $OBJ --object-near $OBJ_NEAR --map-weight $MAP$([ "$SPARE" = 1 ] && echo " --ssim-spare-objects") \
     --val-every 0 --ckpt-every 0 \
     --out $W/probe.ckpt --log-dir $W/probe_logs > $W/probe.log 2>&1
 WPS=$(tail -n 1 $W/probe_logs/log.csv 2>/dev/null | cut -d, -f7)
@@ -112,7 +114,7 @@ SECS=$(( $(left) - EVAL_S - FT_S - 40 )); SECS=$(( SECS > 30 ? SECS : 30 ))     
 STEPS=$(python -c "print(max(20, int(0.9 * $SECS * $WPS / $BS)))")
 log "probe: ${WPS:-?} windows/s -> $STEPS steps in $SECS s"
 $SOGMP train $COMMON --init models/sogmp_pp.pt $MIX --val $VAL --steps $STEPS --lr $LR --lr-final 1e-5 \
-    --seed $SEED --skip-context $CTX --ssim-weight $SSIM --gap-weight $GAP --gap-near off-map --object-weight $OBJ --object-near $OBJ_NEAR$([ "$SPARE" = 1 ] && echo " --ssim-spare-objects") \
+    --seed $SEED --skip-context $CTX --ssim-weight $SSIM --gap-weight $GAP --gap-near off-map --object-weight $OBJ --object-near $OBJ_NEAR --map-weight $MAP$([ "$SPARE" = 1 ] && echo " --ssim-spare-objects") \
     --val-every 1000000 --val-windows 512 \
     --ckpt-every 500 --time-limit $SECS --out $W/sogmp_pp_gpu.ckpt --log-dir $W/generic_logs \
     --export $OUT/sogmp_pp_gpu.pt > $W/generic.log 2>&1

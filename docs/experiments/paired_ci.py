@@ -5,6 +5,8 @@ or minus another run's model over the same windows / predictions (``--against``)
     python docs/experiments/paired_ci.py DIR [MODEL_NAME] [METRIC ...] --against DIR2    (DIR2's first model)
     python docs/experiments/paired_ci.py DIR ... --wins      (also: in how many rows the model is better, median)
     python docs/experiments/paired_ci.py DIR ... --block 10  (CIs over means of 10 consecutive rows, session 29)
+    python docs/experiments/paired_ci.py DIR ... --base last-or-map   (minus another trivial predictor of the run,
+                                                                       e.g. max(last frame, m); session 43)
 
 DIR is a ``sogmp eval`` output (its per_window.npz) or a ``sogmp replay`` output (its per_prediction.npz). Each
 horizon pairs the windows / predictions that have a value for both; ``--against`` needs the same protocol in both
@@ -51,6 +53,8 @@ p.add_argument("dir", type=Path)
 p.add_argument("rest", nargs="*", help="[MODEL_NAME] [METRIC ...]")
 p.add_argument("--against", type=Path, default=None, help="another run of the same protocol: its first model")
 p.add_argument("--wins", action="store_true", help="also the rows where the model is better, and the median difference")
+p.add_argument("--base", default="last-frame", choices=TRIVIAL_GRIDS,
+               help="without --against: the trivial predictor of the same run to subtract (default last-frame)")
 p.add_argument("--block", type=int, default=1, help="CIs over the means of this many consecutive rows (default 1)")
 a = p.parse_args()
 values, names, pos = load(a.dir)
@@ -66,7 +70,7 @@ if a.against is not None:
         raise SystemExit(f"{a.dir} and {a.against} do not score the same windows (their last-frame values differ)")
     base, label = {m: other[f"{other_names[0]}|{m}"] for m in metrics}, f"{other_names[0]} of {a.against}"
 else:
-    base, label = {m: values[f"last-frame|{m}"] for m in metrics}, "last-frame"
+    base, label = {m: values[f"{a.base}|{m}"] for m in metrics}, a.base
 def block_means(v: np.ndarray, k: int) -> np.ndarray:
     """Means of k consecutive rows of v [rows] (NaN rows left out; blocks with no value dropped)."""
     if k <= 1:

@@ -62,3 +62,6 @@ if __name__ == "__main__":
     for r in (1.5, 2.0, 2.5, 3.0, 10.0):
         show(f"p' = {r:g}p / ({r:g}p + 1 - p)", r * P / (r * P + 1 - P))
     show("p' at each map's own r", ratio * P / (ratio * P + 1 - P))
+    on_m = MP >= 0.5                                                     # session 43: the lean on m's cells only
+    for r in (2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 1e3):
+        show(f"p' = {r:g}p/(..) on m only", torch.where(on_m, r * P / (r * P + 1 - P), P))

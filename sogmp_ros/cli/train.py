@@ -55,6 +55,10 @@ def add_arguments(p):
                    help="leave out of the --ssim-weight term every 11x11 window that holds a cell --object-weight "
                         "weighs (its --object-near set), so that the two terms do not pull against each other on "
                         "the same objects (ours; needs both terms)")
+    p.add_argument("--map-weight", type=float, default=0.0, metavar="W",
+                   help="sogmp++: count the BCE of the occupied target cells that the local static map m holds 1 + W "
+                        "times (ours; the model leans towards calling mapped structure occupied, which WMSE rewards; "
+                        "default 0: the paper's loss)")
     p.add_argument("--rollout-steps", type=int, default=1, metavar="K",
                    help="SOGMP: train K-step rollouts, each step fed the model's own prediction, loss averaged over "
                         "the steps (ours; default 1: the paper's one-step teacher-forced training)")
@@ -117,7 +121,7 @@ def run(args) -> int:
                       train_only=tuple(args.train_only or ()),
                       ssim_weight=args.ssim_weight, gap_weight=args.gap_weight, gap_near=args.gap_near,
                       object_weight=args.object_weight, object_near=args.object_near,
-                      ssim_spare_objects=args.ssim_spare_objects, time_limit=args.time_limit,
+                      ssim_spare_objects=args.ssim_spare_objects, map_weight=args.map_weight, time_limit=args.time_limit,
                       rollout_steps=args.rollout_steps)
     try:
         trainer = Trainer(cfg, progress=not args.no_progress)

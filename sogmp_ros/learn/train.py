@@ -26,6 +26,13 @@ often than hit, ``Observation.seen_free``): a person on floor the scans saw empt
 Optional, ours (``ssim_spare_objects``, needs both terms): the SSIM term leaves out of each map's mean every
 11 x 11 window that holds a cell the object term weighs (``spared_windows``), so that the sharpness term does not
 push back the faint objects the object term raises; the rest of the map keeps it (session 42).
+Optional, ours (``map_weight`` W > 0, SOGMP++ only, off by default): the BCE of the occupied target cells that the
+local static map m (binarised, as the model reads it) holds counts 1 + W times (``on_map_cells``). Where a cell of m
+is seen occupied again with probability q, the minimiser of that weighted BCE is p = r q / (r q + 1 - q), r = 1 + W: the
+model leans towards calling mapped structure occupied, and only there. WMSE (eq. 15) weighs an occupied cell ~80x a
+free one on the real mine, so a calibrated mean map loses WMSE to max(last frame, m) on the walls it is unsure will
+be seen; read post hoc on m's cells only, r = 3-5 keeps the SSIM that the same lean on every cell loses
+(docs/results.md, session 43).
 
 Optional, ours (``rollout_steps`` K > 1, off by default; the paper trains one step): every training window
 becomes the K-step rollout that ``sogmp eval``, replay and the node run at horizon K. The observed frames,
@@ -110,6 +117,7 @@ class TrainConfig:
     object_weight: float = 0.0                   # small isolated objects' BCE counts 1 + object_weight times
     object_near: str = "all"                     # which of them: OBJECT_NEAR (module docstring)
     ssim_spare_objects: bool = False             # the SSIM term leaves out the windows holding those cells
+    map_weight: float = 0.0                      # occupied target cells that m holds: BCE counts 1 + map_weight times
     time_limit: float = 0.0                      # s of fit(); > 0: stop at the first step boundary past it
     rollout_steps: int = 1                       # SOGMP: > 1 trains K-step rollouts (module docstring)
 
@@ -249,6 +257,17 @@ def object_bce(logits: torch.Tensor, target: torch.Tensor, local_map: torch.Tens
     return (F.softplus(-logits.float()) * object_cells(target, local_map, seen_free)).sum((-2, -1)).mean()
 
 
+def on_map_cells(target: torch.Tensor, local_map: torch.Tensor) -> torch.Tensor:
+    """The cells the map term weighs: occupied in the target and in the local static map m, [B, X, Y] bool."""
+    return (target >= 0.5) & (local_map >= 0.5)
+
+
+def map_bce(logits: torch.Tensor, target: torch.Tensor, local_map: torch.Tensor) -> torch.Tensor:
+    """The map term's BCE(p, 1) summed over ``on_map_cells``, mean over the batch (module docstring). logits,
+    target, local_map [B, X, Y]."""
+    return (F.softplus(-logits.float()) * on_map_cells(target, local_map)).sum((-2, -1)).mean()
+
+
 def spared_windows(cells: torch.Tensor, window: int = 11) -> torch.Tensor:
     """The SSIM window positions (``valid``, as ``core.metrics.ssim_map``) whose window holds one of ``cells``:
     [B, X, Y] bool -> [B, X - window + 1, Y - window + 1] bool (``--ssim-spare-objects``)."""
@@ -264,6 +283,29 @@ def dissimilarity(logits: torch.Tensor, target: torch.Tensor, spare: torch.Tenso
         return (1.0 - s).mean()
     keep = (~spare).to(s.dtype)
     return (((1.0 - s) * keep).sum((-2, -1)) / keep.sum((-2, -1)).clamp_min(1.0)).mean()
+
+
+def head_gains(src, mine) -> set | None:
+    """What a warm start from a model of config ``src`` adds to it to become ``mine`` (two ``ModelConfig``): the set
+    of head parts gained, of "skip" (the whole skip head), "skip_last" and "skip_context"; empty if the configs are
+    equal, None if they differ in anything else. The rule: the skip head may only gain parts; every part the source
+    has, and everything outside the head, stays as it is."""
+    head = dict(skip=mine.skip, skip_channels=mine.skip_channels, skip_last=mine.skip_last,
+                skip_context=mine.skip_context)
+    if replace(src, **head) != mine or (src.skip and not mine.skip):
+        return None
+    if not src.skip:                                   # the whole head is new (with whatever parts it has)
+        return {"skip"} if mine.skip else set()
+    if src.skip_channels != mine.skip_channels:
+        return None
+    gains = set()
+    for part in ("skip_last", "skip_context"):
+        have, want = getattr(src, part), getattr(mine, part)
+        if have != want:
+            if have:                                   # lost, or another width: not a gain
+                return None
+            gains.add(part)
+    return gains
 
 
 class Trainer:
@@ -284,7 +326,7 @@ class Trainer:
             raise ValueError(f"batch size {cfg.batch_size} is not divisible by the {self.world} ranks")
         if not 1 <= cfg.rollout_steps <= 10:
             raise ValueError(f"rollout steps must be 1..10 (the windows' future frames), got {cfg.rollout_steps}")
-        for name in ("ssim_weight", "gap_weight", "object_weight"):
+        for name in ("ssim_weight", "gap_weight", "object_weight", "map_weight"):
             if not (math.isfinite(getattr(cfg, name)) and getattr(cfg, name) >= 0):
                 raise ValueError(f"--{name.replace('_', '-')} must be a finite number >= 0, got {getattr(cfg, name)}")
         for name, allowed in (("gap_near", GAP_NEAR), ("object_near", OBJECT_NEAR)):
@@ -294,6 +336,9 @@ class Trainer:
             if getattr(cfg, name) != "all" and cfg.model_type != "sogmp++":
                 raise ValueError(f"{flag} {getattr(cfg, name)} reads the local static map m, which only sogmp++ has "
                                  f"(model {cfg.model_type!r})")
+        if cfg.map_weight and cfg.model_type != "sogmp++":
+            raise ValueError(f"--map-weight weighs the cells the local static map m holds, which only sogmp++ has "
+                             f"(model {cfg.model_type!r})")
         if cfg.ssim_spare_objects and not (cfg.ssim_weight > 0 and cfg.object_weight > 0):
             raise ValueError("--ssim-spare-objects leaves the object term's cells out of the SSIM term: it needs "
                              f"--ssim-weight > 0 and --object-weight > 0 (got {cfg.ssim_weight:g} and "
@@ -435,24 +480,18 @@ class Trainer:
                 raise ValueError(f"{path}: model config {src.cfg} differs from the one trained here {mine}")
             self.model.load_state_dict(src.state_dict(), strict=True)
             return card
-        adds_skip = mine.skip and not src.cfg.skip and replace(
-            src.cfg, skip=True, skip_channels=mine.skip_channels, skip_last=mine.skip_last,
-            skip_context=mine.skip_context) == mine
-        adds_last = (mine.skip_last and src.cfg.skip and not src.cfg.skip_last
-                     and replace(src.cfg, skip_last=True, skip_context=mine.skip_context) == mine)
-        adds_context = (mine.skip_context and src.cfg.skip and not src.cfg.skip_context
-                        and replace(src.cfg, skip_context=mine.skip_context, skip_last=mine.skip_last) == mine)
-        if src.cfg != mine and not adds_skip and not adds_last and not adds_context:
+        gains = head_gains(src.cfg, mine)
+        if gains is None:
             raise ValueError(f"{path}: model config {src.cfg} differs from the one trained here {mine}")
         state = src.state_dict()
-        if adds_last:   # each branch's first conv gets a zero-weight input channel for x: same predictions
+        if "skip_last" in gains:    # each branch's first conv gets a zero-weight input channel for x: same predictions
             for key in ("skip.net.0.weight", "skip.context.0.weight"):
                 if key in state:
                     state[key] = torch.cat([state[key], torch.zeros_like(state[key][:, :1])], 1)
-        # a model without a skip head (or its context branch) can seed one: it starts at zero (same predictions)
-        new_prefix = "skip." if adds_skip else "skip.context."
-        missing, unexpected = self.model.load_state_dict(state, strict=not (adds_skip or adds_context))
-        if unexpected or any(not k.startswith(new_prefix) for k in missing):
+        # a new skip head (or context branch) starts at zero (same predictions): its weights are the only ones missing
+        new = ("skip.",) if "skip" in gains else ("skip.context.",) if "skip_context" in gains else ()
+        missing, unexpected = self.model.load_state_dict(state, strict=not new)
+        if unexpected or any(not k.startswith(new) for k in missing):
             raise ValueError(f"{path}: weights do not fit this model (missing {missing[:3]}, unexpected {unexpected[:3]})")
         return card
 
@@ -481,6 +520,7 @@ class Trainer:
                                               *(["dssim"] if self.cfg.ssim_weight else []),
                                               *(["gap_bce"] if self.cfg.gap_weight else []),
                                               *(["object_bce"] if self.cfg.object_weight else []),
+                                              *(["map_bce"] if self.cfg.map_weight else []),
                                               *(["moment"] if self.cfg.model_type == "phydnet" else [])],
                                extrasaction="ignore")
             if new:
@@ -535,7 +575,8 @@ class Trainer:
             loss = loss + cfg.ssim_weight * dissim
             extra["dssim"] = float(dissim.detach())
         for name, weight, near, term in (("gap_bce", cfg.gap_weight, (m if cfg.gap_near != "all" else None,), gap_bce),
-                                         ("object_bce", cfg.object_weight, obj_near, object_bce)):
+                                         ("object_bce", cfg.object_weight, obj_near, object_bce),
+                                         ("map_bce", cfg.map_weight, (m,), map_bce)):
             if weight:                                      # the cell-weighted BCE terms (module docstring)
                 with torch.autocast(device_type=self.device.type, enabled=False):
                     v = torch.stack([term(lg, tg, *near) for lg, tg in zip(step_logits, step_targets)]).mean()
@@ -680,6 +721,7 @@ class Trainer:
                             if self.cfg.gap_weight else {}),
                          **({"object_weight": self.cfg.object_weight, "object_near": self.cfg.object_near}
                             if self.cfg.object_weight else {}),
+                         **({"map_weight": self.cfg.map_weight} if self.cfg.map_weight else {}),
                          **({"rollout_steps": self.cfg.rollout_steps} if self.cfg.rollout_steps > 1 else {}),
                          **({"train_only": list(self.cfg.train_only)} if self.cfg.train_only else {}),
                          "precision": self.cfg.precision, "seed": self.cfg.seed,
