@@ -31,8 +31,8 @@ local static map m (binarised, as the model reads it) holds counts 1 + W times (
 is seen occupied again with probability q, the minimiser of that weighted BCE is p = r q / (r q + 1 - q), r = 1 + W: the
 model leans towards calling mapped structure occupied, and only there. WMSE (eq. 15) weighs an occupied cell ~80x a
 free one on the real mine, so a calibrated mean map loses WMSE to max(last frame, m) on the walls it is unsure will
-be seen; read post hoc on m's cells only, r = 3-5 keeps the SSIM that the same lean on every cell loses
-(docs/results.md, session 43).
+be seen. Read post hoc, the lean on m's cells only is a little more efficient than on every cell; trained, the model
+gets lower WMSE than either reading at the same SSIM, and pays in SSIM at h3 and in OSPA (docs/results.md, session 43).
 
 Optional, ours (``rollout_steps`` K > 1, off by default; the paper trains one step): every training window
 becomes the K-step rollout that ``sogmp eval``, replay and the node run at horizon K. The observed frames,
