@@ -61,3 +61,5 @@ def test_base_subtracts_another_trivial_predictor_of_the_same_run(tmp_path):
     assert "model - last-or-map, wmse: h1 +0.1000 ± " in p.stdout
     assert "model - last-frame, wmse: h1 -0.2000 ± " in paired(d, "model", "wmse").stdout
     assert paired(d, "model", "wmse", "--base", "oracle").returncode != 0
+    p = paired(d, "model", "wmse", "--base", "last-or-map", "--against", d)     # two bases at once: refused
+    assert p.returncode != 0 and "with --against the base is DIR2's model" in p.stderr

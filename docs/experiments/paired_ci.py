@@ -57,6 +57,8 @@ p.add_argument("--base", default="last-frame", choices=TRIVIAL_GRIDS,
                help="without --against: the trivial predictor of the same run to subtract (default last-frame)")
 p.add_argument("--block", type=int, default=1, help="CIs over the means of this many consecutive rows (default 1)")
 a = p.parse_args()
+if a.against is not None and a.base != "last-frame":
+    raise SystemExit("--base names a trivial predictor of DIR's own run; with --against the base is DIR2's model")
 values, names, pos = load(a.dir)
 model = a.rest[0] if a.rest and a.rest[0] in names else names[0]
 metrics = [m for m in a.rest if m != model] or ["ospa", "wmse"]

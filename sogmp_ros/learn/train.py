@@ -230,13 +230,20 @@ def _dist_info():
     return world, rank, int(os.environ.get("LOCAL_RANK", "0"))
 
 
+def cells_bce(logits: torch.Tensor, cells: torch.Tensor, occupied: bool) -> torch.Tensor:
+    """BCE(p, 1) (``occupied``) or BCE(p, 0) summed over ``cells`` [B, X, Y] bool, mean over the batch: the extra
+    weight of the gap, object and map terms (module docstring). logits [B, X, Y]."""
+    x = logits.float()
+    return (F.softplus(-x if occupied else x) * cells).sum((-2, -1)).mean()
+
+
 def gap_bce(logits: torch.Tensor, target: torch.Tensor, local_map: torch.Tensor | None = None) -> torch.Tensor:
     """The gap term's BCE(p, 0) summed over the target's gap cells, mean over the batch (module docstring).
 
     logits, target [B, X, Y]; local_map [B, X, Y] or None. With the local map, only the gap cells next to an
     occupied target cell that m does not explain count (``--gap-near off-map``)."""
     near = None if local_map is None else off_map_cells(target, local_map)
-    return (F.softplus(logits.float()) * gap_cells(target, near=near)).sum((-2, -1)).mean()
+    return cells_bce(logits, gap_cells(target, near=near), occupied=False)
 
 
 def object_cells(target: torch.Tensor, local_map: torch.Tensor | None = None,
@@ -254,18 +261,21 @@ def object_bce(logits: torch.Tensor, target: torch.Tensor, local_map: torch.Tens
                seen_free: torch.Tensor | None = None) -> torch.Tensor:
     """The object term's BCE(p, 1) summed over ``object_cells`` (same arguments), mean over the batch (module
     docstring). logits, target [B, X, Y]."""
-    return (F.softplus(-logits.float()) * object_cells(target, local_map, seen_free)).sum((-2, -1)).mean()
+    return cells_bce(logits, object_cells(target, local_map, seen_free), occupied=True)
 
 
 def on_map_cells(target: torch.Tensor, local_map: torch.Tensor) -> torch.Tensor:
-    """The cells the map term weighs: occupied in the target and in the local static map m, [B, X, Y] bool."""
+    """The cells the map term weighs: occupied in the target and in the local static map m, [B, X, Y] bool.
+
+    The same cell in both, with no slack: the lean is meant for the cells the model reads as mapped (its input m), so
+    this is not the complement of ``core.metrics.off_map_cells``, whose 1-cell slack absorbs registration error."""
     return (target >= 0.5) & (local_map >= 0.5)
 
 
 def map_bce(logits: torch.Tensor, target: torch.Tensor, local_map: torch.Tensor) -> torch.Tensor:
     """The map term's BCE(p, 1) summed over ``on_map_cells``, mean over the batch (module docstring). logits,
     target, local_map [B, X, Y]."""
-    return (F.softplus(-logits.float()) * on_map_cells(target, local_map)).sum((-2, -1)).mean()
+    return cells_bce(logits, on_map_cells(target, local_map), occupied=True)
 
 
 def spared_windows(cells: torch.Tensor, window: int = 11) -> torch.Tensor:
