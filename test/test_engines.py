@@ -121,6 +121,25 @@ def test_rollout_matches_torch(models, reference, model_type, name, precision, f
         assert err.max() < 0.1 and err.mean() < 0.01, (err.max(), err.mean())
 
 
+@pytest.mark.parametrize("name", ["onnxruntime", "openvino"])
+def test_lean_head_runs_as_the_fused_graph_only(name):
+    """A lean head publishes one map and feeds back another: the fused graph (exact_rollout traced) carries both;
+    the per-step graphs would drop the lean, so they are refused with one line, never run silently wrong."""
+    pytest.importorskip("onnx")
+    pytest.importorskip(PKG[name])
+    model = sharp_model("sogmp+++skip+last+lean")
+    ref = Predictor(model)
+    r, p, v = synthetic_window(2, seed=5)
+    obs = ref.observe(r, L, p, v, 5)
+    eps = ref.draw_noise(2, 5, 3, torch.Generator().manual_seed(3))
+    pred = Predictor(model, engine=name)
+    assert (pred.rollout(obs, 5, 3, eps) - ref.rollout(obs, 5, 3, eps)).abs().max() < FP32_ATOL
+    with pytest.raises(EngineError, match="fused rollout graph only"):
+        pred.rollout_authors(obs, 2, 1, eps[:2, :, :1])
+    with pytest.raises(EngineError, match="fused rollout graph only"):
+        make_engine(name, model, "fp32", fused=False)
+
+
 @pytest.mark.parametrize("model_type", ["sogmp+++skip"])
 def test_fused_graph_past_the_window_every_step_and_any_batch(models, model_type):
     """A horizon longer than the window (steps k > tau see only predictions), every step returned, and

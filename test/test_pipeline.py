@@ -14,14 +14,17 @@ def sharp_model(model_type, seed=0):
     """A random model with weights scaled up so that its outputs depend strongly on inputs and noise.
     ``model_type`` may end in "+skip": that model with the skip head, its zero last layer made random, or in
     "+skip+last": the skip head that also reads the newest frame (ModelConfig.skip_last), or in "+skip+ctx": the
-    skip head with an 8-channel context branch (ModelConfig.skip_context), its zero last layer made random too."""
+    skip head with an 8-channel context branch (ModelConfig.skip_context), its zero last layer made random too. A
+    further "+lean" adds an 8-channel lean head (ModelConfig.lean), its zero last layer made random."""
     torch.manual_seed(seed)
+    lean = model_type.endswith("+lean")
+    model_type = model_type.removesuffix("+lean")
     ctx = model_type.endswith("+skip+ctx")
     last = model_type.endswith("+skip+last")
     base = model_type.removesuffix("+last").removesuffix("+ctx")
     skip = base.endswith("+skip")
     model = SOGMP(ModelConfig(model_type=base.removesuffix("+skip"), skip=skip, skip_last=last,
-                              skip_context=8 if ctx else 0))
+                              skip_context=8 if ctx else 0, lean=8 if lean else 0))
     with torch.no_grad():
         for p in model.parameters():
             p.mul_(2.0)
@@ -31,12 +34,16 @@ def sharp_model(model_type, seed=0):
         if ctx:
             for p in model.skip.context[-1].parameters():
                 p.normal_(0.0, 0.2)
+        if lean:
+            for p in model.lean.net[-1].parameters():
+                p.normal_(0.0, 0.2)
     return model
 
 
 @pytest.mark.parametrize("model_type,horizon", [("sogmp", 1), ("sogmp", 6), ("sogmp", 12), ("sogmp++", 6),
                                                 ("sogmp_nemc", 4), ("sogmp+++skip", 6), ("sogmp+++skip+last", 6),
-                                                ("sogmp+skip+last", 12), ("sogmp+++skip+ctx", 6)])
+                                                ("sogmp+skip+last", 12), ("sogmp+++skip+ctx", 6),
+                                                ("sogmp+++skip+last+lean", 6), ("sogmp+++skip+lean", 12)])
 def test_fast_rollout_equals_naive_loop(model_type, horizon):
     r, p, v = synthetic_window(2, seed=horizon)
     pred = Predictor(sharp_model(model_type))
@@ -49,6 +56,38 @@ def test_fast_rollout_equals_naive_loop(model_type, horizon):
     assert fast.std(1).max() > 0.05, "samples must differ for this test to mean anything"
     torch.testing.assert_close(fast, naive, rtol=0, atol=1e-5)
     torch.testing.assert_close(authors, naive, rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("horizon", [4, 12])
+def test_lean_head_leans_the_published_maps_only(horizon):
+    """A lean head of bias b alone must publish sigmoid(logit(p) + b) at every step, where p is what the same model
+    without the head publishes: then every fed-back frame is the unleaned map (fed back leaned, steps >= 2 would
+    differ). Past the window too (horizon 12 > tau)."""
+    r, p, v = synthetic_window(2, seed=3)
+    leaned = sharp_model("sogmp+++skip+last+lean")
+    plain = SOGMP(ModelConfig(model_type="sogmp++", skip=True, skip_last=True))
+    plain.load_state_dict({k: t for k, t in leaned.state_dict().items() if not k.startswith("lean.")})
+    with torch.no_grad():
+        leaned.lean.net[-1].weight.zero_()
+        leaned.lean.net[-1].bias.fill_(1.5)
+    a, b = Predictor(leaned), Predictor(plain)
+    obs = a.observe(r, L, p, v, horizon)
+    eps = a.draw_noise(2, horizon, 3, torch.Generator().manual_seed(2))
+    got = a.rollout(obs, horizon, 3, eps, return_steps=True)                      # [B, n, S, X, Y]
+    base = b.rollout(obs, horizon, 3, eps, return_steps=True)
+    assert base.std(2).max() > 0.05 and (got - base).abs().max() > 0.1
+    want = torch.sigmoid(torch.logit(base.double(), eps=1e-12) + 1.5).float()
+    torch.testing.assert_close(got, want, rtol=0, atol=2e-5)
+    torch.testing.assert_close(a.rollout_authors(obs, horizon, 3, eps), got[:, -1], rtol=0, atol=1e-5)
+    with torch.no_grad():                                 # one step: forward() returns the published map too
+        grids, m = obs.grids, obs.local_map
+        z = torch.zeros(2, 2, 16, 16)
+        torch.testing.assert_close(leaned(grids, m, eps=z)[0],
+                                   torch.sigmoid(plain(grids, m, eps=z, return_logits=True)[0] + 1.5))
+    with pytest.raises(ValueError, match="lean must be 0"):
+        ModelConfig(model_type="sogmp++", lean=-1)
+    with pytest.raises(ValueError, match="no lean head"):
+        plain.lean_logits(torch.zeros(1, 32, 64, 64), torch.zeros(1, 64, 64), torch.zeros(1, 64, 64))
 
 
 def test_rollout_uses_every_observed_frame_and_the_noise():

@@ -479,6 +479,52 @@ def test_head_gains_lets_the_skip_head_only_gain_parts():
         assert head_gains(src, mine) is None, (src, mine)
 
 
+def test_head_gains_a_lean_head_only_as_a_new_part():
+    from dataclasses import replace
+    from sogmp_ros.core.models.sogmp import ModelConfig
+    from sogmp_ros.learn.train import head_gains
+    skip = ModelConfig(model_type="sogmp++", skip=True)
+    lean = replace(skip, lean=16)
+    assert head_gains(skip, lean) == {"lean"} and head_gains(lean, lean) == set()
+    assert head_gains(ModelConfig(model_type="sogmp++"), lean) == {"skip", "lean"}
+    assert head_gains(skip, replace(lean, skip_context=8)) == {"lean", "skip_context"}
+    assert head_gains(lean, skip) is None and head_gains(lean, replace(skip, lean=8)) is None
+
+
+def test_lean_head_warm_start_trains_alone_and_leans_the_mapped_cells(tiny_dataset, tmp_path):
+    """--lean 8 --train-only lean. on a saved model: the same predictions at first, only lean.* moves, the map term
+    raises the published mapped cells, the card and config record it; rollout training is refused with it."""
+    from sogmp_ros.core.models import load_model
+    from sogmp_ros.learn.train import on_map_cells
+    src = skip_source(tmp_path)
+    kw = dict(model_type="sogmp++", init=str(src), lean=8, train_only=("lean.",), lr=2e-3, map_weight=20.0)
+    torch.manual_seed(0)
+    tr = Trainer(cfg(tiny_dataset, tmp_path / "l.ckpt", **kw), progress=False)
+    assert tr.model.cfg.lean == 8 and tr.model.lean.net[0].weight.shape[1] == 34     # cat[h, m, newest frame]
+    grids, m, eps, base = same_as_source(tr, src)
+    before = {n: q.detach().clone() for n, q in tr.model.named_parameters()}
+    idx = np.array([0, 7, 20, 33])
+    for _ in range(12):
+        parts = tr.train_step(idx)
+    moved = {n for n, q in tr.model.named_parameters() if not torch.equal(q, before[n])}
+    assert moved and all(n.startswith("lean.") for n in moved) and parts["map_bce"] > 0
+    grids, m, target = make_batch(tr.pred, tr.train, idx)
+    on = on_map_cells(target, m)
+    tr.model.eval()
+    z = torch.zeros((4, 2, 16, 16))
+    with torch.no_grad():
+        leaned, plain = tr.model(grids, m, eps=z)[0], base(grids, m, eps=z)[0]
+    assert float(leaned[on].mean()) > float(plain[on].mean()) + 0.02
+    model, card = load_model(tr.export(tmp_path / "l.pt"))
+    assert model.cfg.lean == 8 and card["training"]["train_only"] == ["lean."]
+    assert Trainer(cfg(tiny_dataset, tmp_path / "k.ckpt", model_type="sogmp++", init=str(tmp_path / "l.pt")),
+                   progress=False).model.cfg.lean == 8                               # a warm start keeps the head
+    with pytest.raises(ValueError, match="would feed back the published"):
+        Trainer(cfg(tiny_dataset, tmp_path / "r.ckpt", model_type="sogmp++", lean=8, rollout_steps=2), progress=False)
+    with pytest.raises(ValueError, match="--lean is a SOGMP head"):
+        Trainer(cfg(tiny_dataset, tmp_path / "b.ckpt", model_type="convlstm", lean=8), progress=False)
+
+
 def test_warm_start_adding_skip_last_and_the_context_branch_at_once_predicts_the_same(tiny_dataset, tmp_path):
     src = skip_source(tmp_path)
     tr = Trainer(cfg(tiny_dataset, tmp_path / "lc.ckpt", model_type="sogmp++", init=str(src), skip_last=True,

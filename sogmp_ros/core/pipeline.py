@@ -9,7 +9,8 @@
 
 Autoregression (paper section 2.2): at step k = 1..n the model sees the last ``history`` frames of
 [o_1 .. o_tau, p_1 .. p_{k-1}] and draws p_k. Every sample's prediction is the decoder's Bernoulli
-probability map, fed back as the newest frame; mean and std are taken over the S maps.
+probability map, fed back as the newest frame; mean and std are taken over the S maps (a model with a lean head
+publishes its leaned map and feeds back the unleaned one, core/models/sogmp.py).
 
 Exact speed-ups over re-running the window per sample (``rollout_naive``, the authors' demo loop):
   1. the S samples run as one batch;
@@ -140,7 +141,8 @@ def exact_rollout(model, grids: torch.Tensor, local_map: torch.Tensor | None, ep
         live = min(j + 1, K)
         h, c = model.convlstm_step(grids[:, j:j + 1].repeat(live, 1, 1, 1), (h, c))
     prefix = (h.reshape(K, -1, *h.shape[1:]), c.reshape(K, -1, *c.shape[1:]))                # row k*B+b
-    preds = []                                                                              # p_1 .. [B*S, X, Y]
+    preds, published = [], []                                                               # p_1 .. [B*S, X, Y]
+    lean = getattr(model, "lean", None) is not None
     last_obs = grids[:, -1].repeat_interleave(S, 0)                                        # [B*S, X, Y]
     for k in range(n):
         if k < tau:
@@ -154,8 +156,13 @@ def exact_rollout(model, grids: torch.Tensor, local_map: torch.Tensor | None, ep
         mu, logvar = model.encode(state[0], m_s)
         z = mu + eps[k].reshape(-1, *LATENT_SHAPE) * torch.exp(0.5 * logvar)
         newest = preds[-1] if preds else last_obs                                           # the window's last frame
-        preds.append(model.decode(z, state[0], m_s, newest).float())
-    return torch.stack(preds, 0).reshape(n, -1, S, X, Y)
+        if lean:              # a lean head (core/models/sogmp.py): the published map is not the one fed back
+            fed, pub = model.decode_pair(z, state[0], m_s, newest)
+            preds.append(fed.float())
+            published.append(pub.float())
+        else:
+            preds.append(model.decode(z, state[0], m_s, newest).float())
+    return torch.stack(published if lean else preds, 0).reshape(n, -1, S, X, Y)
 
 
 class Predictor:
@@ -323,8 +330,11 @@ class Predictor:
                 h, _ = model.convlstm(window)
                 mu, logvar = model.encode(h, m_s)
                 z = mu + eps[k].reshape(B * S, *LATENT_SHAPE) * torch.exp(0.5 * logvar)
-                p = model.decode(z, h, m_s, window[:, -1]).float()
-                window = torch.cat([window[:, 1:], p.unsqueeze(1)], 1)
+                if getattr(model, "lean", None) is not None:                        # fed back, published
+                    fed, p = (t.float() for t in model.decode_pair(z, h, m_s, window[:, -1]))
+                else:
+                    fed = p = model.decode(z, h, m_s, window[:, -1]).float()
+                window = torch.cat([window[:, 1:], fed.unsqueeze(1)], 1)
         return p.view(B, S, *p.shape[-2:])
 
     # ---------------------------------------------------------------- the job

@@ -33,6 +33,10 @@ model leans towards calling mapped structure occupied, and only there. WMSE (eq.
 free one on the real mine, so a calibrated mean map loses WMSE to max(last frame, m) on the walls it is unsure will
 be seen. Read post hoc, the lean on m's cells only is a little more efficient than on every cell; trained, the model
 gets lower WMSE than either reading at the same SSIM, and pays in SSIM at h3 and in OSPA (docs/results.md, session 43).
+With a lean head (``lean`` R > 0, ``core/models/sogmp.py``) every loss term applies to the published map, which is
+the fed-back map plus the head's logits: trained alone on a frozen model (``train_only=("lean.",)``), the head takes
+the lean and the rollout's fed-back frames stay the frozen model's (session 44). Rollout training (K > 1) is refused
+for it: its steps would feed back the published map.
 
 Optional, ours (``rollout_steps`` K > 1, off by default; the paper trains one step): every training window
 becomes the K-step rollout that ``sogmp eval``, replay and the node run at horizon K. The observed frames,
@@ -110,6 +114,7 @@ class TrainConfig:
     skip: bool = False                           # add the full-resolution skip head (ModelConfig.skip)
     skip_last: bool = False                      # ... reading the newest frame too (ModelConfig.skip_last)
     skip_context: int = 0                        # ... with a dilated context branch of R channels (ModelConfig)
+    lean: int = 0                                # add a lean head of R channels on the published map (ModelConfig)
     train_only: tuple[str, ...] = ()             # train just the parameters whose names start so; the rest frozen
     ssim_weight: float = 0.0                     # + ssim_weight * (1 - SSIM) per window (module docstring)
     gap_weight: float = 0.0                      # gap cells' BCE counts 1 + gap_weight times (module docstring)
@@ -297,18 +302,22 @@ def dissimilarity(logits: torch.Tensor, target: torch.Tensor, spare: torch.Tenso
 
 def head_gains(src, mine) -> set | None:
     """What a warm start from a model of config ``src`` adds to it to become ``mine`` (two ``ModelConfig``): the set
-    of head parts gained, of "skip" (the whole skip head), "skip_last" and "skip_context"; empty if the configs are
-    equal, None if they differ in anything else. The rule: the skip head may only gain parts; every part the source
-    has, and everything outside the head, stays as it is."""
+    of head parts gained, of "skip" (the whole skip head), "skip_last", "skip_context" and "lean" (a lean head);
+    empty if the configs are equal, None if they differ in anything else. The rule: the heads may only gain parts;
+    every part the source has, and everything outside the heads, stays as it is."""
     head = dict(skip=mine.skip, skip_channels=mine.skip_channels, skip_last=mine.skip_last,
-                skip_context=mine.skip_context)
+                skip_context=mine.skip_context, lean=mine.lean)
     if replace(src, **head) != mine or (src.skip and not mine.skip):
         return None
+    gains = set()
+    if src.lean != mine.lean:
+        if src.lean:                                   # lost, or another width: not a gain
+            return None
+        gains.add("lean")
     if not src.skip:                                   # the whole head is new (with whatever parts it has)
-        return {"skip"} if mine.skip else set()
+        return gains | ({"skip"} if mine.skip else set())
     if src.skip_channels != mine.skip_channels:
         return None
-    gains = set()
     for part in ("skip_last", "skip_context"):
         have, want = getattr(src, part), getattr(mine, part)
         if have != want:
@@ -361,6 +370,8 @@ class Trainer:
                                  "has none")
             if cfg.rollout_steps != 1:
                 raise ValueError(f"--rollout-steps trains SOGMP rollouts; model {cfg.model_type!r} trains one step")
+            if cfg.lean:
+                raise ValueError(f"--lean is a SOGMP head; model {cfg.model_type!r} has none")
             self.model = build_model({"model_type": cfg.model_type}).to(self.device)
         else:
             # a warm start from a model with the skip head keeps it (--skip adds one to a model without)
@@ -368,8 +379,12 @@ class Trainer:
             skip_last = cfg.skip_last or bool(src is not None and src.skip_last)
             context = cfg.skip_context or (src.skip_context if src is not None else 0)
             skip = cfg.skip or skip_last or bool(context) or bool(src is not None and src.skip)
+            lean = cfg.lean or (src.lean if src is not None else 0)
+            if lean and cfg.rollout_steps != 1:
+                raise ValueError("--rollout-steps > 1 with a lean head would feed back the published (leaned) map; "
+                                 "a lean head trains one step")
             self.model = SOGMP(ModelConfig(model_type=cfg.model_type, beta=cfg.beta, skip=skip,
-                                           skip_last=skip_last, skip_context=context)).to(self.device)
+                                           skip_last=skip_last, skip_context=context, lean=lean)).to(self.device)
         if self.device.type == "cpu":   # oneDNN convolutions are ~1.4x faster in NHWC (measured, bf16)
             self.model = self.model.to(memory_format=torch.channels_last)
         self.pred = Predictor(self.model, device=self.device, precision="fp32")  # data path in fp32
@@ -498,8 +513,10 @@ class Trainer:
             for key in ("skip.net.0.weight", "skip.context.0.weight"):
                 if key in state:
                     state[key] = torch.cat([state[key], torch.zeros_like(state[key][:, :1])], 1)
-        # a new skip head (or context branch) starts at zero (same predictions): its weights are the only ones missing
-        new = ("skip.",) if "skip" in gains else ("skip.context.",) if "skip_context" in gains else ()
+        # a new skip head (or context branch, or lean head) starts at zero (same predictions): its weights are the
+        # only ones missing
+        new = (("skip.",) if "skip" in gains else ("skip.context.",) if "skip_context" in gains else ()) + \
+            (("lean.",) if "lean" in gains else ())
         missing, unexpected = self.model.load_state_dict(state, strict=not new)
         if unexpected or any(not k.startswith(new) for k in missing):
             raise ValueError(f"{path}: weights do not fit this model (missing {missing[:3]}, unexpected {unexpected[:3]})")

@@ -47,6 +47,16 @@ With ``skip_context`` = R > 0 the head gains a second branch over the same input
 conv3x3 dilation 2 (R -> R) + ReLU + conv3x3 dilation 4 (R -> R) + ReLU + conv1x1(R -> 1), whose logits are added too:
 a 15 x 15 cell view instead of 5 x 5, to keep two close objects apart (docs/results.md, session 41). Its last layer
 starts at zero, so a warm start from a head without it predicts what that head did.
+Optional, ours (``ModelConfig.lean`` = R > 0, off by default): a lean head, the skip head's first branch again
+(conv3x3(C_in + 1 -> R) + ReLU + conv3x3(R -> 1), last layer at zero) over cat[h, m, x], whose logits are added to
+the **published** map only:
+
+    fed back   p_k       = sigmoid(logits)                       (the rollout's next input, as without the head)
+    published  p_k^pub   = sigmoid(logits + lean(cat[h, m, x]))  (what forward() returns and the rollouts publish)
+
+A model trained to call mapped structure occupied (``sogmp train --map-weight``) feeds that lean back into the
+rollout, where it compounds step by step (docs/results.md, session 43); a lean head trained alone on a frozen model
+(``--lean R --train-only lean.``) leans the published maps and leaves every fed-back frame as the frozen model had it.
 - The decoder can return logits so training uses BCE-with-logits (numerically safe, fp32 under
   autocast); the sigmoid is applied outside the Sequential.
 
@@ -92,6 +102,7 @@ class ModelConfig:
     skip_channels: int = 16        # its hidden channels
     skip_last: bool = False        # the skip head also reads the newest input frame (ours, module docstring)
     skip_context: int = 0          # > 0: the skip head's dilated context branch, this many channels (ours, docstring)
+    lean: int = 0                  # > 0: a lean head of this many channels on the published map only (ours, docstring)
     use_map: bool = field(init=False)
     compensate: bool = field(init=False)
 
@@ -102,6 +113,8 @@ class ModelConfig:
             raise ValueError("skip_last needs the skip head (skip=True)")
         if self.skip_context < 0 or (self.skip_context and not self.skip):
             raise ValueError(f"skip_context must be 0, or > 0 with the skip head (skip=True), got {self.skip_context}")
+        if self.lean < 0:
+            raise ValueError(f"lean must be 0 (no lean head) or > 0 channels, got {self.lean}")
         if self.grid_size % 4 != 0:
             raise ValueError(f"grid_size must be divisible by 4 (two stride-2 stages), got {self.grid_size}")
         self.use_map = self.model_type == "sogmp++"
@@ -308,6 +321,7 @@ class SOGMP(nn.Module):
         self.decoder = Decoder(cfg)
         self.skip = (SkipHead(cfg.hidden + (1 if cfg.use_map else 0) + (1 if cfg.skip_last else 0), cfg.skip_channels,
                               cfg.skip_context) if cfg.skip else None)
+        self.lean = SkipHead(cfg.hidden + (1 if cfg.use_map else 0) + 1, cfg.lean) if cfg.lean else None
 
     # ---- recurrent part -------------------------------------------------------------------
     def init_state(self, batch: int, device=None, dtype=None):
@@ -378,6 +392,22 @@ class SOGMP(nn.Module):
             logits = logits + self.skip(f).squeeze(1)
         return logits if return_logits else torch.sigmoid(logits)
 
+    def lean_logits(self, h, m=None, x=None):
+        """The lean head's logits [B,H,W], added to the published map only: h [B,hidden,H,W], m (SOGMP++), x [B,H,W]
+        the newest frame the state has seen (see the module docstring)."""
+        if self.lean is None:
+            raise ValueError("this model has no lean head (cfg.lean = 0)")
+        f = torch.cat([self._features(h, m), x.reshape(h.shape[0], 1, *h.shape[-2:]).to(h.dtype)], dim=1)
+        return self.lean(f).squeeze(1)
+
+    def decode_pair(self, z, h, m=None, x=None):
+        """One step's (fed back, published) probabilities, each [B,H,W]: the same map twice without a lean head."""
+        logits = self.decode(z, h, m, x, return_logits=True)
+        fed = torch.sigmoid(logits)
+        if self.lean is None:
+            return fed, fed
+        return fed, torch.sigmoid(logits + self.lean_logits(h, m, x))
+
     @staticmethod
     def reparameterize(mu, logvar, eps=None):
         """z = mu + eps * exp(logvar / 2), eps ~ N(0, I) (drawn if None)."""
@@ -388,12 +418,16 @@ class SOGMP(nn.Module):
     def forward(self, frames, m=None, eps=None, return_logits: bool = False):
         """frames [B,T,H,W], m [B,H,W] (SOGMP++), eps [B,2,16,16] or None.
 
-        Returns (prob [B,H,W] (logits if return_logits), mu [B,2,16,16], logvar [B,2,16,16]).
+        Returns (prob [B,H,W] (logits if return_logits), mu [B,2,16,16], logvar [B,2,16,16]): the published map,
+        which is the fed-back one unless the model has a lean head.
         """
         h, _ = self.convlstm(frames)
         mu, logvar = self.encode(h, m)
         z = self.reparameterize(mu, logvar, eps)
-        return self.decode(z, h, m, frames[:, -1], return_logits=return_logits), mu, logvar
+        logits = self.decode(z, h, m, frames[:, -1], return_logits=True)
+        if self.lean is not None:
+            logits = logits + self.lean_logits(h, m, frames[:, -1])
+        return (logits if return_logits else torch.sigmoid(logits)), mu, logvar
 
 
 def num_parameters(model: nn.Module) -> int:
