@@ -1,4 +1,5 @@
 """The shared prediction pipeline: exact fast rollout, seeding, shapes, frames."""
+import copy
 import math
 
 import pytest
@@ -88,6 +89,64 @@ def test_lean_head_leans_the_published_maps_only(horizon):
         ModelConfig(model_type="sogmp++", lean=-1)
     with pytest.raises(ValueError, match="no lean head"):
         plain.lean_logits(torch.zeros(1, 32, 64, 64), torch.zeros(1, 64, 64), torch.zeros(1, 64, 64))
+
+
+@pytest.mark.parametrize("horizon", [3, 12])
+def test_publisher_publishes_its_vae_on_the_windows_the_first_vae_feeds(horizon):
+    """A model with a publisher = two models by hand: the first (the ConvLSTM and the first VAE) rolls out and feeds
+    back; at step k the second (the same ConvLSTM, the publisher's VAE) makes one step on the window the first built,
+    with the same noise. Past the window too (horizon 12 > tau)."""
+    r, p, v = synthetic_window(2, seed=6)
+    feeder = sharp_model("sogmp+++skip+last", seed=0).eval()
+    other = sharp_model("sogmp+++skip+last", seed=1).eval()
+    both = SOGMP(ModelConfig(model_type="sogmp++", skip=True, skip_last=True, publisher=True)).eval()
+    state = dict(feeder.state_dict())
+    state.update({"pub." + k: t for k, t in other.state_dict().items() if k.startswith(("encoder.", "decoder.", "skip."))})
+    both.load_state_dict(state)
+    publisher = copy.deepcopy(other)                          # the feeder's ConvLSTM with the other's VAE
+    publisher.cell.load_state_dict(feeder.cell.state_dict())
+    a, f = Predictor(both), Predictor(feeder)
+    obs = a.observe(r, L, p, v, horizon)
+    eps = a.draw_noise(2, horizon, 3, torch.Generator().manual_seed(7))
+    got = a.rollout(obs, horizon, 3, eps, return_steps=True)                      # [B, n, S, X, Y]
+    fed = f.rollout(obs, horizon, 3, eps, return_steps=True)
+    assert (got - fed).abs().max() > 0.05
+    grids, m_s = obs.grids.repeat_interleave(3, 0), obs.local_map.repeat_interleave(3, 0)
+    fed = fed.permute(0, 2, 1, 3, 4).reshape(6, horizon, 64, 64)
+    with torch.no_grad():
+        for k in range(horizon):
+            window = torch.cat([grids, fed[:, :k]], 1)[:, -10:]
+            want = publisher(window, m_s, eps=eps[k].reshape(6, 2, 16, 16))[0].view(2, 3, 64, 64)
+            torch.testing.assert_close(got[:, k], want, rtol=0, atol=1e-4)
+    torch.testing.assert_close(a.rollout_authors(obs, horizon, 3, eps), got[:, -1], rtol=0, atol=1e-5)
+
+
+def test_feed_unlean_feeds_back_the_map_with_the_lean_taken_off_m():
+    """feed_unlean = s: step 1 publishes what the model without it does; step 2 publishes the model's one step on the
+    window whose newest frame is sigmoid(logit(p_1) - s m), computed here by hand from step 1's samples."""
+    from dataclasses import replace
+    r, p, v = synthetic_window(2, seed=4)
+    plain = sharp_model("sogmp+++skip+last").eval()
+    shifted = copy.deepcopy(plain)
+    shifted.cfg = replace(plain.cfg, feed_unlean=2.0)
+    a, b = Predictor(shifted), Predictor(plain)
+    assert shifted.feeds_apart and not plain.feeds_apart
+    obs = a.observe(r, L, p, v, 2)
+    eps = a.draw_noise(2, 2, 3, torch.Generator().manual_seed(5))
+    got, base = a.rollout(obs, 2, 3, eps, return_steps=True), b.rollout(obs, 2, 3, eps, return_steps=True)
+    torch.testing.assert_close(got[:, 0], base[:, 0])
+    assert (got[:, 1] - base[:, 1]).abs().max() > 1e-3
+    m_s = obs.local_map.repeat_interleave(3, 0)
+    fed = torch.sigmoid(torch.logit(base[:, 0].reshape(6, 64, 64).double(), eps=1e-12) - 2.0 * m_s).float()
+    window = torch.cat([obs.grids.repeat_interleave(3, 0)[:, 1:], fed.unsqueeze(1)], 1)
+    with torch.no_grad():
+        want = plain(window, m_s, eps=eps[1].reshape(6, 2, 16, 16))[0].view(2, 3, 64, 64)
+    torch.testing.assert_close(got[:, 1], want, rtol=0, atol=1e-4)
+    torch.testing.assert_close(a.rollout_authors(obs, 2, 3, eps), got[:, 1], rtol=0, atol=1e-5)
+    for bad, match in ((dict(feed_unlean=-1.0), "feed_unlean must be"), (dict(feed_unlean=float("inf")), "feed_unlean must be"),
+                       (dict(model_type="sogmp", feed_unlean=1.0), "only sogmp\\+\\+ has")):
+        with pytest.raises(ValueError, match=match):
+            ModelConfig(**{"model_type": "sogmp++", **bad})
 
 
 def test_rollout_uses_every_observed_frame_and_the_noise():

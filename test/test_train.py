@@ -479,7 +479,7 @@ def test_head_gains_lets_the_skip_head_only_gain_parts():
         assert head_gains(src, mine) is None, (src, mine)
 
 
-def test_head_gains_a_lean_head_only_as_a_new_part():
+def test_head_gains_a_lean_head_and_a_publisher_only_as_new_parts():
     from dataclasses import replace
     from sogmp_ros.core.models.sogmp import ModelConfig
     from sogmp_ros.learn.train import head_gains
@@ -489,6 +489,10 @@ def test_head_gains_a_lean_head_only_as_a_new_part():
     assert head_gains(ModelConfig(model_type="sogmp++"), lean) == {"skip", "lean"}
     assert head_gains(skip, replace(lean, skip_context=8)) == {"lean", "skip_context"}
     assert head_gains(lean, skip) is None and head_gains(lean, replace(skip, lean=8)) is None
+    pub = replace(skip, publisher=True)
+    assert head_gains(skip, pub) == {"publisher"} and head_gains(skip, replace(pub, lean=16)) == {"publisher", "lean"}
+    assert head_gains(pub, pub) == set() and head_gains(pub, skip) is None
+    assert head_gains(skip, replace(pub, skip_last=True)) is None          # the copy cannot gain a part at once
 
 
 def test_lean_head_warm_start_trains_alone_and_leans_the_mapped_cells(tiny_dataset, tmp_path):
@@ -521,8 +525,40 @@ def test_lean_head_warm_start_trains_alone_and_leans_the_mapped_cells(tiny_datas
                    progress=False).model.cfg.lean == 8                               # a warm start keeps the head
     with pytest.raises(ValueError, match="would feed back the published"):
         Trainer(cfg(tiny_dataset, tmp_path / "r.ckpt", model_type="sogmp++", lean=8, rollout_steps=2), progress=False)
-    with pytest.raises(ValueError, match="--lean is a SOGMP head"):
+    with pytest.raises(ValueError, match="--lean / --publisher are SOGMP heads"):
         Trainer(cfg(tiny_dataset, tmp_path / "b.ckpt", model_type="convlstm", lean=8), progress=False)
+
+
+def test_publisher_warm_start_copies_the_vae_trains_alone_and_leans_the_mapped_cells(tiny_dataset, tmp_path):
+    """--publisher --train-only pub. on a saved model: pub starts as a copy of its VAE (the same predictions), only
+    pub.* moves (the first VAE, which is fed back, stays), and the map term raises the published mapped cells above
+    what the same training without it publishes."""
+    from sogmp_ros.core.models import load_model
+    from sogmp_ros.learn.train import on_map_cells
+    src = skip_source(tmp_path)
+    idx, z, published = np.array([0, 7, 20, 33]), torch.zeros((4, 2, 16, 16)), {}
+    for w in (0.0, 20.0):
+        torch.manual_seed(0)
+        tr = Trainer(cfg(tiny_dataset, tmp_path / f"p{w:g}.ckpt", model_type="sogmp++", init=str(src), publisher=True,
+                         train_only=("pub.",), lr=3e-4, map_weight=w), progress=False)
+        assert torch.equal(tr.model.pub.decoder.up[-1].weight, tr.model.decoder.up[-1].weight)
+        same_as_source(tr, src)
+        before = {n: q.detach().clone() for n, q in tr.model.named_parameters()}
+        for _ in range(12):
+            tr.train_step(idx)
+        moved = {n for n, q in tr.model.named_parameters() if not torch.equal(q, before[n])}
+        assert moved and all(n.startswith("pub.") for n in moved) and any(n.startswith("pub.encoder.") for n in moved)
+        grids, m, target = make_batch(tr.pred, tr.train, idx)
+        tr.model.eval()
+        with torch.no_grad():
+            published[w] = tr.model(grids, m, eps=z)[0]
+    on = on_map_cells(target, m)
+    assert float(published[20.0][on].mean()) > float(published[0.0][on].mean()) + 0.02
+    model, _ = load_model(tr.export(tmp_path / "p.pt"))
+    assert model.cfg.publisher and model.feeds_apart
+    with pytest.raises(ValueError, match="differs from the one trained here"):     # a copy and a new head at once
+        Trainer(cfg(tiny_dataset, tmp_path / "q.ckpt", model_type="sogmp++", init=str(src), publisher=True,
+                    skip_context=8), progress=False)
 
 
 def test_warm_start_adding_skip_last_and_the_context_branch_at_once_predicts_the_same(tiny_dataset, tmp_path):

@@ -48,6 +48,8 @@
 # CTX=R gives the skip head a dilated context branch of R channels (sogmp train --skip-context R; default 0: none).
 # LEAN=R adds a lean head of R channels on the published map only (sogmp train --lean R; default 0: none; session 44;
 #   with TRAIN_ONLY=lean. it learns on the frozen INIT).
+# PUB=1 adds a second VAE whose map is published while the first's is fed back (sogmp train --publisher; default 0;
+#   session 44; with TRAIN_ONLY=pub. it learns on the frozen INIT).
 # TRAIN_ONLY=PREFIX trains only the parameters whose names start so, the rest frozen (sogmp train --train-only; e.g.
 #   skip.context. for a new context branch on a trained network; default: everything).
 # ROLL=K trains K-step rollouts (sogmp train --rollout-steps K; default 1, the paper's one-step training).
@@ -69,7 +71,7 @@ OUT=${OUT:-/work/ckpt/s12}
 STEPS=${STEPS:-5500}; LIMIT=${LIMIT:-6300}; FT_STEPS=${FT_STEPS:-500}; FT_LIMIT=${FT_LIMIT:-900}
 # Peak learning rate and seeds of the generic stage and the fine-tune (session 12: 3e-4, 23, 24).
 LR=${LR:-3e-4}; SEED=${SEED:-23}; FT_SEED=${FT_SEED:-24}; PREC=${PREC:-auto}; WIDE=${WIDE:-0}; ROLL=${ROLL:-1}
-SSIM=${SSIM:-0}; SPARE=${SPARE:-0}; CTX=${CTX:-0}; TRAIN_ONLY=${TRAIN_ONLY:-}; GAP=${GAP:-0}; GAP_NEAR=${GAP_NEAR:-all}; SKID=${SKID:-0}; OBJ=${OBJ:-0}; OBJ_NEAR=${OBJ_NEAR:-all}; MAP=${MAP:-0}; LEAN=${LEAN:-0}
+SSIM=${SSIM:-0}; SPARE=${SPARE:-0}; CTX=${CTX:-0}; TRAIN_ONLY=${TRAIN_ONLY:-}; GAP=${GAP:-0}; GAP_NEAR=${GAP_NEAR:-all}; SKID=${SKID:-0}; OBJ=${OBJ:-0}; OBJ_NEAR=${OBJ_NEAR:-all}; MAP=${MAP:-0}; LEAN=${LEAN:-0}; PUB=${PUB:-0}
 # pose sources of the mines_exp1 replays (session 23: both, for a model meant to run with pose_source scan-match)
 REPLAY_POSES=${REPLAY_POSES:-$([ "$SKID" = 2 ] && echo "odometry scan-match" || echo odometry)}
 if [ "$STEPS" -le 0 ] && [ "$FT_STEPS" -le 0 ]; then echo "STEPS=0 and FT_STEPS=0: nothing to train" >&2; exit 2; fi
@@ -108,7 +110,7 @@ if [ "$STEPS" -gt 0 ]; then
 log "generic stage: $STEPS steps from $GENERIC, limit $LIMIT s"
 $SOGMP train --model sogmp++ --skip --init $GENERIC $(mix_args $D "" $BASE_MIX)$MIX --val $D/office_legs \
     --steps $STEPS --batch-size 16 --lr $LR --lr-final 1e-5 --seed $SEED --val-every 1000 --val-windows 256 --ckpt-every 250 \
-    --rollout-steps $ROLL --skip-context $CTX --lean $LEAN${TRAIN_ONLY:+ --train-only $TRAIN_ONLY} --ssim-weight $SSIM --gap-weight $GAP --gap-near $GAP_NEAR --object-weight $OBJ --object-near $OBJ_NEAR --map-weight $MAP$([ "$SPARE" = 1 ] && echo " --ssim-spare-objects") --time-limit $LIMIT --precision $PREC --threads 2 --no-progress --out $OUT/generic.ckpt --export $OUT/sogmp_pp.pt > $OUT/train.log 2>&1
+    --rollout-steps $ROLL --skip-context $CTX --lean $LEAN$([ "$PUB" = 1 ] && echo " --publisher")${TRAIN_ONLY:+ --train-only $TRAIN_ONLY} --ssim-weight $SSIM --gap-weight $GAP --gap-near $GAP_NEAR --object-weight $OBJ --object-near $OBJ_NEAR --map-weight $MAP$([ "$SPARE" = 1 ] && echo " --ssim-spare-objects") --time-limit $LIMIT --precision $PREC --threads 2 --no-progress --out $OUT/generic.ckpt --export $OUT/sogmp_pp.pt > $OUT/train.log 2>&1
 log "generic stage rc $?: $(tail -n 2 $OUT/train.log | tr '\n' ' ')"
 GENERIC=$OUT/sogmp_pp.pt
 MODELS=$GENERIC

@@ -36,6 +36,10 @@ def add_arguments(p):
                    help="add a lean head of R channels whose logits go to the published map only, never into the "
                         "rollout's fed-back frames (ours; --init may be a model without one: it starts at zero); "
                         "with --train-only lean. it learns on a frozen network")
+    p.add_argument("--publisher", action="store_true",
+                   help="add a second VAE over the same ConvLSTM state whose map is published while the first's is "
+                        "fed back (ours; --init may be a model without one: it starts as a copy of its VAE); with "
+                        "--train-only pub. it learns on a frozen network")
     p.add_argument("--train-only", nargs="+", action="extend", default=None, metavar="PREFIX",
                    help="train only the parameters whose names start with PREFIX (repeatable), e.g. skip.context. "
                         "for a new context branch on a trained network; the rest stays frozen")
@@ -122,7 +126,7 @@ def run(args) -> int:
                       val_every=args.val_every, val_windows=args.val_windows, ckpt_every=args.ckpt_every,
                       train_split=args.train_split, stride=args.stride, log_dir=args.log_dir,
                       init=args.init, skip=args.skip, skip_last=args.skip_last, skip_context=args.skip_context,
-                      lean=args.lean, train_only=tuple(args.train_only or ()),
+                      lean=args.lean, publisher=args.publisher, train_only=tuple(args.train_only or ()),
                       ssim_weight=args.ssim_weight, gap_weight=args.gap_weight, gap_near=args.gap_near,
                       object_weight=args.object_weight, object_near=args.object_near,
                       ssim_spare_objects=args.ssim_spare_objects, map_weight=args.map_weight, time_limit=args.time_limit,

@@ -142,7 +142,7 @@ def exact_rollout(model, grids: torch.Tensor, local_map: torch.Tensor | None, ep
         h, c = model.convlstm_step(grids[:, j:j + 1].repeat(live, 1, 1, 1), (h, c))
     prefix = (h.reshape(K, -1, *h.shape[1:]), c.reshape(K, -1, *c.shape[1:]))                # row k*B+b
     preds, published = [], []                                                               # p_1 .. [B*S, X, Y]
-    lean = getattr(model, "lean", None) is not None
+    lean = bool(getattr(model, "feeds_apart", False))
     last_obs = grids[:, -1].repeat_interleave(S, 0)                                        # [B*S, X, Y]
     for k in range(n):
         if k < tau:
@@ -153,14 +153,14 @@ def exact_rollout(model, grids: torch.Tensor, local_map: torch.Tensor | None, ep
             todo = preds[k - tau:]
         for p in todo:
             state = model.convlstm_step(p.unsqueeze(1), state)
-        mu, logvar = model.encode(state[0], m_s)
-        z = mu + eps[k].reshape(-1, *LATENT_SHAPE) * torch.exp(0.5 * logvar)
         newest = preds[-1] if preds else last_obs                                           # the window's last frame
-        if lean:              # a lean head (core/models/sogmp.py): the published map is not the one fed back
-            fed, pub = model.decode_pair(z, state[0], m_s, newest)
+        if lean:              # core/models/sogmp.py's feeds_apart: the published map is not the one fed back
+            fed, pub = model.step_pair(state[0], m_s, eps[k].reshape(-1, *LATENT_SHAPE), newest)
             preds.append(fed.float())
             published.append(pub.float())
         else:
+            mu, logvar = model.encode(state[0], m_s)
+            z = mu + eps[k].reshape(-1, *LATENT_SHAPE) * torch.exp(0.5 * logvar)
             preds.append(model.decode(z, state[0], m_s, newest).float())
     return torch.stack(published if lean else preds, 0).reshape(n, -1, S, X, Y)
 
@@ -328,11 +328,12 @@ class Predictor:
         with autocast_context(self.device, self.precision):
             for k in range(n):
                 h, _ = model.convlstm(window)
-                mu, logvar = model.encode(h, m_s)
-                z = mu + eps[k].reshape(B * S, *LATENT_SHAPE) * torch.exp(0.5 * logvar)
-                if getattr(model, "lean", None) is not None:                        # fed back, published
-                    fed, p = (t.float() for t in model.decode_pair(z, h, m_s, window[:, -1]))
+                if getattr(model, "feeds_apart", False):                             # fed back, published
+                    fed, p = (t.float() for t in model.step_pair(h, m_s, eps[k].reshape(B * S, *LATENT_SHAPE),
+                                                                 window[:, -1]))
                 else:
+                    mu, logvar = model.encode(h, m_s)
+                    z = mu + eps[k].reshape(B * S, *LATENT_SHAPE) * torch.exp(0.5 * logvar)
                     fed = p = model.decode(z, h, m_s, window[:, -1]).float()
                 window = torch.cat([window[:, 1:], fed.unsqueeze(1)], 1)
         return p.view(B, S, *p.shape[-2:])

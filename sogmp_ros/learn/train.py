@@ -115,6 +115,7 @@ class TrainConfig:
     skip_last: bool = False                      # ... reading the newest frame too (ModelConfig.skip_last)
     skip_context: int = 0                        # ... with a dilated context branch of R channels (ModelConfig)
     lean: int = 0                                # add a lean head of R channels on the published map (ModelConfig)
+    publisher: bool = False                      # add a second VAE for the published map (ModelConfig.publisher)
     train_only: tuple[str, ...] = ()             # train just the parameters whose names start so; the rest frozen
     ssim_weight: float = 0.0                     # + ssim_weight * (1 - SSIM) per window (module docstring)
     gap_weight: float = 0.0                      # gap cells' BCE counts 1 + gap_weight times (module docstring)
@@ -302,13 +303,17 @@ def dissimilarity(logits: torch.Tensor, target: torch.Tensor, spare: torch.Tenso
 
 def head_gains(src, mine) -> set | None:
     """What a warm start from a model of config ``src`` adds to it to become ``mine`` (two ``ModelConfig``): the set
-    of head parts gained, of "skip" (the whole skip head), "skip_last", "skip_context" and "lean" (a lean head);
-    empty if the configs are equal, None if they differ in anything else. The rule: the heads may only gain parts;
-    every part the source has, and everything outside the heads, stays as it is."""
+    of head parts gained, of "skip" (the whole skip head), "skip_last", "skip_context", "lean" (a lean head) and
+    "publisher" (a second VAE, copied from the first: so only with no skip part gained at once); empty if the
+    configs are equal, None if they differ in anything else. The rule: the heads may only gain parts; every part the
+    source has, and everything outside the heads, stays as it is."""
     head = dict(skip=mine.skip, skip_channels=mine.skip_channels, skip_last=mine.skip_last,
-                skip_context=mine.skip_context, lean=mine.lean)
-    if replace(src, **head) != mine or (src.skip and not mine.skip):
+                skip_context=mine.skip_context, lean=mine.lean, publisher=mine.publisher)
+    if replace(src, **head) != mine or (src.skip and not mine.skip) or (src.publisher and not mine.publisher):
         return None
+    if mine.publisher and not src.publisher:
+        rest = head_gains(replace(src, publisher=True), mine)
+        return None if rest is None or rest - {"lean"} else rest | {"publisher"}
     gains = set()
     if src.lean != mine.lean:
         if src.lean:                                   # lost, or another width: not a gain
@@ -370,8 +375,8 @@ class Trainer:
                                  "has none")
             if cfg.rollout_steps != 1:
                 raise ValueError(f"--rollout-steps trains SOGMP rollouts; model {cfg.model_type!r} trains one step")
-            if cfg.lean:
-                raise ValueError(f"--lean is a SOGMP head; model {cfg.model_type!r} has none")
+            if cfg.lean or cfg.publisher:
+                raise ValueError(f"--lean / --publisher are SOGMP heads; model {cfg.model_type!r} has none")
             self.model = build_model({"model_type": cfg.model_type}).to(self.device)
         else:
             # a warm start from a model with the skip head keeps it (--skip adds one to a model without)
@@ -380,11 +385,13 @@ class Trainer:
             context = cfg.skip_context or (src.skip_context if src is not None else 0)
             skip = cfg.skip or skip_last or bool(context) or bool(src is not None and src.skip)
             lean = cfg.lean or (src.lean if src is not None else 0)
-            if lean and cfg.rollout_steps != 1:
-                raise ValueError("--rollout-steps > 1 with a lean head would feed back the published (leaned) map; "
-                                 "a lean head trains one step")
+            publisher = cfg.publisher or bool(src is not None and src.publisher)
+            if (lean or publisher) and cfg.rollout_steps != 1:
+                raise ValueError("--rollout-steps > 1 with a lean head or a publisher would feed back the published "
+                                 "map; they train one step")
             self.model = SOGMP(ModelConfig(model_type=cfg.model_type, beta=cfg.beta, skip=skip,
-                                           skip_last=skip_last, skip_context=context, lean=lean)).to(self.device)
+                                           skip_last=skip_last, skip_context=context, lean=lean,
+                                           publisher=publisher)).to(self.device)
         if self.device.type == "cpu":   # oneDNN convolutions are ~1.4x faster in NHWC (measured, bf16)
             self.model = self.model.to(memory_format=torch.channels_last)
         self.pred = Predictor(self.model, device=self.device, precision="fp32")  # data path in fp32
@@ -513,6 +520,9 @@ class Trainer:
             for key in ("skip.net.0.weight", "skip.context.0.weight"):
                 if key in state:
                     state[key] = torch.cat([state[key], torch.zeros_like(state[key][:, :1])], 1)
+        if "publisher" in gains:    # the second VAE starts as a copy of the first: the same published map
+            state.update({"pub." + k: v.clone() for k, v in list(state.items())
+                          if k.startswith(("encoder.", "decoder.", "skip."))})
         # a new skip head (or context branch, or lean head) starts at zero (same predictions): its weights are the
         # only ones missing
         new = (("skip.",) if "skip" in gains else ("skip.context.",) if "skip_context" in gains else ()) + \

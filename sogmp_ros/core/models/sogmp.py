@@ -57,6 +57,15 @@ the **published** map only:
 A model trained to call mapped structure occupied (``sogmp train --map-weight``) feeds that lean back into the
 rollout, where it compounds step by step (docs/results.md, session 43); a lean head trained alone on a frozen model
 (``--lean R --train-only lean.``) leans the published maps and leaves every fed-back frame as the frozen model had it.
+The other way round, ``ModelConfig.feed_unlean`` = s > 0 (SOGMP++): the published map is the model's own, and the
+fed-back frame is sigmoid(logits - s m), the lean taken off m's cells again. A model trained with the map term at weight
+W has the minimiser p = r q / (r q + 1 - q), r = 1 + W, on m's cells (``learn/train.py``), i.e. logit(p) = logit(q) +
+log r, so s = log(1 + W) feeds back its estimate of q itself (docs/results.md, session 44).
+``ModelConfig.publisher`` adds a second VAE, ``pub`` (an encoder, decoder and skip head like the first, drawn with
+the same noise eps), over the same ConvLSTM state: the first VAE's map is fed back, the second's is published.
+Warm-started from a model without it, ``pub`` is a copy of that model's VAE (the same predictions); trained alone
+(``--publisher --train-only pub.``, e.g. with the map term), it publishes a leaned map while the rollout goes on
+from the frozen model's own frames. It costs one more encode and decode per step, not another ConvLSTM.
 - The decoder can return logits so training uses BCE-with-logits (numerically safe, fp32 under
   autocast); the sigmoid is applied outside the Sequential.
 
@@ -103,6 +112,8 @@ class ModelConfig:
     skip_last: bool = False        # the skip head also reads the newest input frame (ours, module docstring)
     skip_context: int = 0          # > 0: the skip head's dilated context branch, this many channels (ours, docstring)
     lean: int = 0                  # > 0: a lean head of this many channels on the published map only (ours, docstring)
+    feed_unlean: float = 0.0       # > 0: logit shift taken off m's cells in the fed-back frames only (ours, docstring)
+    publisher: bool = False        # a second VAE (encoder, decoder, skip head) for the published map (ours, docstring)
     use_map: bool = field(init=False)
     compensate: bool = field(init=False)
 
@@ -115,6 +126,11 @@ class ModelConfig:
             raise ValueError(f"skip_context must be 0, or > 0 with the skip head (skip=True), got {self.skip_context}")
         if self.lean < 0:
             raise ValueError(f"lean must be 0 (no lean head) or > 0 channels, got {self.lean}")
+        if not (self.feed_unlean >= 0 and self.feed_unlean < float("inf")):
+            raise ValueError(f"feed_unlean must be a finite logit shift >= 0, got {self.feed_unlean}")
+        if self.feed_unlean and self.model_type != "sogmp++":
+            raise ValueError(f"feed_unlean shifts the cells of the local map m, which only sogmp++ has "
+                             f"(model {self.model_type!r})")
         if self.grid_size % 4 != 0:
             raise ValueError(f"grid_size must be divisible by 4 (two stride-2 stages), got {self.grid_size}")
         self.use_map = self.model_type == "sogmp++"
@@ -310,6 +326,18 @@ class SkipHead(nn.Module):
         return self.net(x)
 
 
+class VAEPart(nn.Module):
+    """The VAE of one map: q_phi(z | h, m), p_theta(o | z) and the skip head (``ModelConfig.publisher``'s second copy;
+    the first lives in SOGMP itself, so that the authors' state-dict names stay)."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        c_in = cfg.hidden + (1 if cfg.use_map else 0)
+        self.encoder = Encoder(c_in, cfg)
+        self.decoder = Decoder(cfg)
+        self.skip = SkipHead(c_in + (1 if cfg.skip_last else 0), cfg.skip_channels, cfg.skip_context) if cfg.skip else None
+
+
 class SOGMP(nn.Module):
     """The predictor. One forward = one step: frames o_{t-tau+1..t} -> p(o_{t+1})."""
 
@@ -322,6 +350,7 @@ class SOGMP(nn.Module):
         self.skip = (SkipHead(cfg.hidden + (1 if cfg.use_map else 0) + (1 if cfg.skip_last else 0), cfg.skip_channels,
                               cfg.skip_context) if cfg.skip else None)
         self.lean = SkipHead(cfg.hidden + (1 if cfg.use_map else 0) + 1, cfg.lean) if cfg.lean else None
+        self.pub = VAEPart(cfg) if cfg.publisher else None
 
     # ---- recurrent part -------------------------------------------------------------------
     def init_state(self, batch: int, device=None, dtype=None):
@@ -355,9 +384,10 @@ class SOGMP(nn.Module):
         return state
 
     # ---- VAE -----------------------------------------------------------------------------
-    def encode(self, h, m=None):
-        """h [B,hidden,H,W], m [B,H,W] / [B,1,H,W] (SOGMP++ only) -> (mu, logvar) [B,2,16,16]."""
-        return self.encoder(self._features(h, m))
+    def encode(self, h, m=None, part=None):
+        """h [B,hidden,H,W], m [B,H,W] / [B,1,H,W] (SOGMP++ only) -> (mu, logvar) [B,2,16,16]; ``part``: the VAE
+        (default the model's own; ``self.pub`` for the publisher's)."""
+        return (self if part is None else part).encoder(self._features(h, m))
 
     def _features(self, h, m=None):
         """What the encoder (and the skip head) read: h, or cat[h, m] for SOGMP++ [B,hidden+1,H,W]."""
@@ -374,12 +404,13 @@ class SOGMP(nn.Module):
             raise ValueError(f"model_type {self.cfg.model_type!r} takes no local map m; pass m=None")
         return h
 
-    def decode(self, z, h=None, m=None, x=None, return_logits: bool = False):
+    def decode(self, z, h=None, m=None, x=None, return_logits: bool = False, part=None):
         """z [B,2,16,16] -> occupancy probability (or logits) [B,H,W]. ``h`` (the ConvLSTM state z was
         encoded from) and ``m`` are read by the skip head only: required with ``cfg.skip``, else unused;
-        ``x`` [B,H,W], the newest frame the state has seen, only with ``cfg.skip_last``."""
-        logits = self.decoder(z).squeeze(1)                       # [B,H,W]
-        if self.skip is not None:
+        ``x`` [B,H,W], the newest frame the state has seen, only with ``cfg.skip_last``. ``part`` as in encode."""
+        part = self if part is None else part
+        logits = part.decoder(z).squeeze(1)                       # [B,H,W]
+        if part.skip is not None:
             if h is None:
                 raise ValueError("this model has a skip head (cfg.skip): decode needs the ConvLSTM state h")
             f = self._features(h, m)                              # [B,hidden(+1),H,W]
@@ -389,7 +420,7 @@ class SOGMP(nn.Module):
                                      f"[{h.shape[0]},{h.shape[-2]},{h.shape[-1]}], got "
                                      f"{None if x is None else list(x.shape)}")
                 f = torch.cat([f, x.reshape(h.shape[0], 1, *h.shape[-2:]).to(f.dtype)], dim=1)
-            logits = logits + self.skip(f).squeeze(1)
+            logits = logits + part.skip(f).squeeze(1)
         return logits if return_logits else torch.sigmoid(logits)
 
     def lean_logits(self, h, m=None, x=None):
@@ -400,13 +431,32 @@ class SOGMP(nn.Module):
         f = torch.cat([self._features(h, m), x.reshape(h.shape[0], 1, *h.shape[-2:]).to(h.dtype)], dim=1)
         return self.lean(f).squeeze(1)
 
-    def decode_pair(self, z, h, m=None, x=None):
-        """One step's (fed back, published) probabilities, each [B,H,W]: the same map twice without a lean head."""
-        logits = self.decode(z, h, m, x, return_logits=True)
-        fed = torch.sigmoid(logits)
-        if self.lean is None:
-            return fed, fed
-        return fed, torch.sigmoid(logits + self.lean_logits(h, m, x))
+    @property
+    def feeds_apart(self) -> bool:
+        """Whether the fed-back map differs from the published one (a lean head, feed_unlean or a publisher)."""
+        return self.lean is not None or self.pub is not None or self.cfg.feed_unlean > 0
+
+    def published_logits(self, h, m, eps, x):
+        """The published map's logits [B,H,W] and its VAE's (mu, logvar): the publisher's VAE if there is one, plus
+        the lean head's logits if there is one; eps None: drawn (``reparameterize``)."""
+        mu, logvar = self.encode(h, m, self.pub)
+        logits = self.decode(self.reparameterize(mu, logvar, eps), h, m, x, return_logits=True, part=self.pub)
+        if self.lean is not None:
+            logits = logits + self.lean_logits(h, m, x)
+        return logits, mu, logvar
+
+    def step_pair(self, h, m, eps, x):
+        """One rollout step from the ConvLSTM state h with noise eps [B,2,16,16] -> (fed back, published)
+        probabilities [B,H,W] (the same map twice unless ``feeds_apart``); x: the newest frame h has seen."""
+        mu, logvar = self.encode(h, m)
+        logits = self.decode(self.reparameterize(mu, logvar, eps), h, m, x, return_logits=True)
+        if self.cfg.feed_unlean:
+            fed = torch.sigmoid(logits - self.cfg.feed_unlean * m.reshape(logits.shape).to(logits.dtype))
+        else:
+            fed = torch.sigmoid(logits)
+        if self.pub is None and self.lean is None:
+            return fed, (torch.sigmoid(logits) if self.cfg.feed_unlean else fed)
+        return fed, torch.sigmoid(self.published_logits(h, m, eps, x)[0])
 
     @staticmethod
     def reparameterize(mu, logvar, eps=None):
@@ -418,15 +468,11 @@ class SOGMP(nn.Module):
     def forward(self, frames, m=None, eps=None, return_logits: bool = False):
         """frames [B,T,H,W], m [B,H,W] (SOGMP++), eps [B,2,16,16] or None.
 
-        Returns (prob [B,H,W] (logits if return_logits), mu [B,2,16,16], logvar [B,2,16,16]): the published map,
-        which is the fed-back one unless the model has a lean head.
+        Returns (prob [B,H,W] (logits if return_logits), mu [B,2,16,16], logvar [B,2,16,16]): the published map
+        (and its VAE's latent), which is the fed-back one unless the model has a lean head or a publisher.
         """
         h, _ = self.convlstm(frames)
-        mu, logvar = self.encode(h, m)
-        z = self.reparameterize(mu, logvar, eps)
-        logits = self.decode(z, h, m, frames[:, -1], return_logits=True)
-        if self.lean is not None:
-            logits = logits + self.lean_logits(h, m, frames[:, -1])
+        logits, mu, logvar = self.published_logits(h, m, eps, frames[:, -1])
         return (logits if return_logits else torch.sigmoid(logits)), mu, logvar
 
 
