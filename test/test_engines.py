@@ -121,13 +121,25 @@ def test_rollout_matches_torch(models, reference, model_type, name, precision, f
         assert err.max() < 0.1 and err.mean() < 0.01, (err.max(), err.mean())
 
 
+def publisher_model():
+    """A SOGMP++ with a publisher whose VAE is another random model's (so the published and fed-back maps differ)."""
+    from sogmp_ros.core.models import SOGMP, ModelConfig
+    both = SOGMP(ModelConfig(model_type="sogmp++", skip=True, skip_last=True, publisher=True))
+    state = dict(sharp_model("sogmp+++skip+last", seed=0).state_dict())
+    state.update({"pub." + k: t for k, t in sharp_model("sogmp+++skip+last", seed=1).state_dict().items()
+                  if k.startswith(("encoder.", "decoder.", "skip."))})
+    both.load_state_dict(state)
+    return both.eval()
+
+
+@pytest.mark.parametrize("kind", ["lean", "publisher"])
 @pytest.mark.parametrize("name", ["onnxruntime", "openvino"])
-def test_lean_head_runs_as_the_fused_graph_only(name):
-    """A lean head publishes one map and feeds back another: the fused graph (exact_rollout traced) carries both;
-    the per-step graphs would drop the lean, so they are refused with one line, never run silently wrong."""
+def test_models_that_feed_back_another_map_run_as_the_fused_graph_only(name, kind):
+    """A lean head or a publisher publishes one map and feeds back another: the fused graph (exact_rollout traced)
+    carries both; the per-step graphs would lose one, so they are refused with one line, never run silently wrong."""
     pytest.importorskip("onnx")
     pytest.importorskip(PKG[name])
-    model = sharp_model("sogmp+++skip+last+lean")
+    model = sharp_model("sogmp+++skip+last+lean") if kind == "lean" else publisher_model()
     ref = Predictor(model)
     r, p, v = synthetic_window(2, seed=5)
     obs = ref.observe(r, L, p, v, 5)

@@ -17,8 +17,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from wmse_bar import scored_windows                                               # noqa: E402
-from sogmp_ros.core import metrics as M                                            # noqa: E402
+from wmse_bar import print_scores, scored_windows                                 # noqa: E402
 from sogmp_ros.core.models import load_model                                       # noqa: E402
 from sogmp_ros.core.pipeline import Predictor, seeded_generator                    # noqa: E402
 
@@ -46,7 +45,4 @@ if __name__ == "__main__":
         targets.append(T)
     T = torch.cat(targets)
     print(f"{len(T)} windows, {time.time() - t0:.0f} s; feeder {feeder_path}, publisher {pub_path}")
-    for name, xs in rows.items():
-        x = torch.cat(xs)
-        w, ss = M.wmse(x, T).mean(0), M.ssim(x, T).mean(0)
-        print(f"{name:13s} WMSE " + " ".join(f"{v:.4f}" for v in w) + " | SSIM " + " ".join(f"{v:.4f}" for v in ss))
+    print_scores(rows, T, 13)

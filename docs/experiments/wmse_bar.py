@@ -36,6 +36,16 @@ def scored_windows(path, model_path, H=6, n=48, batch=8):
         yield b, obs, T, P, LF, MP
 
 
+def print_scores(rows: dict, T: torch.Tensor, width: int = 13) -> None:
+    """One line per predictor: its per-step mean WMSE and SSIM against targets T [N, H, X, Y]; ``rows`` maps a name
+    to the list of its batches' maps [B, H, X, Y] (feed_publish.py, feed_unlean.py)."""
+    for name, xs in rows.items():
+        x = torch.cat(xs)
+        w, ss = M.wmse(x, T).mean(0), M.ssim(x, T).mean(0)
+        print(f"{name[-width:]:{width}s} WMSE " + " ".join(f"{v:.4f}" for v in w) + " | SSIM "
+              + " ".join(f"{v:.4f}" for v in ss))
+
+
 if __name__ == "__main__":
     torch.set_num_threads(1)
     H = 6
