@@ -270,6 +270,18 @@ def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_
         assert a.ssim_spare_objects and a.map_weight == 3
     ft = build_parser("train").parse_args(shlex.split((tmp_path / "w5" / "ft.log").read_text()))
     assert not ft.ssim_spare_objects and ft.map_weight == 0 and gen.map_weight == 0
+    # INIT, PUB, LEAN, TRAIN_ONLY (session 45): the publisher stage of the CPU script, from another model, reaches the
+    # probe and the generic stage; the fine-tune starts from what it exported and trains every part
+    subprocess.run(["bash", "deploy/gpu/train_sogmp_pp.sh"], cwd=REPO, capture_output=True, text=True, check=True,
+                   env=env | {"WORK": str(tmp_path / "w6"), "OUT": str(out), "INIT": "models/candidates/x.pt",
+                              "PUB": "1", "LEAN": "16", "TRAIN_ONLY": "pub.", "MAP": "12"})
+    for log_name in ("probe.log", "generic.log"):
+        a = build_parser("train").parse_args(shlex.split((tmp_path / "w6" / log_name).read_text()))
+        assert (a.init, a.publisher, a.lean, a.train_only, a.map_weight) == (
+            "models/candidates/x.pt", True, 16, ["pub."], 12)
+    ft = build_parser("train").parse_args(shlex.split((tmp_path / "w6" / "ft.log").read_text()))
+    assert (ft.init, ft.publisher, ft.lean, ft.train_only) == (str(out / "sogmp_pp_gpu.pt"), False, 0, None)
+    assert (gen.publisher, gen.lean, gen.train_only) == (False, 0, None)
 
 
 def test_the_gpu_stages_data_phase_is_bounded_and_trains_on_what_was_made(tmp_path):

@@ -31,6 +31,10 @@
 # SSIM and OBJ > 0; default 0).
 # Session 43: MAP=W counts the BCE of the occupied target cells that the local static map holds 1 + W times (sogmp
 # train --map-weight W; default 0), a lean towards mapped structure that WMSE rewards (docs/results.md, session 43).
+# Session 45: INIT=FILE warm-starts from another committed model (default models/sogmp_pp.pt, the shipped one; e.g.
+# models/candidates/session38_stage2/sogmp_pp.pt), and LEAN=R, PUB=1, TRAIN_ONLY=PREFIX as in the CPU stage (sogmp train
+# --lean R, --publisher, --train-only; session 44: a second VAE whose map is published while the first's is fed
+# back; with TRAIN_ONLY=pub. it learns on the frozen INIT). They reach the probe and the generic stage, not the fine-tune.
 # NOT YET RUN on a GPU. It competes with deploy/gpu/session.sh (issue 14) for a session's 15 device minutes.
 #
 # rosbags is not in the GPU image: fetch its wheels here first (bash deploy/gpu/wheels.sh -> .whl/, git-ignored),
@@ -55,7 +59,8 @@ set -u
 OUT=${OUT:-/tmp/gpu_out}; W=${WORK:-/tmp/gpu_work}
 DEVICE=${DEVICE:-cuda}; SCALE=${SCALE:-1}; WORKERS=${WORKERS:-16}; BUDGET=${BUDGET:-570}
 BS=${BS:-64}; LR=${LR:-1e-4}; SEED=${SEED:-321}; FT_SEED=${FT_SEED:-322}; PREC=${PREC:-bf16}
-SSIM=${SSIM:-300}; SPARE=${SPARE:-0}; CTX=${CTX:-0}; GAP=${GAP:-2}; OBJ=${OBJ:-0}; OBJ_NEAR=${OBJ_NEAR:-off-map}; MAP=${MAP:-0}; WINDOWS=${WINDOWS:-1000}; EVERY=${EVERY:-1}
+SSIM=${SSIM:-300}; SPARE=${SPARE:-0}; CTX=${CTX:-0}; GAP=${GAP:-2}; OBJ=${OBJ:-0}; OBJ_NEAR=${OBJ_NEAR:-off-map}; MAP=${MAP:-0}; LEAN=${LEAN:-0}; PUB=${PUB:-0}; TRAIN_ONLY=${TRAIN_ONLY:-}
+INIT=${INIT:-models/sogmp_pp.pt}; WINDOWS=${WINDOWS:-1000}; EVERY=${EVERY:-1}
 EVAL_S=${EVAL_S:-120}; FT_S=${FT_S:-45}     # seconds kept back for the checks and for the fine-tune
 DATA_S=${DATA_S:-240}                       # seconds the data phase may take (its full-scale time is unmeasured)
 mkdir -p "$OUT" "$W"
@@ -104,23 +109,23 @@ MIX="$(mix_args $W "" $(keep "" $BASE_MIX))$(mix_args $W _sm $(keep _sm $SKID_MI
 [ -n "$MIX" ] || { log "no training data made: nothing to train"; pack; exit 1; }
 VAL=$W/office_legs; made office_legs || VAL=$(echo $MIX | cut -d' ' -f2)             # the first set made
 COMMON="--model sogmp++ --skip --batch-size $BS --device $DEVICE --precision $PREC --no-progress"
-$SOGMP train $COMMON --init models/sogmp_pp.pt $MIX --val $VAL --steps 40 --time-limit 90 --lr $LR --seed $SEED \
-    --skip-context $CTX --ssim-weight $SSIM --gap-weight $GAP --gap-near off-map --object-weight $OBJ --object-near $OBJ_NEAR --map-weight $MAP$([ "$SPARE" = 1 ] && echo " --ssim-spare-objects") \
-    --val-every 0 --ckpt-every 0 \
+# the generic stage's recipe, the same for the probe (the fine-tune keeps the shipped fine-tune's)
+TERMS="--skip-context $CTX --lean $LEAN$([ "$PUB" = 1 ] && echo " --publisher")${TRAIN_ONLY:+ --train-only $TRAIN_ONLY} --ssim-weight $SSIM --gap-weight $GAP --gap-near off-map --object-weight $OBJ --object-near $OBJ_NEAR --map-weight $MAP$([ "$SPARE" = 1 ] && echo " --ssim-spare-objects")"
+$SOGMP train $COMMON --init $INIT $MIX --val $VAL --steps 40 --time-limit 90 --lr $LR --seed $SEED \
+    $TERMS --val-every 0 --ckpt-every 0 \
     --out $W/probe.ckpt --log-dir $W/probe_logs > $W/probe.log 2>&1
 WPS=$(tail -n 1 $W/probe_logs/log.csv 2>/dev/null | cut -d, -f7)
 [[ "$WPS" =~ ^[0-9.]+(e[-+]?[0-9]+)?$ ]] || WPS=0          # a probe that failed: 0 (--steps falls back to 20)
 SECS=$(( $(left) - EVAL_S - FT_S - 40 )); SECS=$(( SECS > 30 ? SECS : 30 ))     # a blown budget still trains a little
 STEPS=$(python -c "print(max(20, int(0.9 * $SECS * $WPS / $BS)))")
 log "probe: ${WPS:-?} windows/s -> $STEPS steps in $SECS s"
-$SOGMP train $COMMON --init models/sogmp_pp.pt $MIX --val $VAL --steps $STEPS --lr $LR --lr-final 1e-5 \
-    --seed $SEED --skip-context $CTX --ssim-weight $SSIM --gap-weight $GAP --gap-near off-map --object-weight $OBJ --object-near $OBJ_NEAR --map-weight $MAP$([ "$SPARE" = 1 ] && echo " --ssim-spare-objects") \
-    --val-every 1000000 --val-windows 512 \
+$SOGMP train $COMMON --init $INIT $MIX --val $VAL --steps $STEPS --lr $LR --lr-final 1e-5 \
+    --seed $SEED $TERMS --val-every 1000000 --val-windows 512 \
     --ckpt-every 500 --time-limit $SECS --out $W/sogmp_pp_gpu.ckpt --log-dir $W/generic_logs \
     --export $OUT/sogmp_pp_gpu.pt > $W/generic.log 2>&1
 log "generic stage rc $?: $(tail -n 2 $W/generic.log | tr '\n' ' ')"
 cp $W/sogmp_pp_gpu.ckpt $OUT/ 2>/dev/null; cp $OUT/sogmp_pp_gpu.json $W/ 2>/dev/null; pack   # (its _best.ckpt stays in $W)
-GENERIC=$OUT/sogmp_pp_gpu.pt; [ -f $GENERIC ] || GENERIC=models/sogmp_pp.pt
+GENERIC=$OUT/sogmp_pp_gpu.pt; [ -f $GENERIC ] || GENERIC=$INIT
 
 # 3. the README's adapt-to-your-robot fine-tune from it (mines_exp2 x2 + the simulated URG-04LX, the SSIM term at 100:
 #    the CPU stage's recipe), bounded by its share
