@@ -65,7 +65,7 @@ if __name__ == "__main__":
     L = ScanLayout.from_meta(load_dataset(sys.argv[1]).meta)
     rows = {k: [] for k in ("last frame", "m", "max(last, m)", "rendered m", "max(last, rm)", "model mean p",
                             "max(p, m)", "max(p, rm)")}
-    leans, cuts = (2.0, 4.0, 8.0), (0.0, 0.5)
+    leans, cuts = (2.0, 4.0, 8.0, 13.0), (0.0, 0.5)
     for r in leans:
         rows[f"p'{r:g} on m"] = []
         rows[f"p'{r:g} on rm"] = []
