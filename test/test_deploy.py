@@ -225,6 +225,12 @@ def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_
         "MAP": "3", "OUT": str(tmp_path / "c5")}, capture_output=True, text=True, check=True)     # MAP (session 43)
     c5 = build_parser("train").parse_args(shlex.split((tmp_path / "c5" / "train.log").read_text()))
     assert (c5.map_weight, cpu.map_weight) == (3, 0)
+    subprocess.run(["bash", "deploy/cpu/train_sogmp_pp_stage.sh"], cwd=REPO, env=cpu_env | {
+        "PUB": "1", "TRAIN_ONLY": "pub.", "FT_STEPS": "10", "OUT": str(tmp_path / "c6")}, capture_output=True, text=True,
+        check=True)                                             # PUB (session 44): its fine-tune trains pub. alone
+    c6, c6ft = (build_parser("train").parse_args(shlex.split((tmp_path / "c6" / f).read_text()))
+                for f in ("train.log", "ft.log"))
+    assert (c6.publisher, c6.train_only, c6ft.train_only, c6ft.init) == (True, ["pub."], ["pub."], str(tmp_path / "c6" / "sogmp_pp.pt"))
     assert "steps from ck/s31.pt" in (tmp_path / "c2" / "stage.log").read_text()
     assert {Path(x).parent for x in gen.data} == {work}
     for a in (probe, gen):
@@ -271,7 +277,7 @@ def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_
     ft = build_parser("train").parse_args(shlex.split((tmp_path / "w5" / "ft.log").read_text()))
     assert not ft.ssim_spare_objects and ft.map_weight == 0 and gen.map_weight == 0
     # INIT, PUB, LEAN, TRAIN_ONLY (session 45): the publisher stage of the CPU script, from another model, reaches the
-    # probe and the generic stage; the fine-tune starts from what it exported and trains every part
+    # probe and the generic stage; the fine-tune starts from what it exported and trains the publisher alone
     subprocess.run(["bash", "deploy/gpu/train_sogmp_pp.sh"], cwd=REPO, capture_output=True, text=True, check=True,
                    env=env | {"WORK": str(tmp_path / "w6"), "OUT": str(out), "INIT": "models/candidates/x.pt",
                               "PUB": "1", "LEAN": "16", "TRAIN_ONLY": "pub.", "MAP": "12"})
@@ -280,8 +286,8 @@ def test_the_gpu_stage_trains_the_cpu_stages_recipe_and_runs_the_shipping_rules_
         assert (a.init, a.publisher, a.lean, a.train_only, a.map_weight) == (
             "models/candidates/x.pt", True, 16, ["pub."], 12)
     ft = build_parser("train").parse_args(shlex.split((tmp_path / "w6" / "ft.log").read_text()))
-    assert (ft.init, ft.publisher, ft.lean, ft.train_only) == (str(out / "sogmp_pp_gpu.pt"), False, 0, None)
-    assert (gen.publisher, gen.lean, gen.train_only) == (False, 0, None)
+    assert (ft.init, ft.lean, ft.train_only) == (str(out / "sogmp_pp_gpu.pt"), 0, ["pub."])
+    assert (gen.publisher, gen.lean, gen.train_only) == (False, 0, None) and parse("train", "ft.log").train_only is None
 
 
 def test_the_gpu_stages_data_phase_is_bounded_and_trains_on_what_was_made(tmp_path):

@@ -556,6 +556,10 @@ def test_publisher_warm_start_copies_the_vae_trains_alone_and_leans_the_mapped_c
     assert float(published[20.0][on].mean()) > float(published[0.0][on].mean()) + 0.02
     model, _ = load_model(tr.export(tmp_path / "p.pt"))
     assert model.cfg.publisher and model.feeds_apart
+    for only in ((), ("pub.", "encoder.")):    # the fed-back VAE would get no gradient: refused, with the flag's name
+        with pytest.raises(ValueError, match="--train-only pub."):
+            Trainer(cfg(tiny_dataset, tmp_path / "r.ckpt", model_type="sogmp++", init=str(tmp_path / "p.pt"),
+                        train_only=only), progress=False)
     with pytest.raises(ValueError, match="differs from the one trained here"):     # a copy and a new head at once
         Trainer(cfg(tiny_dataset, tmp_path / "q.ckpt", model_type="sogmp++", init=str(src), publisher=True,
                     skip_context=8), progress=False)

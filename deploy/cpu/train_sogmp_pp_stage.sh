@@ -49,7 +49,7 @@
 # LEAN=R adds a lean head of R channels on the published map only (sogmp train --lean R; default 0: none; session 44;
 #   with TRAIN_ONLY=lean. it learns on the frozen INIT).
 # PUB=1 adds a second VAE whose map is published while the first's is fed back (sogmp train --publisher; default 0;
-#   session 44; with TRAIN_ONLY=pub. it learns on the frozen INIT).
+#   session 44; it trains with TRAIN_ONLY=pub. only, on the frozen INIT; the fine-tune then trains it alone too).
 # TRAIN_ONLY=PREFIX trains only the parameters whose names start so, the rest frozen (sogmp train --train-only; e.g.
 #   skip.context. for a new context branch on a trained network; default: everything).
 # ROLL=K trains K-step rollouts (sogmp train --rollout-steps K; default 1, the paper's one-step training).
@@ -119,7 +119,7 @@ fi
 if [ "$FT_STEPS" -gt 0 ]; then
 $SOGMP train --model sogmp++ --skip --init $GENERIC --data $D/mines2 --weight 2 --data $D/sim_urg --weight 1 --ssim-weight 100 \
     --val $D/sim_urg --steps $FT_STEPS --batch-size 16 --lr 2e-4 --lr-final 1e-5 --seed $FT_SEED --val-every 250 --val-windows 256 \
-    --time-limit $FT_LIMIT --precision $PREC --threads 2 --no-progress --out $OUT/mines.ckpt --export $OUT/sogmp_pp_mines.pt > $OUT/ft.log 2>&1
+    --time-limit $FT_LIMIT --precision $PREC --threads 2 --no-progress --out $OUT/mines.ckpt --export $OUT/sogmp_pp_mines.pt$([ "$PUB" = 1 ] && echo " --train-only pub.") > $OUT/ft.log 2>&1
 log "fine-tune rc $?: $(tail -n 2 $OUT/ft.log | tr '\n' ' ')"
 MODELS="$MODELS $OUT/sogmp_pp_mines.pt"
 fi

@@ -34,7 +34,8 @@
 # Session 45: INIT=FILE warm-starts from another committed model (default models/sogmp_pp.pt, the shipped one; e.g.
 # models/candidates/session38_stage2/sogmp_pp.pt), and LEAN=R, PUB=1, TRAIN_ONLY=PREFIX as in the CPU stage (sogmp train
 # --lean R, --publisher, --train-only; session 44: a second VAE whose map is published while the first's is fed
-# back; with TRAIN_ONLY=pub. it learns on the frozen INIT). They reach the probe and the generic stage, not the fine-tune.
+# back; it trains with TRAIN_ONLY=pub. only, on the frozen INIT). They reach the probe and the generic stage; with PUB=1 the
+# fine-tune trains the publisher alone too (--train-only pub.). An INIT that has a publisher needs PUB=1.
 # NOT YET RUN on a GPU. It competes with deploy/gpu/session.sh (issue 14) for a session's 15 device minutes.
 #
 # rosbags is not in the GPU image: fetch its wheels here first (bash deploy/gpu/wheels.sh -> .whl/, git-ignored),
@@ -130,11 +131,12 @@ GENERIC=$OUT/sogmp_pp_gpu.pt; [ -f $GENERIC ] || GENERIC=$INIT
 # 3. the README's adapt-to-your-robot fine-tune from it (mines_exp2 x2 + the simulated URG-04LX, the SSIM term at 100:
 #    the CPU stage's recipe), bounded by its share
 FT_LIMIT=$(( $(left) - EVAL_S - 15 ))
+FT_ONLY=$([ "$PUB" = 1 ] && echo " --train-only pub.")   # a publisher trains its second VAE alone (sogmp train)
 made mines2 && made sim_urg || { FT_LIMIT=0; log "fine-tune skipped: mines2 or sim_urg was not made"; }
 if [ $FT_LIMIT -gt 10 ]; then
     FT_STEPS=$(python -c "print(max(10, int(0.8 * $FT_LIMIT * $WPS / $BS)))")
     $SOGMP train $COMMON --init $GENERIC --data $W/mines2 --weight 2 --data $W/sim_urg --weight 1 --val $W/sim_urg \
-        --steps $FT_STEPS --lr 2e-4 --lr-final 1e-5 --seed $FT_SEED --ssim-weight 100 --val-every 1000000 --val-windows 256 \
+        --steps $FT_STEPS --lr 2e-4 --lr-final 1e-5 --seed $FT_SEED --ssim-weight 100 --val-every 1000000 --val-windows 256$FT_ONLY \
         --ckpt-every 0 --time-limit $FT_LIMIT --out $W/mines.ckpt --log-dir $W/ft_logs --export $OUT/sogmp_pp_mines_gpu.pt \
         > $W/ft.log 2>&1
     log "fine-tune ($FT_STEPS steps) rc $?: $(tail -n 2 $W/ft.log | tr '\n' ' ')"; cp $OUT/sogmp_pp_mines_gpu.json $W/ 2>/dev/null

@@ -38,8 +38,9 @@ def add_arguments(p):
                         "with --train-only lean. it learns on a frozen network")
     p.add_argument("--publisher", action="store_true",
                    help="add a second VAE over the same ConvLSTM state whose map is published while the first's is "
-                        "fed back (ours; --init may be a model without one: it starts as a copy of its VAE); with "
-                        "--train-only pub. it learns on a frozen network")
+                        "fed back (ours; --init may be a model without one: it starts as a copy of its VAE); it trains "
+                        "with --train-only pub. only (the rest of the network frozen), as does any later training "
+                        "of such a model")
     p.add_argument("--train-only", nargs="+", action="extend", default=None, metavar="PREFIX",
                    help="train only the parameters whose names start with PREFIX (repeatable), e.g. skip.context. "
                         "for a new context branch on a trained network; the rest stays frozen")

@@ -215,12 +215,13 @@ def _export(model, graph: str, spec: dict) -> bytes:
 
 def onnx_graphs(model) -> dict[str, bytes]:
     """{"convlstm_step" | "encode" | "decode": ONNX bytes} of ``model``, exported once per set of
-    weights (cached in memory for the last few models). A model with a lean head or feed_unlean has none: its decode
-    graph would have to return two maps (the fed-back and the published one), so it runs as the fused rollout only."""
+    weights (cached in memory for the last few models). A model with a lean head, a publisher or feed_unlean has
+    none: its decode graph would have to return two maps (the fed-back and the published one), so it runs as the
+    fused rollout only."""
     if getattr(model, "feeds_apart", False):
-        raise EngineError("a model that feeds back another map than it publishes (cfg.lean, cfg.feed_unlean) is "
-                          "exported as the fused rollout graph only; the per-step graphs (engine fused=False, the authors' algorithm, export without a rollout "
-                          "shape) are not written for it")
+        raise EngineError("a model that feeds back another map than it publishes (cfg.lean, cfg.publisher, "
+                          "cfg.feed_unlean) is exported as the fused rollout graph only; the per-step graphs (engine "
+                          "fused=False, the authors' algorithm, export without a rollout shape) are not written for it")
     _require("onnx", "exporting the ONNX graphs")    # torch's exporter writes them with it
     key = fingerprint(model)
     if key in _GRAPHS:

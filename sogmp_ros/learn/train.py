@@ -407,6 +407,11 @@ class Trainer:
                                      f"(e.g. {', '.join(sorted({n.rsplit('.', 2)[0] for n in names})[:6])})")
             for n, q in self.model.named_parameters():
                 q.requires_grad_(any(n.startswith(prefix) for prefix in cfg.train_only))
+        if getattr(self.model, "pub", None) is not None and any(
+                q.requires_grad for n, q in self.model.named_parameters() if not n.startswith("pub.")):
+            raise ValueError("a model with a publisher trains its second VAE alone (--train-only pub.): every loss "
+                             "reads the published map, so the fed-back VAE would get no gradient while the ConvLSTM "
+                             "under it moved")
         # BatchNorm layers left with nothing to train stay in eval mode in every step, so that their running
         # statistics, too, stay as the warm start had them: the frozen part predicts exactly what it did
         norms = (mod for mod in self.model.modules() if isinstance(mod, torch.nn.modules.batchnorm._BatchNorm))

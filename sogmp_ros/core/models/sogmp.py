@@ -447,16 +447,21 @@ class SOGMP(nn.Module):
 
     def step_pair(self, h, m, eps, x):
         """One rollout step from the ConvLSTM state h with noise eps [B,2,16,16] -> (fed back, published)
-        probabilities [B,H,W] (the same map twice unless ``feeds_apart``); x: the newest frame h has seen."""
+        probabilities [B,H,W] (the same map twice unless ``feeds_apart``); x: the newest frame h has seen. eps None:
+        drawn once, for both VAEs of a publisher."""
         mu, logvar = self.encode(h, m)
+        eps = torch.randn_like(mu) if eps is None else eps
         logits = self.decode(self.reparameterize(mu, logvar, eps), h, m, x, return_logits=True)
-        if self.cfg.feed_unlean:
-            fed = torch.sigmoid(logits - self.cfg.feed_unlean * m.reshape(logits.shape).to(logits.dtype))
+        fed = logits
+        if self.cfg.feed_unlean:                                  # the lean taken off m's cells
+            fed = logits - self.cfg.feed_unlean * m.reshape(logits.shape).to(logits.dtype)
+        if self.pub is not None:                                  # the second VAE (with the lean head, if any)
+            pub = self.published_logits(h, m, eps, x)[0]
+        elif self.lean is not None:                               # the same draw, leaned
+            pub = logits + self.lean_logits(h, m, x)
         else:
-            fed = torch.sigmoid(logits)
-        if self.pub is None and self.lean is None:
-            return fed, (torch.sigmoid(logits) if self.cfg.feed_unlean else fed)
-        return fed, torch.sigmoid(self.published_logits(h, m, eps, x)[0])
+            pub = logits
+        return torch.sigmoid(fed), torch.sigmoid(pub)
 
     @staticmethod
     def reparameterize(mu, logvar, eps=None):
