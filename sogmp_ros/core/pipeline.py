@@ -119,6 +119,18 @@ def autocast_context(device: torch.device, precision: str):
     return torch.autocast(device.type, dtype=dtype)
 
 
+def vae_step(model, h, m_s, eps, newest):
+    """One step of the VAE from the ConvLSTM state h with noise eps [B*S, 2, 16, 16] -> (fed back, published)
+    probabilities [B*S, X, Y], fp32. The same map twice unless the model feeds back another map than it publishes
+    (``feeds_apart``, core/models/sogmp.py: its ``step_pair``); ``model`` may be an engine (encode / decode)."""
+    if getattr(model, "feeds_apart", False):
+        fed, pub = model.step_pair(h, m_s, eps, newest)
+        return fed.float(), pub.float()
+    mu, logvar = model.encode(h, m_s)
+    p = model.decode(mu + eps * torch.exp(0.5 * logvar), h, m_s, newest).float()
+    return p, p
+
+
 def exact_rollout(model, grids: torch.Tensor, local_map: torch.Tensor | None, eps: torch.Tensor, zero_state):
     """The exact fast rollout (speed-ups 1-3 of the module docstring) as a function of tensors only, so
     that the torch engine runs it and ``core/engines.py`` traces it into one graph.
@@ -141,8 +153,7 @@ def exact_rollout(model, grids: torch.Tensor, local_map: torch.Tensor | None, ep
         live = min(j + 1, K)
         h, c = model.convlstm_step(grids[:, j:j + 1].repeat(live, 1, 1, 1), (h, c))
     prefix = (h.reshape(K, -1, *h.shape[1:]), c.reshape(K, -1, *c.shape[1:]))                # row k*B+b
-    preds, published = [], []                                                               # p_1 .. [B*S, X, Y]
-    lean = bool(getattr(model, "feeds_apart", False))
+    preds, published = [], []                                             # fed back / published p_1 .. [B*S, X, Y]
     last_obs = grids[:, -1].repeat_interleave(S, 0)                                        # [B*S, X, Y]
     for k in range(n):
         if k < tau:
@@ -154,15 +165,10 @@ def exact_rollout(model, grids: torch.Tensor, local_map: torch.Tensor | None, ep
         for p in todo:
             state = model.convlstm_step(p.unsqueeze(1), state)
         newest = preds[-1] if preds else last_obs                                           # the window's last frame
-        if lean:              # core/models/sogmp.py's feeds_apart: the published map is not the one fed back
-            fed, pub = model.step_pair(state[0], m_s, eps[k].reshape(-1, *LATENT_SHAPE), newest)
-            preds.append(fed.float())
-            published.append(pub.float())
-        else:
-            mu, logvar = model.encode(state[0], m_s)
-            z = mu + eps[k].reshape(-1, *LATENT_SHAPE) * torch.exp(0.5 * logvar)
-            preds.append(model.decode(z, state[0], m_s, newest).float())
-    return torch.stack(published if lean else preds, 0).reshape(n, -1, S, X, Y)
+        fed, pub = vae_step(model, state[0], m_s, eps[k].reshape(-1, *LATENT_SHAPE), newest)
+        preds.append(fed)
+        published.append(pub)
+    return torch.stack(published, 0).reshape(n, -1, S, X, Y)
 
 
 class Predictor:
@@ -328,13 +334,7 @@ class Predictor:
         with autocast_context(self.device, self.precision):
             for k in range(n):
                 h, _ = model.convlstm(window)
-                if getattr(model, "feeds_apart", False):                             # fed back, published
-                    fed, p = (t.float() for t in model.step_pair(h, m_s, eps[k].reshape(B * S, *LATENT_SHAPE),
-                                                                 window[:, -1]))
-                else:
-                    mu, logvar = model.encode(h, m_s)
-                    z = mu + eps[k].reshape(B * S, *LATENT_SHAPE) * torch.exp(0.5 * logvar)
-                    fed = p = model.decode(z, h, m_s, window[:, -1]).float()
+                fed, p = vae_step(model, h, m_s, eps[k].reshape(B * S, *LATENT_SHAPE), window[:, -1])
                 window = torch.cat([window[:, 1:], fed.unsqueeze(1)], 1)
         return p.view(B, S, *p.shape[-2:])
 
